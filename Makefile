@@ -1,0 +1,34 @@
+# rsrl — the commands of the README. Every target sets up first if needed (idempotent, seconds
+# when nothing changed) and keeps DDS on this machine.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+# DDS never leaves the machine in tests, benchmarks, CI and the demo; each target gets a
+# domain id of its own so it cannot meet a graph a user has running.
+RUN = source env.sh && export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST &&
+
+.PHONY: help setup build demo test test-fast bench clean
+
+help:
+	@echo "make demo    train an agent over ROS topics, evaluate it at pole lengths 0.2..0.8, print the risk table"
+	@echo "make test    run the test suite (sets up first)"
+	@echo "make setup   create .venv, install pinned packages, colcon-build ros_ws/ (idempotent)"
+	@echo "make bench   run every benchmark in bench/ and write bench/out/bench.json"
+	@echo "make clean   remove ros_ws build outputs (keeps .venv and bags/)"
+
+setup:
+	@bash scripts/setup.sh
+
+build: setup
+
+demo: setup
+	@$(RUN) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID_DEMO:-43} && rsrl demo $(ARGS)
+
+test: setup
+	@$(RUN) export RSRL_TEST_DOMAIN_ID=$${RSRL_TEST_DOMAIN_ID:-44} && python -m pytest tests $(PYTEST_ARGS)
+
+bench: setup
+	@$(RUN) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID_BENCH:-45} && python bench/run_all.py $(ARGS)
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log ros_ws/last_build.log .setup-stamps/build

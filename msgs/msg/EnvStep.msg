@@ -1,0 +1,45 @@
+# What the environment node publishes after every reset and every step, for all of its
+# environments at once. Index i of every per-environment array belongs to environment i;
+# with num_envs = 1 (the usual case) every array has one element.
+#
+# A reset is published as step = 0 with reward = 0 and both flags false: it carries the
+# first observation of a new episode, which the agent answers with an action for step 0.
+
+# stamp: wall-clock time at which this step was computed.
+# frame_id: the environment kind, "CartPole" or "Acrobot".
+std_msgs/Header header
+
+# Which environment of the node each entry is (0 .. num_envs - 1). Used with `episode`
+# as the key of an episode by the agent and the evaluator.
+uint32[] env_id
+
+# Episode counter of each environment: 0 for the first episode after the node starts,
+# +1 on every reset (including resets requested through the reset service).
+uint32[] episode
+
+# Steps taken so far in the episode: 0 for the observation right after reset,
+# t after the t-th action was applied.
+uint32[] step
+
+# Length D of one observation (CartPole 4, Acrobot 6).
+uint32 observation_size
+
+# Observations, row-major [num_envs x observation_size].
+# CartPole: cart position [m], cart velocity [m/s], pole angle [rad], pole angular velocity [rad/s].
+# Acrobot: cos(theta1), sin(theta1), cos(theta2), sin(theta2), dtheta1 [rad/s], dtheta2 [rad/s].
+float64[] observation
+
+# Reward received for the transition that led to this observation (0 at step 0).
+float64[] reward
+
+# True when the episode ended in a terminal state of the MDP (pole fell, goal reached):
+# there is no future reward after it.
+bool[] terminated
+
+# True when the episode was cut by the step limit (max_episode_steps) without reaching a
+# terminal state: learning should bootstrap from this observation.
+bool[] truncated
+
+# Pole length in force for this episode [m]: CartPole's half pole length `length`
+# (nominal 0.5), Acrobot's first link LINK_LENGTH_1 (nominal 1.0).
+float64[] pole_length

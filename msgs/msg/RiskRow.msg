@@ -1,0 +1,24 @@
+# Risk metrics of the episode returns at one pole length (one row of a RiskReport).
+
+# Pole length the episodes ran with [m].
+float64 pole_length
+
+# Number of finished episodes the row is computed over.
+uint32 num_episodes
+
+# Sample mean and standard deviation (ddof = 1; 0 for a single episode) of the return.
+float64 mean
+float64 std
+
+# Value at Risk at each of RiskReport.alphas: the lower alpha-quantile of the return,
+# VaR_a = inf{r : P(R <= r) >= a}.
+float64[] value_at_risk
+
+# CVaR at each alpha, lower tail (returns are higher-is-better): the mean of the worst
+# a-fraction of the returns, with the atom at VaR_a weighted fractionally
+# (Acerbi-Tasche), so it is exact when many returns tie at the episode cap.
+float64[] cvar
+
+# The paper's plug-in estimator E[R | R <= VaR_a] at each alpha (eq. cvar of the paper);
+# differs from cvar when returns tie at VaR_a.
+float64[] cvar_conditional_mean
