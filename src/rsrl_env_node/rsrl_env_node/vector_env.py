@@ -1,0 +1,236 @@
+"""N CartPole or Acrobot environments stepped together with numpy, plus pole-length perturbation.
+
+Equivalence with gymnasium (``gym.make("CartPole-v1")`` / ``"Acrobot-v1"``, i.e. with the
+TimeLimit wrapper):
+- environment i owns the reset stream gymnasium would have after ``reset(seed=seed + i)``
+  (PCG64 over ``SeedSequence(seed + i)``, as ``gymnasium.utils.seeding.np_random``); a reset
+  without a seed continues that stream;
+- ``step`` returns gymnasium's observation (float32), reward, terminated, and
+  ``truncated = episode_steps >= max_episode_steps`` (TimeLimit; both can be True together).
+There is no autoreset: reset the finished environments with ``reset(mask=done)``.
+
+Pole length: ``set_pole_length`` only records a pending value; it takes effect at that
+environment's next reset, never mid-episode. Optional per-episode randomisation draws the length
+uniformly from a range at each reset from a separate per-environment RNG, so the
+gymnasium-equivalent reset stream is untouched.
+"""
+import math
+import numbers
+
+import numpy as np
+
+from . import acrobot, cartpole
+
+MODELS = {"CartPole": cartpole, "Acrobot": acrobot}
+LENGTH_CONVENTIONS = ("consistent", "paper")
+DEFAULT_MAX_EPISODE_STEPS = 500  # gymnasium's registration of both v1 environments
+PAPER_MAX_EPISODE_STEPS = 200  # the authors' protocol
+_LENGTH_RNG_TAG = 0x52535231  # mixed into the randomisation seed so it never equals the reset stream
+
+
+def _model(kind):
+    if kind not in MODELS:
+        raise ValueError(f"unknown environment kind {kind!r}; expected one of {sorted(MODELS)}")
+    return MODELS[kind]
+
+
+def pole_length_range(kind):
+    """(min, max) valid pole length in metres for ``kind``."""
+    model = _model(kind)
+    return model.MIN_LENGTH, model.MAX_LENGTH
+
+
+def check_pole_length(kind, value):
+    """None if ``value`` is a valid pole length for ``kind`` (metres), else the reason why not.
+
+    Integers are accepted (``ros2 param set /env pole_length 1`` sends an INTEGER); booleans,
+    strings and other non-numbers, NaN, inf, non-positive and out-of-range values are not.
+    """
+    lo, hi = pole_length_range(kind)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return f"pole length must be a number in metres, got {type(value).__name__} {value!r}"
+    value = float(value)
+    if math.isnan(value):
+        return "pole length must be a number in metres, got NaN"
+    if math.isinf(value):
+        return f"pole length must be finite, got {value}"
+    if value <= 0.0:
+        return f"pole length must be positive, got {value} m"
+    if not lo <= value <= hi:
+        return f"pole length {value} m is outside the valid {kind} range [{lo}, {hi}] m"
+    return None
+
+
+def _checked_length(kind, value):
+    reason = check_pole_length(kind, value)
+    if reason is not None:
+        raise ValueError(reason)
+    return float(value)
+
+
+def _np_random(seed):
+    """gymnasium.utils.seeding.np_random without importing gymnasium: (Generator, entropy)."""
+    if seed is not None and not (isinstance(seed, numbers.Integral) and seed >= 0):
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seed_seq = np.random.SeedSequence(None if seed is None else int(seed))
+    return np.random.Generator(np.random.PCG64(seed_seq)), seed_seq.entropy
+
+
+class VectorEnv:
+    """``num_envs`` environments of one kind; every array has the environments on axis 0."""
+
+    def __init__(
+        self,
+        kind="CartPole",
+        num_envs=1,
+        max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
+        pole_length=None,
+        length_convention="consistent",
+        seed=None,
+        length_range=None,
+    ):
+        self.kind = kind
+        self._m = _model(kind)
+        if length_convention not in LENGTH_CONVENTIONS:
+            raise ValueError(
+                f"unknown length convention {length_convention!r}; expected one of {LENGTH_CONVENTIONS}"
+            )
+        if int(num_envs) < 1 or int(max_episode_steps) < 1:
+            raise ValueError("num_envs and max_episode_steps must be >= 1")
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = int(max_episode_steps)
+        self.length_convention = length_convention
+        self.observation_size = self._m.OBSERVATION_SIZE
+        self.num_actions = self._m.NUM_ACTIONS
+        self.nominal_pole_length = self._m.NOMINAL_LENGTH
+        self.min_pole_length, self.max_pole_length = self._m.MIN_LENGTH, self._m.MAX_LENGTH
+
+        n = self.num_envs
+        length = self.nominal_pole_length if pole_length is None else _checked_length(kind, pole_length)
+        self._length = np.full(n, length)  # in force
+        self._pending_length = self._length.copy()  # applied at each environment's next reset
+        self._params = self._m.physics_for_length(self._length, length_convention)
+        self._length_range = None
+        self.set_length_randomization(length_range)
+
+        self.state = np.zeros((n, 4))  # float64 physical state
+        self._obs = np.zeros((n, self.observation_size), dtype=np.float32)
+        self.episode_steps = np.zeros(n, dtype=np.int64)
+        self._terminated_before = np.zeros(n, dtype=bool)
+        self._was_reset = np.zeros(n, dtype=bool)
+        self._rngs = [None] * n  # gymnasium-equivalent reset streams, created lazily if unseeded
+        self._length_rngs = [None] * n
+        if seed is not None:
+            self._seed(seed, range(n))
+
+    # --- pole length --------------------------------------------------------------------------
+    @property
+    def pole_length(self):
+        """Pole length in force in each environment [N] (m) (a copy)."""
+        return self._length.copy()
+
+    @property
+    def pending_pole_length(self):
+        """Length each environment will take at its next reset when not randomising [N] (m)."""
+        return self._pending_length.copy()
+
+    @property
+    def length_range(self):
+        """(low, high) of per-episode length randomisation, or None."""
+        return self._length_range
+
+    def set_pole_length(self, value, env_ids=None):
+        """Use ``value`` (m) from the next reset of ``env_ids`` (default: all). Raises ValueError."""
+        ids = slice(None) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        self._pending_length[ids] = _checked_length(self.kind, value)
+
+    def set_length_randomization(self, length_range):
+        """Draw each episode's length ~ U(low, high) at reset; None turns it off (next reset)."""
+        if length_range is None:
+            self._length_range = None
+            return
+        low, high = length_range
+        low, high = _checked_length(self.kind, low), _checked_length(self.kind, high)
+        if low > high:
+            raise ValueError(f"length range low {low} m is above high {high} m")
+        self._length_range = (low, high)
+
+    # --- episodes -----------------------------------------------------------------------------
+    def _seed(self, seed, ids):
+        for i in ids:
+            self._rngs[i], entropy = _np_random(seed + i)
+            self._length_rngs[i] = np.random.default_rng([_LENGTH_RNG_TAG, entropy])
+
+    def reset(self, seed=None, mask=None):
+        """Reset every environment, or those where ``mask`` [N] is True; returns obs [N, D].
+
+        With ``seed``, environment i is reseeded with ``seed + i`` first (gymnasium's vector
+        convention); without, its stream continues. Rows not reset keep their last observation.
+        """
+        ids = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if seed is not None:
+            self._seed(seed, ids)
+        for i in ids:
+            if self._rngs[i] is None:  # never seeded: fresh OS entropy, as gymnasium
+                self._rngs[i], entropy = _np_random(None)
+                self._length_rngs[i] = np.random.default_rng([_LENGTH_RNG_TAG, entropy])
+        if len(ids) == 0:
+            return self._obs.copy()
+
+        if self._length_range is not None:
+            low, high = self._length_range
+            self._length[ids] = [self._length_rngs[i].uniform(low, high) for i in ids]
+        else:
+            self._length[ids] = self._pending_length[ids]
+        new_params = self._m.physics_for_length(self._length[ids], self.length_convention)
+        for name, values in new_params.items():
+            self._params[name][ids] = values
+
+        rows = np.stack([self._m.initial_state(self._rngs[i]) for i in ids])
+        self._obs[ids] = self._m.observation(rows)  # in the draw's dtype, as gymnasium
+        self.state[ids] = rows
+        self.episode_steps[ids] = 0
+        self._terminated_before[ids] = False
+        self._was_reset[ids] = True
+        return self._obs.copy()
+
+    def step(self, actions):
+        """Step all N environments with integer ``actions`` [N].
+
+        Returns (obs float32 [N, D], reward float64 [N], terminated bool [N], truncated bool [N]).
+        No autoreset: an environment that is done keeps stepping until you reset it.
+        """
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer):
+            raise ValueError(f"actions must be integers of shape ({self.num_envs},), got {actions.dtype} {actions.shape}")
+        if actions.min() < 0 or actions.max() >= self.num_actions:
+            raise ValueError(f"actions must be in [0, {self.num_actions}), got {actions}")
+        if not self._was_reset.all():
+            raise RuntimeError("call reset() before step() for every environment")
+
+        self.state, terminated = self._m.step(self.state, actions, self._params)
+        reward = self._m.reward(terminated, self._terminated_before)
+        self._terminated_before |= terminated
+        self.episode_steps += 1
+        truncated = self.episode_steps >= self.max_episode_steps
+        self._obs = self._m.observation(self.state)
+        return self._obs.copy(), reward, terminated, truncated
+
+
+def make_vector_env(
+    kind="CartPole",
+    num_envs=1,
+    max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
+    pole_length=None,
+    length_convention="consistent",
+    seed=None,
+    length_range=None,
+):
+    """``num_envs`` numpy-vectorised ``kind`` ("CartPole" | "Acrobot") environments.
+
+    pole_length: CartPole half-length / Acrobot LINK_LENGTH_1 in metres (None: nominal 0.5 / 1.0).
+    length_convention: "consistent" (physics follows the length) or "paper" (the authors' code).
+    seed: environment i's reset stream is gymnasium's for ``seed + i``.
+    length_range: (low, high) to draw each episode's length uniformly, or None.
+    """
+    return VectorEnv(kind, num_envs, max_episode_steps, pole_length, length_convention, seed, length_range)
