@@ -1,0 +1,81 @@
+"""Batched one-hidden-layer MLPs: K independent networks held in [K, ...] tensors.
+
+Agent k's layer weights are W[k] with shape [in, out]; a forward pass is a torch.bmm over the
+leading agent dimension, so K agents cost one kernel call rather than K. Everything is float64:
+the nets are tiny (4-16-2), so it costs nothing, and it leaves headroom for the e^{+-100} factors
+that the exponential criterion produces (see weights.py).
+
+Initialisation: agent k is initialised exactly as a K = 1 agent with seed_k -- each agent draws
+from its own torch.Generator seeded with seed_k, using the nn.Linear default init
+(kaiming_uniform(a=sqrt(5)) for weights == U(-1/sqrt(fan_in), 1/sqrt(fan_in)), same bound for bias).
+"""
+from __future__ import annotations
+
+import math
+from typing import List, Optional, Sequence
+
+import torch
+
+DTYPE = torch.float64
+
+
+def _linear_init(fan_in: int, fan_out: int, gen: torch.Generator):
+    """nn.Linear.reset_parameters drawn from `gen`; returns W as [in, out] and b as [out]."""
+    w = torch.empty(fan_out, fan_in, dtype=DTYPE)
+    torch.nn.init.kaiming_uniform_(w, a=math.sqrt(5), generator=gen)
+    bound = 1.0 / math.sqrt(fan_in) if fan_in > 0 else 0.0
+    b = torch.empty(fan_out, dtype=DTYPE).uniform_(-bound, bound, generator=gen)
+    return w.t().contiguous(), b
+
+
+class BatchedMLP:
+    """K MLPs in -> h (ReLU) -> out. Parameters: W1 [K,in,h], b1 [K,h], W2 [K,h,out], b2 [K,out] (views of flat)."""
+
+    def __init__(self, in_size: int, hidden: int, out_size: int, generators: Sequence[torch.Generator]):
+        self.in_size, self.hidden, self.out_size = int(in_size), int(hidden), int(out_size)
+        w1, b1, w2, b2 = [], [], [], []
+        for g in generators:  # one agent at a time, in layer order: identical to a K = 1 build
+            a, b = _linear_init(in_size, hidden, g)
+            c, d = _linear_init(hidden, out_size, g)
+            w1.append(a); b1.append(b); w2.append(c); b2.append(d)
+        # All of agent k's parameters live in one row of a flat [K, P] leaf tensor; W1, b1, W2, b2
+        # are views into it. Adam then runs on one tensor instead of four (per-step R-AC updates
+        # are dominated by per-op overhead on nets this small).
+        layers = [torch.stack(t) for t in (w1, b1, w2, b2)]
+        self.shapes = [tuple(t.shape[1:]) for t in layers]
+        self.flat = torch.cat([t.reshape(t.shape[0], -1) for t in layers], dim=1).requires_grad_(True)
+
+    def unflatten(self, flat: torch.Tensor) -> List[torch.Tensor]:
+        """Views [W1, b1, W2, b2] ([n, in, h], [n, h], [n, h, out], [n, out]) of a [n, P] tensor."""
+        out, i = [], 0
+        for shp in self.shapes:
+            n = 1
+            for d in shp:
+                n *= d
+            out.append(flat[:, i:i + n].reshape((flat.shape[0],) + shp))
+            i += n
+        return out
+
+    @property
+    def params(self) -> List[torch.Tensor]:
+        return self.unflatten(self.flat)
+
+    @property
+    def K(self) -> int:
+        return self.flat.shape[0]
+
+    def forward(self, x: torch.Tensor, idx: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """x [K, D] -> [K, out], or x [K, T, D] -> [K, T, out] (a whole padded episode per agent).
+
+        With idx (int64 [n]) only agents idx are evaluated (x then has n rows); gradients still
+        flow into the full [K, ...] parameters (zero for the other agents).
+        """
+        w1, b1, w2, b2 = self.unflatten(self.flat if idx is None else self.flat[idx])
+        squeeze = x.dim() == 2
+        if squeeze:
+            x = x.unsqueeze(1)
+        h = torch.relu(torch.bmm(x, w1) + b1.unsqueeze(1))
+        y = torch.bmm(h, w2) + b2.unsqueeze(1)
+        return y.squeeze(1) if squeeze else y
+
+    __call__ = forward

@@ -1,0 +1,121 @@
+r"""The exponential-criterion maths: phi_beta, reward-to-go, and the per-step update weights.
+
+Notation
+--------
+    phi_beta(x) = expm1(beta x) / beta   (beta != 0),     phi_0(x) = x.
+phi is continuous in beta (expm1(beta x)/beta -> x as beta -> 0), has the sign of x, and is
+what is left of the paper's (1/beta) e^{beta x} once the constant 1/beta is removed. The
+beta == 0 branch is selected *exactly* with torch.where on a per-agent beta tensor -- never by
+substituting a tiny beta -- so a batch can mix risk-neutral and risk-sensitive agents.
+
+R-REINFORCE (Alg. 1)
+--------------------
+With R_t = sum_{t'>=t} gamma^{t'-t} r_{t'}, the literal Alg. 1 ascent direction is
+    g  = sum_t gamma^t (1/beta) e^{beta R_t} grad log pi(a_t|s_t).
+We use
+    g' = sum_t gamma^t phi_beta(R_t) grad log pi(a_t|s_t) = g - (1/beta) sum_t gamma^t grad log pi.
+The removed term is a constant baseline (1/beta): unbiased because E[grad log pi(a_t|s_t) | s_t] = 0.
+It matters numerically: with the raw (1/beta) e^{beta R}, beta = 1e-6 is dominated by the
+1e6 * sum grad log pi term (pure noise); with phi, beta -> 0 is *exactly* REINFORCE with weight
+R_t, and beta = 0 is plain REINFORCE.
+
+R-AC (Alg. 2)
+-------------
+The critic outputs v_w(s) in reward units and Vbar(s) = exp(beta v(s)) > 0 for every beta
+(v is the certainty equivalent (1/beta) log E[e^{beta R}], which at beta = 0 is the ordinary
+value, so one parametrisation serves all betas). With the TD error
+    delta_t = r_t + gamma v(s_{t+1}) - v(s_t)
+(v(s_{t+1}) := 0 at a true terminal, i.e. Vbar = 1; bootstrapped at a time-limit truncation),
+    Rhat_beta = beta r_t + gamma log Vbar(s_{t+1}) = beta (r_t + gamma v(s_{t+1})),
+    e^{Rhat_beta} - Vbar(s_t) = e^{beta v(s_t)} (e^{beta delta_t} - 1) = e^{beta v(s_t)} beta phi_beta(delta_t).
+Actor:  theta += alpha gamma^t (1/beta)(e^{Rhat} - Vbar(s_t)) grad log pi
+                = alpha gamma^t e^{beta v(s_t)} phi_beta(delta_t) grad log pi.
+        NOTE: the paper prints 1/|beta|. For beta < 0 that ascends the wrong way once
+        Vbar(terminal) = 1 (the authors' code pairs 1/|beta| with Vbar(terminal) = relu(0)+1e-15,
+        which flips the ordering back). 1/beta is the gradient of the paper's objective
+        (1/beta) E[e^{beta R}] and makes beta -> 0 the risk-neutral online actor-critic (eq. ac).
+Critic: Alg. 2's w += alpha_bar gamma^t (e^{Rhat} - Vbar(s_t)) grad Vbar(s_t)
+                = alpha_bar gamma^t beta^2 e^{2 beta v(s_t)} phi_beta(delta_t) grad v(s_t).
+        We drop the constant beta^2 (a constant loss scale, removed by Adam up to eps; keeping it
+        would stall the critic for small beta since the step vanishes like beta^2), so at
+        beta = 0 it is exactly the OAC critic step delta grad v.
+
+Units (numerical safety for |beta R| >= 100)
+--------------------------------------------
+Each update's gradient is carried as g_unit * e^{c} with c per agent: the loss we
+differentiate is the literal one times e^{-c}, formed in the log domain so no e^{+-100}
+is ever materialised, and BatchedAdam re-expresses its moments when c changes (see
+batched_adam.py). Adam is scale-invariant up to eps, so this is the same algorithm in other units
+and keeps its trajectory and optimum. Units used:
+    R-REINFORCE actor: c = max(0, max_t beta R_t)  (per episode; 0 when every beta R_t <= 0,
+                       e.g. beta <= 0 with non-negative rewards, where |phi| <= 1/|beta| or <= R)
+    R-AC actor:        c = beta v(s_t) + t log gamma   -> normalised weight phi_beta(delta_t)
+    R-AC critic:       c = 2 beta v(s_t) + t log gamma -> normalised weight phi_beta(delta_t)
+"""
+from __future__ import annotations
+
+import torch
+
+
+def _safe_beta(beta: torch.Tensor) -> torch.Tensor:
+    return torch.where(beta == 0, torch.ones_like(beta), beta)
+
+
+def phi(x: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+    """phi_beta(x) = expm1(beta x)/beta, and exactly x where beta == 0 (beta broadcasts against x)."""
+    beta = torch.as_tensor(beta, dtype=x.dtype).expand_as(x) if not torch.is_tensor(beta) else beta.expand_as(x)
+    return torch.where(beta == 0, x, torch.expm1(beta * x) / _safe_beta(beta))
+
+
+def phi_scaled(x: torch.Tensor, beta: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    """phi_beta(x) * e^{-c} without forming e^{beta x} or e^{-c} separately when they are huge.
+
+    For beta x > 1 it is (e^{beta x - c} - e^{-c}) / beta (no cancellation: e^{beta x} > e);
+    otherwise expm1(beta x) e^{-c} / beta (expm1 is bounded by e - 1 there and exact near 0).
+    beta == 0 gives x e^{-c}. All arguments broadcast.
+    """
+    beta = beta.expand_as(x)
+    c = c.expand_as(x)
+    bx = beta * x
+    big = bx > 1.0
+    bs = _safe_beta(beta)
+    # keep the unused branch finite so torch.where's backward/forward never meets inf * 0
+    bx_small = torch.where(big, torch.zeros_like(bx), bx)
+    bx_big = torch.where(big, bx, torch.zeros_like(bx))
+    small_val = torch.expm1(bx_small) * torch.exp(-c) / bs
+    big_val = (torch.exp(bx_big - c) - torch.exp(-c)) / bs
+    nonzero_beta = torch.where(big, big_val, small_val)
+    return torch.where(beta == 0, x * torch.exp(-c), nonzero_beta)
+
+
+def reward_to_go(rewards: torch.Tensor, valid: torch.Tensor, gamma: float) -> torch.Tensor:
+    """R_t = sum_{t'>=t} gamma^{t'-t} r_{t'} over the valid (unpadded) steps; rewards, valid [K, T]."""
+    r = torch.where(valid, rewards, torch.zeros_like(rewards))
+    R = torch.zeros_like(r)
+    running = torch.zeros_like(r[:, 0])
+    for t in range(r.shape[1] - 1, -1, -1):
+        running = r[:, t] + gamma * running
+        R[:, t] = running
+    return torch.where(valid, R, torch.zeros_like(R))
+
+
+def r_reinforce_unit(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+    """Per-episode unit c_k = max(0, max_t beta_k R_t) over valid steps; R [K, T], beta [K]."""
+    bR = torch.where(valid, beta.unsqueeze(1) * R, torch.full_like(R, -float("inf")))
+    return bR.max(dim=1).values.clamp(min=0.0)
+
+
+def r_reinforce_weights(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor, gamma: float,
+                        c: torch.Tensor) -> torch.Tensor:
+    """Normalised R-REINFORCE weights gamma^t phi_beta(R_t) e^{-c_k} (0 on padding); [K, T]."""
+    T = R.shape[1]
+    gamma_t = gamma ** torch.arange(T, dtype=R.dtype)
+    w = gamma_t.unsqueeze(0) * phi_scaled(R, beta.unsqueeze(1), c.unsqueeze(1))
+    return torch.where(valid, w, torch.zeros_like(w))
+
+
+def td_error(r: torch.Tensor, v_s: torch.Tensor, v_next: torch.Tensor, terminated: torch.Tensor,
+             gamma: float) -> torch.Tensor:
+    """delta = r + gamma v(s') - v(s), with v(s') := 0 (Vbar = 1) at a true terminal state."""
+    v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)
+    return r + gamma * v_next - v_s

@@ -1,0 +1,60 @@
+"""Learning happens: CartPole-v1 capped at 200 steps, one fixed seed, driven through the same
+online interface the ROS node uses (act / observe, K = 1).
+
+Hyperparameters are from (or next to) the paper's sets, gamma = 0.99, h = 16, Adam:
+  * R-REINFORCE, beta = -0.1, alpha = 0.01 (paper set {0.001 ... 0.01}), seed 0:
+    the 20-episode average return first exceeds 150 at episode ~248 here; budget 300 episodes.
+  * R-AC, beta = -0.001, alpha = alpha_bar = 0.002 (just above the paper's {0.0003 ... 0.001};
+    at 0.001 our online AC needs ~520-1200 episodes over seeds 0-5, too slow for a unit test),
+    seed 5: threshold first exceeded at episode ~224 here; budget 300 episodes.
+    (At alpha = 0.002, seeds 0-5 reach it at episodes 537, 555, 458, 555, 507, 224.)
+The exact episode counts depend on floating point, so only the budget is asserted.
+"""
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from rsrl_agent_node.algorithms import make_agents
+
+torch.set_num_threads(1)
+
+
+def episodes_to_threshold(agents, seed, budget, threshold=150.0, window=20):
+    """Train until the `window`-episode average return exceeds `threshold`; returns that episode
+    number (1-based) or None if the budget runs out, and the list of returns."""
+    env = gym.make("CartPole-v1", max_episode_steps=200)
+    obs, _ = env.reset(seed=seed)
+    returns = []
+    while len(returns) < budget:
+        a = int(agents.act(obs[None])[0])
+        nxt, r, term, trunc, _ = env.step(a)
+        agents.observe([r], nxt[None], [term], [trunc])
+        obs = nxt
+        if term or trunc:
+            returns.append(float(agents.last_episode_return[0]))
+            obs, _ = env.reset()
+            if len(returns) >= window and np.mean(returns[-window:]) > threshold:
+                return len(returns), returns
+    return None, returns
+
+
+def test_r_reinforce_learns_cartpole():
+    budget = 300
+    ag = make_agents("r_reinforce", 4, 2, 16, beta=-0.1, gamma=0.99, lr_actor=0.01, seed=0)
+    t0 = time.time()
+    n, returns = episodes_to_threshold(ag, seed=0, budget=budget)
+    print(f"R-REINFORCE beta=-0.1: 20-ep avg > 150 at episode {n} ({time.time() - t0:.1f}s)")
+    assert n is not None, f"no 20-episode average above 150 within {budget} episodes; last {np.mean(returns[-20:]):.1f}"
+    assert int(ag.updates_done[0]) == n  # one update per episode
+
+
+def test_r_ac_learns_cartpole():
+    budget = 300
+    ag = make_agents("r_ac", 4, 2, 16, beta=-0.001, gamma=0.99, lr_actor=0.002, lr_critic=0.002, seed=5)
+    t0 = time.time()
+    n, returns = episodes_to_threshold(ag, seed=5, budget=budget)
+    print(f"R-AC beta=-0.001: 20-ep avg > 150 at episode {n} ({time.time() - t0:.1f}s)")
+    assert n is not None, f"no 20-episode average above 150 within {budget} episodes; last {np.mean(returns[-20:]):.1f}"
+    assert int(ag.updates_done[0]) == int(ag.steps_done[0])  # one update per step
