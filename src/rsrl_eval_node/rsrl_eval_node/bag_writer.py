@@ -1,0 +1,503 @@
+"""Record an rsrl run to MCAP (ROS 2 profile, CDR messages), crash-safe per episode. No rclpy.
+
+What the evaluator node calls
+-----------------------------
+::
+
+    writer = BagWriter.create_fresh("bags")             # or BagWriter(path); never overwrites
+    writer.write_env_step(msg)          # every rsrl_msgs/EnvStep; also writes JointState per env
+    writer.write_action(msg)            # every rsrl_msgs/Action
+    writer.write_episode_summary(msg)   # every rsrl_msgs/EpisodeSummary
+    writer.write_risk_report(msg)       # every rsrl_msgs/RiskReport it publishes
+    writer.close()                      # on shutdown: writes the MCAP summary + footer
+
+``msg`` may be an rclpy message object, any object with the message's attributes, or a plain
+dict (numpy arrays and array.array are converted). Pass ``topic=`` with the *resolved* topic
+name the node subscribed to (``subscription.topic_name``) if it differs from the default, and
+``log_time_ns=`` for the receive time (default: now). The publish time is taken from
+``header.stamp`` (or the log time when the stamp is zero).
+
+Durability
+----------
+Messages are written in zstd-compressed chunks. When an episode finishes (an EnvStep with any
+``terminated``/``truncated`` flag, and again when its EpisodeSummary arrives) the writer closes
+the open chunk, flushes the file and fsyncs it (``end_episode()``; callable by hand too). So a
+SIGKILL or power loss loses at most the episodes still in progress; the file then has no
+summary/footer and is read with :func:`rsrl_eval_node.bag_reader.read_bag` (or mcap's
+non-seeking reader), which stops at the last complete record and reports the truncation.
+``fsync_interval`` > 0 rate-limits the fsync (the flush to the OS, which is all a process kill
+needs, still happens at every episode end).
+
+mcap 1.6.0 has no public "close the chunk now" call; ``end_episode`` uses the writer's private
+``_Writer__finalize_chunk`` and checks at construction that it exists.
+"""
+from __future__ import annotations
+
+import array
+import datetime as _dt
+import math
+import os
+import threading
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from mcap.records import Schema
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from mcap_ros2._dynamic import serialize_dynamic
+
+from . import ros2_schemas as schemas
+
+PathLike = Union[str, os.PathLike]
+
+BAG_FORMAT_VERSION = "1"
+LIBRARY = "rsrl_eval_node.bag_writer"
+RSRL_METADATA_NAME = "rsrl"
+
+DEFAULT_TOPICS: Dict[str, str] = {
+    "env_step": "/env_step",
+    "action": "/action",
+    "episode_summary": "/episode_summary",
+    "risk_report": "/risk_report",
+}
+# One sensor_msgs/JointState topic per environment ({env_id} is filled in).
+DEFAULT_STATE_TOPIC = "/env_state/env_{env_id}"
+
+_KIND_SCHEMA = {
+    "env_step": schemas.ENV_STEP,
+    "action": schemas.ACTION,
+    "episode_summary": schemas.EPISODE_SUMMARY,
+    "risk_report": schemas.RISK_REPORT,
+    "state": schemas.JOINT_STATE,
+}
+
+# rmw's "infinite" duration (RMW_DURATION_INFINITE) as rosbag2 serialises it.
+_INFINITE = (9223372036, 854775807)
+
+
+def qos_profile_yaml(
+    reliability: str = "reliable",
+    durability: str = "volatile",
+    history: str = "keep_last",
+    depth: int = 10,
+) -> str:
+    """One offered QoS profile in the YAML rosbag2 (Jazzy, metadata version >= 9) writes.
+
+    rosbag2 stores a YAML *list* of the profiles offered by the topic's publishers under the
+    channel metadata key ``offered_qos_profiles``; policies are strings (``reliable``,
+    ``best_effort``, ``volatile``, ``transient_local``, ``keep_last``, ``keep_all``), durations
+    are {sec, nsec} with rmw's infinite value for "unset".
+    """
+    for value, allowed in (
+        (reliability, ("reliable", "best_effort", "system_default")),
+        (durability, ("volatile", "transient_local", "system_default")),
+        (history, ("keep_last", "keep_all", "system_default")),
+    ):
+        if value not in allowed:
+            raise ValueError(f"QoS policy {value!r} is not one of {allowed}")
+    inf = f"\n    sec: {_INFINITE[0]}\n    nsec: {_INFINITE[1]}"
+    return (
+        f"- history: {history}\n"
+        f"  depth: {int(depth)}\n"
+        f"  reliability: {reliability}\n"
+        f"  durability: {durability}\n"
+        f"  deadline:{inf}\n"
+        f"  lifespan:{inf}\n"
+        f"  liveliness: automatic\n"
+        f"  liveliness_lease_duration:{inf}\n"
+        f"  avoid_ros_namespace_conventions: false"
+    )
+
+
+DEFAULT_QOS = qos_profile_yaml()
+
+
+class BagExistsError(FileExistsError):
+    """The bag file already exists; a new run never overwrites an old bag."""
+
+
+# ----------------------------------------------------------------------------- helpers
+def fresh_bag_path(
+    directory: PathLike = "bags",
+    prefix: str = "rsrl",
+    now: Optional[_dt.datetime] = None,
+    suffix: str = ".mcap",
+) -> Path:
+    """``<directory>/<prefix>_YYYYmmdd-HHMMSS_ffffff.mcap``, with ``_1``, ``_2``... if taken.
+
+    Creates ``directory``. The name is only a proposal: :class:`BagWriter` opens it with
+    exclusive creation, so two processes racing for one name cannot both get it
+    (:meth:`BagWriter.create_fresh` retries).
+    """
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    stamp = (now or _dt.datetime.now()).strftime("%Y%m%d-%H%M%S_%f")
+    base = f"{prefix}_{stamp}"
+    candidate = d / f"{base}{suffix}"
+    i = 0
+    while candidate.exists():
+        i += 1
+        candidate = d / f"{base}_{i}{suffix}"
+    return candidate
+
+
+def to_plain(obj: Any) -> Any:
+    """A message (rclpy object, mcap_ros2 decoded object, namespace or dict) as dicts/lists.
+
+    numpy arrays/scalars and array.array become lists/Python numbers (mcap_ros2's encoder
+    rejects numpy arrays).
+    """
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, array.array):
+        return obj.tolist()
+    if isinstance(obj, (bytes, bytearray, memoryview)):
+        return list(bytes(obj))
+    if isinstance(obj, Mapping):
+        return {str(k): to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_plain(v) for v in obj]
+    get_fields = getattr(obj, "get_fields_and_field_types", None)
+    if callable(get_fields):  # rclpy generated message
+        return {name: to_plain(getattr(obj, name)) for name in get_fields()}
+    slots = getattr(type(obj), "__slots__", None)
+    if slots:  # mcap_ros2 decoded messages
+        names = [slots] if isinstance(slots, str) else list(slots)
+        return {n: to_plain(getattr(obj, n)) for n in names if not n.startswith("_")}
+    if hasattr(obj, "__dict__"):
+        return {k: to_plain(v) for k, v in vars(obj).items() if not k.startswith("_")}
+    raise TypeError(f"cannot convert {type(obj).__name__} to a message dict")
+
+
+def stamp_ns(msg: Mapping) -> int:
+    """header.stamp of a plain message in ns (0 when absent)."""
+    header = msg.get("header") or {}
+    stamp = header.get("stamp") or {}
+    return int(stamp.get("sec", 0) or 0) * 1_000_000_000 + int(stamp.get("nanosec", 0) or 0)
+
+
+def env_kind(frame_id: str, observation_size: int) -> Optional[str]:
+    """'CartPole' or 'Acrobot' from EnvStep.header.frame_id, else from the observation size."""
+    f = (frame_id or "").lower()
+    if f.startswith("cartpole"):
+        return "CartPole"
+    if f.startswith("acrobot"):
+        return "Acrobot"
+    if not f:
+        return {4: "CartPole", 6: "Acrobot"}.get(int(observation_size))
+    return None
+
+
+def joint_states_from_env_step(step: Mapping) -> List[Tuple[int, Dict[str, Any]]]:
+    """(env_id, sensor_msgs/JointState dict) for each environment of a plain EnvStep.
+
+    CartPole: joints ``cart`` (position [m], velocity [m/s]) and ``pole`` (angle [rad], angular
+    velocity [rad/s]). Acrobot: ``joint1``/``joint2`` angles atan2(sin, cos) and velocities.
+    Unknown environments give no joint states. ``effort`` is left empty.
+    """
+    env_ids = list(step.get("env_id") or [])
+    dim = int(step.get("observation_size") or 0)
+    obs = list(step.get("observation") or [])
+    header = step.get("header") or {}
+    kind = env_kind(header.get("frame_id", ""), dim)
+    out: List[Tuple[int, Dict[str, Any]]] = []
+    if kind is None or dim == 0:
+        return out
+    for i, env_id in enumerate(env_ids):
+        row = obs[i * dim:(i + 1) * dim]
+        if kind == "CartPole" and len(row) >= 4:
+            names = ["cart", "pole"]
+            position = [float(row[0]), float(row[2])]
+            velocity = [float(row[1]), float(row[3])]
+        elif kind == "Acrobot" and len(row) >= 6:
+            names = ["joint1", "joint2"]
+            position = [math.atan2(row[1], row[0]), math.atan2(row[3], row[2])]
+            velocity = [float(row[4]), float(row[5])]
+        else:
+            continue
+        out.append(
+            (
+                int(env_id),
+                {
+                    "header": {"stamp": dict(header.get("stamp") or {}), "frame_id": kind},
+                    "name": names,
+                    "position": position,
+                    "velocity": velocity,
+                    "effort": [],
+                },
+            )
+        )
+    return out
+
+
+def _check_env_step(step: Mapping) -> None:
+    n = len(step.get("env_id") or [])
+    for field in ("episode", "step", "reward", "terminated", "truncated", "pole_length"):
+        got = len(step.get(field) or [])
+        if got != n:
+            raise ValueError(f"EnvStep.{field} has {got} entries for {n} environments")
+    dim = int(step.get("observation_size") or 0)
+    got = len(step.get("observation") or [])
+    if got != n * dim:
+        raise ValueError(
+            f"EnvStep.observation has {got} values, expected {n} x observation_size {dim}"
+        )
+
+
+# ----------------------------------------------------------------------------- the writer
+class BagWriter:
+    """Writes rsrl messages to a new MCAP file; see the module docstring for the protocol.
+
+    :param path: the .mcap file to create; an existing file raises :class:`BagExistsError`.
+    :param topics: topic per kind (keys of DEFAULT_TOPICS) overriding the defaults.
+    :param state_topic: JointState topic pattern with ``{env_id}``; None disables JointState.
+    :param search_path: where the .msg files are (see ros2_schemas); default search path if None.
+    :param qos_profiles: offered_qos_profiles YAML per kind ("state" for JointState), else
+        DEFAULT_QOS (reliable, volatile, keep_last 10).
+    :param metadata: extra str->str pairs stored in the file's ``rsrl`` metadata record.
+    :param flush_on_episode_end: call :meth:`end_episode` automatically (see module docstring).
+    :param fsync_interval: minimum seconds between fsyncs at episode ends (0: every time).
+    """
+
+    def __init__(
+        self,
+        path: PathLike,
+        *,
+        topics: Optional[Mapping[str, str]] = None,
+        state_topic: Optional[str] = DEFAULT_STATE_TOPIC,
+        search_path: Optional[Sequence[PathLike]] = None,
+        qos_profiles: Optional[Mapping[str, str]] = None,
+        metadata: Optional[Mapping[str, str]] = None,
+        chunk_size: int = 1024 * 1024,
+        compression: str = "zstd",
+        flush_on_episode_end: bool = True,
+        fsync_interval: float = 0.0,
+    ):
+        unknown = set(topics or {}) - set(DEFAULT_TOPICS)
+        if unknown:
+            raise ValueError(f"unknown topic kinds {sorted(unknown)}; use {sorted(DEFAULT_TOPICS)}")
+        self.topics: Dict[str, str] = {**DEFAULT_TOPICS, **(topics or {})}
+        self.state_topic = state_topic
+        self.flush_on_episode_end = bool(flush_on_episode_end)
+        self.fsync_interval = float(fsync_interval)
+        self._qos = dict(qos_profiles or {})
+        self._schema_texts = schemas.all_schemas(search_path)  # fail before creating the file
+        try:
+            comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                    "none": CompressionType.NONE, "": CompressionType.NONE}[compression]
+        except KeyError:
+            raise ValueError(f"compression must be 'zstd', 'lz4' or 'none', got {compression!r}")
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._file = open(self.path, "xb")  # exclusive: never overwrite
+        except FileExistsError:
+            raise BagExistsError(
+                f"refusing to overwrite existing bag {str(self.path)!r}; a new run needs a new "
+                "file (use BagWriter.create_fresh(directory) or fresh_bag_path())"
+            ) from None
+        try:
+            self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=comp,
+                                    enable_crcs=True)
+            self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
+            if not callable(self._finalize_chunk):
+                raise RuntimeError(
+                    "this mcap version has no Writer._Writer__finalize_chunk; BagWriter needs it "
+                    "to close a chunk at each episode end (tested with mcap 1.6.0)"
+                )
+            import mcap_ros2  # noqa: F401  (version for the library string)
+
+            self._mcap.start(
+                profile="ros2",
+                library=f"{LIBRARY}/{BAG_FORMAT_VERSION} mcap-ros2-support/"
+                        f"{getattr(mcap_ros2, '__version__', '?')}",
+            )
+            info = {
+                "bag_format_version": BAG_FORMAT_VERSION,
+                "writer": LIBRARY,
+                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+            }
+            info.update({str(k): str(v) for k, v in (metadata or {}).items()})
+            # Outside any chunk, so even a bag killed before its first episode ends is
+            # recognisable as an rsrl bag.
+            self._mcap.add_metadata(RSRL_METADATA_NAME, info)
+            self._file.flush()
+        except BaseException:
+            self._file.close()
+            raise
+
+        self._lock = threading.RLock()
+        self._schemas: Dict[str, Schema] = {}
+        self._encoders: Dict[str, Any] = {}
+        self._channels: Dict[str, Tuple[int, str]] = {}  # topic -> (channel id, schema name)
+        self._sequence: Dict[int, int] = {}
+        self._last_fsync = 0.0
+        self._closed = False
+        self.message_count = 0
+        self.episodes_ended = 0
+
+    # ------------------------------------------------------------------ construction helpers
+    @classmethod
+    def create_fresh(cls, directory: PathLike = "bags", prefix: str = "rsrl", **kwargs: Any) -> "BagWriter":
+        """A writer on a new timestamped file in ``directory`` (see :func:`fresh_bag_path`)."""
+        for _ in range(100):
+            try:
+                return cls(fresh_bag_path(directory, prefix), **kwargs)
+            except BagExistsError:
+                continue
+        raise BagExistsError(f"could not find a free bag name in {directory!s}")
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def write_env_step(self, msg: Any, log_time_ns: Optional[int] = None,
+                       topic: Optional[str] = None) -> List[Tuple[int, int]]:
+        """Record one EnvStep (and a JointState per environment).
+
+        Returns the (env_id, episode) pairs whose episode ended with this step; when any did and
+        ``flush_on_episode_end`` is set, :meth:`end_episode` has been called.
+        """
+        step = to_plain(msg)
+        _check_env_step(step)
+        with self._lock:
+            t = self._now(log_time_ns)
+            self._write("env_step", topic or self.topics["env_step"], step, t)
+            if self.state_topic:
+                for env_id, js in joint_states_from_env_step(step):
+                    self._write("state", self.state_topic.format(env_id=env_id), js, t)
+            ended = [
+                (int(e), int(ep))
+                for e, ep, term, trunc in zip(step["env_id"], step["episode"],
+                                              step["terminated"], step["truncated"])
+                if term or trunc
+            ]
+            if ended:
+                self.episodes_ended += len(ended)
+                if self.flush_on_episode_end:
+                    self.end_episode()
+            return ended
+
+    def write_action(self, msg: Any, log_time_ns: Optional[int] = None,
+                     topic: Optional[str] = None) -> None:
+        """Record one Action."""
+        with self._lock:
+            self._write("action", topic or self.topics["action"], to_plain(msg),
+                        self._now(log_time_ns))
+
+    def write_episode_summary(self, msg: Any, log_time_ns: Optional[int] = None,
+                              topic: Optional[str] = None) -> None:
+        """Record one EpisodeSummary; ends the episode on disk (chunk + flush + fsync)."""
+        with self._lock:
+            self._write("episode_summary", topic or self.topics["episode_summary"],
+                        to_plain(msg), self._now(log_time_ns))
+            if self.flush_on_episode_end:
+                self.end_episode()
+
+    def write_risk_report(self, msg: Any, log_time_ns: Optional[int] = None,
+                          topic: Optional[str] = None) -> None:
+        """Record one RiskReport and flush it to disk."""
+        with self._lock:
+            self._write("risk_report", topic or self.topics["risk_report"], to_plain(msg),
+                        self._now(log_time_ns))
+            self.end_episode()
+
+    def end_episode(self, fsync: Optional[bool] = None) -> None:
+        """Close the open chunk, flush the file and (rate-limited) fsync it.
+
+        Everything written so far is then in complete records on disk. ``fsync=True/False``
+        overrides the rate limit.
+        """
+        with self._lock:
+            self._check_open()
+            self._finalize_chunk()
+            self._file.flush()
+            now = time.monotonic()
+            if fsync is None:
+                fsync = now - self._last_fsync >= self.fsync_interval
+            if fsync:
+                os.fsync(self._file.fileno())
+                self._last_fsync = now
+
+    flush = end_episode
+
+    def close(self) -> None:
+        """Write the MCAP summary and footer, fsync and close. Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._mcap.finish()
+                self._file.flush()
+                os.fsync(self._file.fileno())
+            finally:
+                self._file.close()
+
+    def __enter__(self) -> "BagWriter":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ internals
+    @staticmethod
+    def _now(log_time_ns: Optional[int]) -> int:
+        return time.time_ns() if log_time_ns is None else int(log_time_ns)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError(f"bag {str(self.path)!r} is closed")
+
+    def _schema(self, name: str) -> Schema:
+        s = self._schemas.get(name)
+        if s is None:
+            text = self._schema_texts[name]
+            data = text.encode()
+            sid = self._mcap.register_schema(name, SchemaEncoding.ROS2, data)
+            s = Schema(id=sid, name=name, encoding=SchemaEncoding.ROS2, data=data)
+            enc = serialize_dynamic(name, text)
+            if name not in enc:
+                raise RuntimeError(f"mcap_ros2 could not parse the schema of {name}")
+            self._schemas[name] = s
+            self._encoders[name] = enc[name]
+        return s
+
+    def _channel(self, kind: str, topic: str) -> int:
+        entry = self._channels.get(topic)
+        schema_name = _KIND_SCHEMA[kind]
+        if entry is None:
+            schema = self._schema(schema_name)
+            cid = self._mcap.register_channel(
+                topic=topic,
+                message_encoding=MessageEncoding.CDR,
+                schema_id=schema.id,
+                metadata={"offered_qos_profiles": self._qos.get(kind, DEFAULT_QOS)},
+            )
+            self._channels[topic] = (cid, schema_name)
+            self._sequence[cid] = 0
+            return cid
+        cid, existing = entry
+        if existing != schema_name:
+            raise ValueError(f"topic {topic!r} already carries {existing}, not {schema_name}")
+        return cid
+
+    def _write(self, kind: str, topic: str, msg: Mapping, log_time: int) -> None:
+        self._check_open()
+        cid = self._channel(kind, topic)
+        data = self._encoders[_KIND_SCHEMA[kind]](msg)
+        publish = stamp_ns(msg) or log_time
+        self._sequence[cid] += 1
+        self._mcap.add_message(channel_id=cid, log_time=log_time, data=data,
+                               publish_time=publish, sequence=self._sequence[cid])
+        self.message_count += 1

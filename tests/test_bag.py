@@ -1,0 +1,343 @@
+"""MCAP recording: round trip through mcap's own reader, metadata, durability under SIGKILL."""
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import NonSeekingReader, make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from rsrl_eval_node import ros2_schemas
+from rsrl_eval_node.bag_reader import (
+    NotMcapError,
+    NotRsrlBagError,
+    TruncatedBagError,
+    read_bag,
+    recover_bag,
+)
+from rsrl_eval_node.bag_writer import BagExistsError, BagWriter, fresh_bag_path
+
+REPO = Path(__file__).resolve().parents[1]
+EVAL_SRC = REPO / "src" / "rsrl_eval_node"
+
+
+# ----------------------------------------------------------------------------- synthetic run
+def env_step(ep, t, length, pole=0.5, kind="CartPole"):
+    """EnvStep dict of a 1-env CartPole episode of `length` actions; reward 1 per action."""
+    obs = np.array([0.01 * t, 0.1, 0.02 * t, -0.1]) + ep  # numpy on purpose
+    return {
+        "header": {"stamp": {"sec": 100 + ep, "nanosec": t}, "frame_id": kind},
+        "env_id": [0], "episode": [ep], "step": [t], "observation_size": 4,
+        "observation": obs, "reward": [0.0 if t == 0 else 1.0],
+        "terminated": [t == length and length < 200], "truncated": [t == length and length == 200],
+        "pole_length": [pole],
+    }
+
+
+def action(ep, t):
+    return {"header": {"stamp": {"sec": 100 + ep, "nanosec": t}}, "env_id": [0],
+            "episode": [ep], "step": [t], "action": [t % 2]}
+
+
+def summary(ep, length, pole=0.5):
+    return {"header": {"stamp": {"sec": 100 + ep, "nanosec": 999}}, "env_id": 0, "episode": ep,
+            "mode": "eval", "episode_return": float(length), "discounted_return": 1.0,
+            "length": length, "terminated": length < 200, "pole_length": pole,
+            "algorithm": "r_reinforce", "beta": -0.1, "training_episodes": 2000}
+
+
+def write_episode(w, ep, length, pole=0.5, clock=None):
+    for t in range(length + 1):
+        now = None if clock is None else next(clock)
+        w.write_env_step(env_step(ep, t, length, pole), log_time_ns=now)
+        if t < length:
+            w.write_action(action(ep, t), log_time_ns=now)
+    w.write_episode_summary(summary(ep, length, pole))
+
+
+LENGTHS = [3, 7, 200, 5]  # 200 = truncated at the cap
+POLES = [0.5, 0.5, 1.0, 1.0]
+
+
+@pytest.fixture
+def run_bag(tmp_path):
+    path = tmp_path / "run.mcap"
+    clock = iter(range(1_000_000_000, 2_000_000_000, 1000))
+    with BagWriter(path, metadata={"algorithm": "r_reinforce"}) as w:
+        for ep, (n, pole) in enumerate(zip(LENGTHS, POLES)):
+            write_episode(w, ep, n, pole, clock)
+        w.write_risk_report({"algorithm": "r_reinforce", "beta": -0.1, "alphas": [0.1, 0.9],
+                             "rows": [{"pole_length": 0.5, "num_episodes": 2, "mean": 5.0,
+                                       "std": 2.8, "value_at_risk": [3.0, 7.0],
+                                       "cvar": [3.0, 5.0], "cvar_conditional_mean": [3.0, 5.0]}]})
+    return path
+
+
+def decoded(path, reader_cls=None):
+    with open(path, "rb") as f:
+        if reader_cls is None:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            return [(s.name, c.topic, m, d) for s, c, m, d in reader.iter_decoded_messages()]
+        reader = reader_cls(f, decoder_factories=[DecoderFactory()])
+        out = []
+        try:
+            for s, c, m, d in reader.iter_decoded_messages(log_time_order=False):
+                out.append((s.name, c.topic, m, d))
+        except Exception:  # truncated tail
+            pass
+        return out
+
+
+# ----------------------------------------------------------------------------- round trip
+def test_mcap_own_reader_roundtrip(run_bag):
+    msgs = decoded(run_bag)
+    steps = [(d.episode[0], d.step[0], d.reward[0]) for n, _, _, d in msgs
+             if n == "rsrl_msgs/msg/EnvStep"]
+    expected = [(ep, t, 0.0 if t == 0 else 1.0) for ep, n in enumerate(LENGTHS)
+                for t in range(n + 1)]
+    assert steps == expected
+    returns = {}
+    for ep, _t, r in steps:
+        returns[ep] = returns.get(ep, 0.0) + r
+    assert returns == {0: 3.0, 1: 7.0, 2: 200.0, 3: 5.0}
+    summaries = [d for n, _, _, d in msgs if n == "rsrl_msgs/msg/EpisodeSummary"]
+    assert [(s.episode, s.episode_return, s.mode, s.pole_length) for s in summaries] == [
+        (0, 3.0, "eval", 0.5), (1, 7.0, "eval", 0.5), (2, 200.0, "eval", 1.0), (3, 5.0, "eval", 1.0)]
+    actions = [d for n, _, _, d in msgs if n == "rsrl_msgs/msg/Action"]
+    assert len(actions) == sum(LENGTHS)
+    reports = [d for n, _, _, d in msgs if n == "rsrl_msgs/msg/RiskReport"]
+    assert reports[0].rows[0].cvar == [3.0, 5.0] and reports[0].alphas == [0.1, 0.9]
+    # log time as given (ns), publish time from header.stamp
+    first = next(m for n, _, m, _ in msgs if n == "rsrl_msgs/msg/EnvStep")
+    assert first.log_time == 1_000_000_000 and first.publish_time == 100 * 10**9
+
+
+def test_schema_names_and_qos_metadata(run_bag):
+    with open(run_bag, "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary_ = reader.get_summary()
+    assert header.profile == "ros2"
+    by_topic = {c.topic: c for c in summary_.channels.values()}
+    names = {t: summary_.schemas[c.schema_id].name for t, c in by_topic.items()}
+    assert names == {
+        "/env_step": "rsrl_msgs/msg/EnvStep", "/action": "rsrl_msgs/msg/Action",
+        "/episode_summary": "rsrl_msgs/msg/EpisodeSummary",
+        "/risk_report": "rsrl_msgs/msg/RiskReport",
+        "/env_state/env_0": "sensor_msgs/msg/JointState",
+    }
+    for c in by_topic.values():
+        assert c.message_encoding == "cdr"
+        assert summary_.schemas[c.schema_id].encoding == "ros2msg"
+        qos = yaml.safe_load(c.metadata["offered_qos_profiles"])
+        assert isinstance(qos, list) and qos[0]["reliability"] == "reliable"
+        assert qos[0]["durability"] == "volatile" and qos[0]["history"] == "keep_last"
+        assert qos[0]["depth"] == 10 and qos[0]["deadline"] == {"sec": 9223372036,
+                                                                 "nsec": 854775807}
+    # rosbag2-style dependency sections in the schema text
+    text = summary_.schemas[by_topic["/risk_report"].schema_id].data.decode()
+    assert "\n" + "=" * 80 + "\nMSG: rsrl_msgs/RiskRow\n" in text
+    assert "\nMSG: std_msgs/Header\n" in text and "\nMSG: builtin_interfaces/Time\n" in text
+
+
+def test_joint_state_decodes(run_bag):
+    js = [(t, d) for n, t, _, d in decoded(run_bag) if n == "sensor_msgs/msg/JointState"]
+    assert len(js) == sum(n + 1 for n in LENGTHS)
+    topic, d = js[1]  # episode 0, step 1: obs = [0.01, 0.1, 0.02, -0.1]
+    assert topic == "/env_state/env_0"
+    assert d.name == ["cart", "pole"]
+    assert d.position == pytest.approx([0.01, 0.02]) and d.velocity == pytest.approx([0.1, -0.1])
+    assert d.header.stamp.sec == 100 and d.header.stamp.nanosec == 1
+
+
+def test_acrobot_joint_state_and_object_messages(tmp_path):
+    th1, th2 = 0.3, -2.0
+    obs = np.array([math.cos(th1), math.sin(th1), math.cos(th2), math.sin(th2), 0.5, -0.7])
+    # an rclpy-like object: attributes, numpy arrays, nested header object
+    step = SimpleNamespace(
+        header=SimpleNamespace(stamp=SimpleNamespace(sec=5, nanosec=6), frame_id="Acrobot"),
+        env_id=np.array([3], dtype=np.uint32), episode=[0], step=[0], observation_size=6,
+        observation=obs, reward=np.zeros(1), terminated=[False], truncated=[False],
+        pole_length=np.array([1.0]))
+    with BagWriter(tmp_path / "a.mcap") as w:
+        w.write_env_step(step)
+    (t, d), = [(t, d) for n, t, _, d in decoded(tmp_path / "a.mcap")
+               if n == "sensor_msgs/msg/JointState"]
+    assert t == "/env_state/env_3" and d.name == ["joint1", "joint2"]
+    assert d.position == pytest.approx([th1, th2]) and d.velocity == pytest.approx([0.5, -0.7])
+
+
+def test_own_reader_episodes(run_bag):
+    c = read_bag(run_bag)
+    assert not c.truncated and c.truncation_error is None
+    assert list(c.episodes) == [(0, 0), (0, 1), (0, 2), (0, 3)]
+    for ep, n in enumerate(LENGTHS):
+        e = c.episodes[(0, ep)]
+        assert e.steps == list(range(n + 1)) and e.episode_return == float(n)
+        assert e.actions == [t % 2 for t in range(n)] and e.action_steps == list(range(n))
+        assert e.pole_length == POLES[ep] and e.finished and e.summary["episode"] == ep
+        assert e.env_kind == "CartPole" and len(e.observations[0]) == 4
+    assert c.episodes[(0, 2)].truncated and not c.episodes[(0, 2)].terminated
+    assert c.returns_by_pole_length("eval") == {0.5: [3.0, 7.0], 1.0: [200.0, 5.0]}
+    assert c.metadata["rsrl"]["algorithm"] == "r_reinforce"
+    assert len(c.risk_reports) == 1 and c.risk_reports[0]["rows"][0]["num_episodes"] == 2
+    assert c.message_counts["/env_state/env_0"] == sum(n + 1 for n in LENGTHS)
+
+
+# ----------------------------------------------------------------------------- overwrite
+def test_refuses_overwrite(tmp_path, run_bag):
+    before = run_bag.read_bytes()
+    with pytest.raises(BagExistsError, match="refusing to overwrite"):
+        BagWriter(run_bag)
+    assert run_bag.read_bytes() == before
+    a = BagWriter.create_fresh(tmp_path / "bags")
+    b = BagWriter.create_fresh(tmp_path / "bags")
+    assert a.path != b.path and a.path.parent == tmp_path / "bags"
+    assert a.path.name.startswith("rsrl_") and a.path.suffix == ".mcap"
+    a.close()
+    b.close()
+    p = fresh_bag_path(tmp_path / "bags")
+    assert not p.exists()
+
+
+def test_schema_search_path_installed_layout(tmp_path):
+    # a colcon install prefix: <prefix>/share/rsrl_msgs/msg/*.msg
+    share = tmp_path / "prefix" / "share" / "rsrl_msgs" / "msg"
+    share.mkdir(parents=True)
+    for f in (REPO / "msgs" / "msg").glob("*.msg"):
+        (share / f.name).write_text(f.read_text())
+    venv = Path(sys.prefix)
+    text = ros2_schemas.build_schema_text("rsrl_msgs/msg/RiskReport",
+                                          [tmp_path / "prefix", venv])
+    assert text == ros2_schemas.build_schema_text("rsrl_msgs/msg/RiskReport")
+    with pytest.raises(ros2_schemas.SchemaNotFoundError, match="rsrl_msgs/msg/EnvStep"):
+        ros2_schemas.build_schema_text("rsrl_msgs/msg/EnvStep", [tmp_path / "nothing"])
+
+
+# ----------------------------------------------------------------------------- durability
+def test_flushed_episodes_visible_while_writing(tmp_path):
+    path = tmp_path / "live.mcap"
+    w = BagWriter(path)
+    write_episode(w, 0, 4)
+    for t in range(3):  # half an episode, still in memory
+        w.write_env_step(env_step(1, t, 10))
+    c = read_bag(path)  # the writer is still open: no footer yet
+    assert c.truncated and [k for k, e in c.episodes.items() if e.finished] == [(0, 0)]
+    assert c.episodes[(0, 0)].summary is not None
+    with pytest.raises(TruncatedBagError) as info:
+        read_bag(path, strict=True)
+    assert info.value.contents.episodes[(0, 0)].steps == [0, 1, 2, 3, 4]
+    w.close()
+    assert not read_bag(path).truncated
+
+
+CHILD = textwrap.dedent(
+    """
+    import sys, time
+    sys.path.insert(0, {src!r})
+    sys.path.insert(0, {tests!r})
+    from test_bag import BagWriter, write_episode, env_step, action
+    w = BagWriter({path!r}, chunk_size={chunk_size})
+    for ep, n in enumerate([3, 6, 9]):
+        write_episode(w, ep, n)
+    for t in range(100):  # half of episode 3 (length 200)
+        w.write_env_step(env_step(3, t, 200))
+        w.write_action(action(3, t))
+    print("READY", flush=True)
+    time.sleep(60)
+    """
+)
+
+
+# 1 MiB: episode 3 is only in memory when the child dies. 300 B: size-triggered chunks of
+# episode 3 overflow the file buffer, so part of it (often with a torn last record) is on disk.
+@pytest.mark.parametrize("chunk_size", [1 << 20, 300])
+def test_sigkill_mid_episode(tmp_path, chunk_size):
+    path = tmp_path / "crash.mcap"
+    script = CHILD.format(src=str(EVAL_SRC), tests=str(REPO / "tests"), path=str(path),
+                          chunk_size=chunk_size)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.strip() == "READY", f"child said {line!r}"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+
+    c = read_bag(path)
+    assert c.truncated and "truncated" in c.truncation_error
+    for ep, n in enumerate([3, 6, 9]):
+        e = c.episodes[(0, ep)]
+        assert e.finished and e.steps == list(range(n + 1)) and e.episode_return == float(n)
+        assert e.summary is not None and e.summary["episode_return"] == float(n)
+        assert e.actions == [t % 2 for t in range(n)]
+    if chunk_size == 300:
+        partial = c.episodes[(0, 3)]
+        assert not partial.finished and 0 < len(partial.steps) < 100
+        assert partial.steps == list(range(len(partial.steps)))
+    else:
+        assert (0, 3) not in c.episodes
+    assert [e.episode for e in c.finished_episodes()] == [0, 1, 2]
+
+    # mcap's own streaming reader gets the same finished episodes out of the cut file
+    steps = [(d.episode[0], d.step[0]) for n, _, _, d in decoded(path, NonSeekingReader)
+             if n == "rsrl_msgs/msg/EnvStep"]
+    for ep, n in enumerate([3, 6, 9]):
+        assert [t for e, t in steps if e == ep] == list(range(n + 1))
+
+    # a tail cut inside the last record (torn write) is handled the same way
+    data = path.read_bytes()
+    for cut in (len(data) - 1, len(data) - 17, len(data) - 100):
+        torn = tmp_path / f"torn_{cut}.mcap"
+        torn.write_bytes(data[:cut])
+        t = read_bag(torn)
+        assert t.truncated
+        assert len(t.finished_episodes()) >= 2  # at most the last flushed record is lost
+
+
+    # a finished copy opens in mcap's seeking reader (and Rerun), read_bag sees it complete
+    fixed, copied = recover_bag(path)
+    assert fixed.name == "crash.recovered.mcap" and copied == c.message_count
+    again = read_bag(fixed)
+    assert not again.truncated
+    assert {k: e.steps for k, e in again.episodes.items()} == {
+        k: e.steps for k, e in c.episodes.items()}
+    assert len(decoded(fixed)) == copied
+    with pytest.raises(FileExistsError):
+        recover_bag(path)
+
+
+# ----------------------------------------------------------------------------- bad files
+def test_garbage_and_empty_files(tmp_path):
+    g = tmp_path / "garbage.mcap"
+    g.write_bytes(b"this is not an mcap file at all\n" * 10)
+    with pytest.raises(NotMcapError, match="not an MCAP file"):
+        read_bag(g)
+    e = tmp_path / "empty.mcap"
+    e.write_bytes(b"")
+    with pytest.raises(NotMcapError, match="empty"):
+        read_bag(e)
+
+
+def test_foreign_mcap(tmp_path):
+    from mcap_ros2.writer import Writer
+
+    path = tmp_path / "foreign.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef("std_msgs/msg/String", "string data")
+        w.write_message("/chatter", schema, {"data": "hello"}, log_time=1)
+        w.finish()
+    with pytest.raises(NotRsrlBagError, match=r"not an rsrl bag.*/chatter \[std_msgs/msg/String\]"):
+        read_bag(path)
