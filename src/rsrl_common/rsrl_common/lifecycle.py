@@ -1,0 +1,42 @@
+"""Start a node, spin it, and stop it cleanly on Ctrl-C (SIGINT) or SIGTERM.
+
+rclpy's own signal handler shuts the context down before our code runs, so a node could no
+longer log its final summary. We take SIGINT/SIGTERM ourselves: the node gets `on_shutdown()`
+while its context is still valid, then it is destroyed and rclpy shut down; the exit code is 0.
+"""
+from __future__ import annotations
+
+import signal
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run(node_factory, args=None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as stop:  # a node refusing its start-up parameters
+        code = stop.code if isinstance(stop.code, int) else 2
+        if not isinstance(stop.code, int):
+            print(f"error: {stop.code}", flush=True)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut the cleanup
+        if node is not None:
+            shutdown = getattr(node, "on_shutdown", None)
+            if shutdown is not None:
+                shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

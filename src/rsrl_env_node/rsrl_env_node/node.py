@@ -1,0 +1,272 @@
+"""env_node: CartPole or Acrobot over topics (a thin rclpy adapter around vector_env).
+
+Publishes `env/step` (rsrl_msgs/EnvStep) after every reset and step, subscribes to
+`agent/action` (rsrl_msgs/Action), serves `env/reset` (rsrl_msgs/Reset).
+
+Episode flow (both modes, gymnasium's "next-step" autoreset): a step message whose entry is
+terminated or truncated ends that environment's episode; the next step of the node resets it
+instead of stepping it, and the following message shows it at step 0 of the next episode (reward 0).
+In lockstep mode the agent answers the terminal entry too (its action is ignored): that answer is
+what lets the node move on, so the agent always sees every final observation first.
+
+- lockstep: the environments advance only when, for every one of them, the action answering its
+  current (episode, step) has arrived. Stale, duplicated, future and invalid actions are dropped,
+  counted and logged (rate-limited), never applied. With no answer for `resend_period` seconds the
+  current step message is published again, so an agent that starts late, or lost a message,
+  picks the loop up.
+- realtime: a timer advances the environments at `rate_hz`, holding each environment's last
+  valid action like a real plant (0 before the first), so agent latency shows as it would on hardware.
+"""
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from rsrl_common import arrays
+from rsrl_common.lifecycle import run
+from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
+                                    describe, validate_changes)
+from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_QOS
+from rsrl_env_node.vector_env import (DEFAULT_MAX_EPISODE_STEPS, LENGTH_CONVENTIONS, MODELS,
+                                      check_pole_length, make_vector_env, pole_length_range)
+from rsrl_msgs.msg import Action, EnvStep
+from rsrl_msgs.srv import Reset
+
+MODES = ("lockstep", "realtime")
+PHYSICAL_RATE_HZ = {"CartPole": 50.0, "Acrobot": 5.0}  # 1 / integration time step (0.02 s, 0.2 s)
+NOMINAL_POLE_LENGTH = {"CartPole": 0.5, "Acrobot": 1.0}  # m
+
+
+class EnvNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("rsrl_env", **kwargs)
+        self._declare_parameters()
+        self.env = make_vector_env(
+            self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps,
+            pole_length=self.get_parameter("pole_length").value,
+            length_convention=self.get_parameter("length_convention").value,
+            seed=self.seed, length_range=self._length_range(self.get_parameter("pole_length_range").value))
+        n = self.num_envs
+        self.episode = np.zeros(n, dtype=np.int64)
+        self.observation = np.zeros((n, self.env.observation_size), dtype=np.float32)
+        self.reward = np.zeros(n)
+        self.terminated = np.zeros(n, dtype=bool)
+        self.truncated = np.zeros(n, dtype=bool)
+        self.action = np.zeros(n, dtype=np.int64)     # realtime: held; lockstep: received
+        self.answered = np.zeros(n, dtype=bool)       # lockstep: valid action in for this step
+        self.dropped = Counter()                      # reason -> count of dropped action entries
+        self.steps_taken = 0
+
+        self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_QOS)
+        self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS)
+        self.create_service(Reset, RESET_SERVICE, self.on_reset_request)
+
+        self.observation[:] = self.env.reset()
+        self.publish_step()
+        self.timer = None
+        self._start_timer()
+        self.get_logger().info(
+            f"{self.kind} x{n}, {self.mode}, pole_length {self.env.pole_length[0]:g} m "
+            f"({self.get_parameter('length_convention').value}), max_episode_steps "
+            f"{self.max_episode_steps}, seed {self.seed}; publishing '{self.step_publisher.topic_name}'")
+
+    # --- parameters ---------------------------------------------------------------------------
+    def _declare_parameters(self):
+        self.kind = declare(self, "env", "CartPole", describe(
+            "Which environment to simulate (gymnasium CartPole-v1 or Acrobot-v1 physics).",
+            read_only=True, choices=MODELS))
+        if self.kind not in MODELS:
+            raise SystemExit(f"parameter env must be one of {list(MODELS)}, got {self.kind!r}")
+        low, high = pole_length_range(self.kind)
+        declare(self, "pole_length", NOMINAL_POLE_LENGTH[self.kind], describe(
+            "Pole length in metres (CartPole: half-length `length`, nominal 0.5; Acrobot: "
+            "LINK_LENGTH_1, nominal 1.0). Changeable at any time; applied at the start of each "
+            "environment's next episode; the value in force is stamped on every step message.",
+            float_range=(low, high), constraints="an integer value is taken as that number of metres"))
+        declare(self, "length_convention", "consistent", describe(
+            "How a pole length change enters the physics: 'consistent' keeps it physically "
+            "consistent (CartPole's polemass_length follows); 'paper' reproduces the authors' code "
+            "(only CartPole's `length` / Acrobot's LINK_LENGTH_1 change).",
+            read_only=True, choices=LENGTH_CONVENTIONS))
+        declare(self, "pole_length_range", [0.0, 0.0], describe(
+            "Domain randomisation: [low, high] in metres to draw each episode's pole length "
+            "uniformly from (overrides pole_length); [0, 0] turns it off. Applied at the next reset.",
+            constraints=f"low <= high within [{low}, {high}] m, or [0, 0]"))
+        self.seed = declare(self, "seed", 0, describe(
+            "Seed of the environments' reset streams (environment i uses seed + i, as gymnasium).",
+            read_only=True, int_range=(0, 2**31 - 1)))
+        self.max_episode_steps = declare(self, "max_episode_steps", DEFAULT_MAX_EPISODE_STEPS, describe(
+            "Steps after which an episode is truncated (gymnasium's default 500; 200 for the paper's "
+            "protocol).", read_only=True, int_range=(1, 1_000_000)))
+        self.num_envs = declare(self, "num_envs", 1, describe(
+            "Number of environments stepped together and published in one message.",
+            read_only=True, int_range=(1, 4096)))
+        self.mode = declare(self, "mode", "lockstep", describe(
+            "'lockstep': advance when the answering actions arrive; 'realtime': advance at rate_hz "
+            "holding the last action.", read_only=True, choices=MODES))
+        if self.mode not in MODES:
+            raise SystemExit(f"parameter mode must be one of {list(MODES)}, got {self.mode!r}")
+        declare(self, "rate_hz", PHYSICAL_RATE_HZ[self.kind], describe(
+            "realtime mode: steps per second (default: the physics' own rate, CartPole 50, Acrobot 5).",
+            float_range=(0.1, 10_000.0)))
+        declare(self, "resend_period", 1.0, describe(
+            "lockstep mode: seconds without an answer after which the current step message is "
+            "published again.", float_range=(0.05, 60.0)))
+
+        accept_integers_for_doubles(self, ["pole_length", "rate_hz", "resend_period"])
+        validate_changes(self, validators={
+            "pole_length": lambda v: check_pole_length(self.kind, v),
+            "pole_length_range": self._check_length_range,
+            "rate_hz": lambda v: check_finite_in_range(v, 0.1, 10_000.0, "Hz"),
+            "resend_period": lambda v: check_finite_in_range(v, 0.05, 60.0, "s"),
+        }, frozen={})
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+
+    def _check_length_range(self, value):
+        try:
+            values = [float(v) for v in value]
+        except (TypeError, ValueError):
+            return f"must be [low, high] in metres, got {value!r}"
+        if len(values) != 2:
+            return f"must be two numbers [low, high] in metres, got {len(values)}"
+        if values == [0.0, 0.0]:
+            return None
+        for v in values:
+            reason = check_pole_length(self.kind, v)
+            if reason is not None:
+                return reason
+        if values[0] > values[1]:
+            return f"low {values[0]} m is above high {values[1]} m"
+        return None
+
+    @staticmethod
+    def _length_range(value):
+        values = [float(v) for v in value]
+        return None if values == [0.0, 0.0] else tuple(values)
+
+    def on_parameters_set(self, parameters: list[Parameter]):
+        for p in parameters:
+            if p.name == "pole_length":
+                self.env.set_pole_length(float(p.value))
+                self.get_logger().info(f"pole_length {float(p.value):g} m from the next episode on")
+            elif p.name == "pole_length_range":
+                self.env.set_length_randomization(self._length_range(p.value))
+                self.get_logger().info(f"pole_length_range {list(p.value)} from the next episode on")
+            elif p.name in ("rate_hz", "resend_period"):
+                self._start_timer()
+
+    def _start_timer(self):
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+        if self.mode == "realtime":
+            self.timer = self.create_timer(1.0 / self.get_parameter("rate_hz").value, self.advance)
+        else:
+            self.timer = self.create_timer(self.get_parameter("resend_period").value, self.resend)
+
+    # --- stepping -----------------------------------------------------------------------------
+    def advance(self):
+        """One step of every environment; those whose episode ended last step are reset instead."""
+        ending = self.terminated | self.truncated
+        if not ending.all():
+            obs, reward, terminated, truncated = self.env.step(self.action)
+            self.observation[:], self.reward[:] = obs, reward
+            self.terminated[:], self.truncated[:] = terminated, truncated
+        if ending.any():
+            self.observation[:] = self.env.reset(mask=ending)
+            self.episode[ending] += 1
+            self.reward[ending] = 0.0
+            self.terminated[ending] = self.truncated[ending] = False
+        self.steps_taken += 1
+        self.answered[:] = False
+        self.publish_step()
+
+    def publish_step(self):
+        msg = EnvStep()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.kind
+        msg.env_id = arrays.uint32s(np.arange(self.num_envs))
+        msg.episode = arrays.uint32s(self.episode)
+        msg.step = arrays.uint32s(self.env.episode_steps)
+        msg.observation_size = self.env.observation_size
+        msg.observation = arrays.float64s(self.observation.reshape(-1))
+        msg.reward = arrays.float64s(self.reward)
+        msg.terminated = arrays.bools(self.terminated)
+        msg.truncated = arrays.bools(self.truncated)
+        msg.pole_length = arrays.float64s(self.env.pole_length)
+        self.step_publisher.publish(msg)
+
+    def resend(self):
+        if not self.answered.all():
+            self.publish_step()
+
+    def on_action(self, msg: Action):
+        n = len(msg.env_id)
+        if not (len(msg.episode) == len(msg.step) == len(msg.action) == n):
+            self._drop("malformed", n or 1, "arrays of different lengths "
+                       f"(env_id {n}, episode {len(msg.episode)}, step {len(msg.step)}, action {len(msg.action)})")
+            return
+        for env_id, episode, step, action in zip(msg.env_id, msg.episode, msg.step, msg.action):
+            reason = self._check_action(env_id, episode, step, action)
+            if reason is not None:
+                self._drop(reason, 1, f"env {env_id} episode {episode} step {step} action {action}")
+                continue
+            self.action[env_id] = action
+            self.answered[env_id] = True
+        if self.mode == "lockstep" and self.answered.all():
+            self.advance()
+
+    def _check_action(self, env_id, episode, step, action):
+        """None if the action entry may be applied, else why it is dropped."""
+        if env_id >= self.num_envs:
+            return "unknown_env"
+        current_episode, current_step = self.episode[env_id], self.env.episode_steps[env_id]
+        if episode < current_episode or (episode == current_episode and step < current_step):
+            return "stale"
+        if episode > current_episode or step > current_step:
+            return "future"
+        if self.mode == "lockstep" and self.answered[env_id]:
+            return "duplicate"
+        ending = self.terminated[env_id] or self.truncated[env_id]
+        if not ending and not 0 <= action < self.env.num_actions:
+            return "out_of_range"
+        return None
+
+    def _drop(self, reason, count, detail):
+        self.dropped[reason] += count
+        self.get_logger().warning(
+            f"dropped action ({reason}: {detail}); dropped so far: {dict(self.dropped)}",
+            throttle_duration_sec=2.0)
+
+    def on_reset_request(self, request: Reset.Request, response: Reset.Response):
+        if request.use_seed and not 0 <= request.seed < 2**31:
+            response.success = False
+            response.message = f"seed must be in [0, 2^31), got {request.seed}"
+            return response
+        self.observation[:] = self.env.reset(seed=request.seed if request.use_seed else None)
+        self.episode += 1
+        self.reward[:] = 0.0
+        self.terminated[:] = self.truncated[:] = False
+        self.answered[:] = False
+        self.publish_step()
+        response.success = True
+        response.episode = int(self.episode[0])
+        response.message = f"reset {self.num_envs} environment(s)" + (
+            f" with seed {request.seed}" if request.use_seed else "")
+        self.get_logger().info(response.message)
+        return response
+
+    def on_shutdown(self):
+        self.get_logger().info(
+            f"shutting down after {self.steps_taken} steps, {int(self.episode.sum())} finished "
+            f"episodes; dropped actions: {dict(self.dropped) or 'none'}")
+
+
+def main(args=None):
+    raise SystemExit(run(EnvNode, args))
+
+
+if __name__ == "__main__":
+    main()
