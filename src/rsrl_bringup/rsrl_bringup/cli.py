@@ -1,0 +1,48 @@
+"""`rsrl`: the command line of the project.
+
+Each subcommand lives in its own module of rsrl_bringup with two functions,
+`add_arguments(parser)` and `main(args) -> int`; a module is imported only when its subcommand
+runs, so `rsrl --help` stays fast (torch is not imported for it).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module, one-line help)
+COMMANDS = {
+    "launch": ("rsrl_bringup.launch_graph",
+               "start the node graph (env, agent, evaluator) as `ros2 run` would, stop it on Ctrl-C"),
+    "demo": ("rsrl_bringup.demo",
+             "train over ROS topics, evaluate at pole lengths 0.2..0.8, print the risk table"),
+    "sweep": ("rsrl_bringup.sweep",
+              "reproduce the paper in-process: seeds x betas x learning rates x pole lengths"),
+    "replay": ("rsrl_bringup.replay", "replay an MCAP bag in Rerun"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(
+        prog="rsrl", description="Risk-sensitive RL with exponential criteria, on ROS 2.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, text) in COMMANDS.items():
+        sub.add_parser(name, help=text, add_help=False)
+    if not argv or argv[0] not in COMMANDS:
+        parser.parse_args(argv)  # prints help / the error for an unknown command
+        parser.print_help()
+        return 2
+    name = argv[0]
+    module = importlib.import_module(COMMANDS[name][0])
+    command_parser = argparse.ArgumentParser(prog=f"rsrl {name}", description=COMMANDS[name][1])
+    module.add_arguments(command_parser)
+    args = command_parser.parse_args(argv[1:])
+    try:
+        return int(module.main(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,267 @@
+"""env_node over real DDS, in its own process, driven by a test node acting as the agent."""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from ros_support import spinning_node, start_node, wait_for
+
+pytestmark = pytest.mark.ros
+
+
+class ScriptedAgent:
+    """Records every EnvStep and answers with actions from a script (or holds back)."""
+
+    def __init__(self, node, choose=None, namespace_topics=("env/step", "agent/action")):
+        from rsrl_common.topics import STREAM_QOS
+        from rsrl_msgs.msg import Action, EnvStep
+
+        self.node = node
+        self.choose = choose  # (episode, step) -> action, or None to not answer
+        self.steps = []
+        self.lock = threading.Lock()
+        self.paused = threading.Event()  # set: receive but do not answer
+        self.publisher = node.create_publisher(Action, namespace_topics[1], STREAM_QOS)
+        node.create_subscription(EnvStep, namespace_topics[0], self.on_step, STREAM_QOS)
+
+    def on_step(self, msg):
+        with self.lock:
+            self.steps.append(msg)
+        if self.choose is None or self.paused.is_set():
+            return
+        episode, step = int(msg.episode[0]), int(msg.step[0])
+        self.send(episode, step, self.choose(episode, step))
+
+    def send(self, episode, step, action, env_id=0):
+        from rsrl_msgs.msg import Action
+
+        msg = Action()
+        msg.env_id, msg.episode, msg.step, msg.action = [env_id], [episode], [step], [int(action)]
+        self.publisher.publish(msg)
+
+    def unique_steps(self):
+        """(episode, step) -> first message; the env resends unanswered steps."""
+        with self.lock:
+            seen = {}
+            for m in self.steps:
+                seen.setdefault((int(m.episode[0]), int(m.step[0])), m)
+            return seen
+
+    def count(self):
+        with self.lock:
+            return len(self.steps)
+
+
+def _action_script(episode, step):
+    return (episode * 7 + step * 3 + step // 5) % 2
+
+
+def test_seeded_episodes_over_dds_equal_the_core(tmp_path):
+    """Observations, rewards and flags over topics equal the core's for the same seed and actions,
+    across an episode boundary (next-step autoreset) and a truncation."""
+    from rsrl_env_node.vector_env import make_vector_env
+
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
+        "-p", "seed:=123", "-p", "max_episode_steps:=40"])
+    try:
+        with spinning_node("scripted_agent") as node:
+            agent = ScriptedAgent(node, choose=_action_script)
+            wait_for(lambda: any(k[0] >= 3 for k in agent.unique_steps()), 60,
+                     "three finished episodes", process=env_proc)
+    finally:
+        env_proc.interrupt()
+    received = agent.unique_steps()
+
+    core = make_vector_env("CartPole", num_envs=1, max_episode_steps=40, seed=123)
+    obs = core.reset()
+    episode, step = 0, 0
+    checked = 0
+    while episode < 3:
+        msg = received[(episode, step)]
+        np.testing.assert_array_equal(np.asarray(msg.observation), obs[0].astype(np.float64))
+        assert msg.observation_size == 4 and msg.header.frame_id == "CartPole"
+        assert list(msg.pole_length) == [0.5]
+        checked += 1
+        obs, reward, terminated, truncated = core.step(np.array([_action_script(episode, step)]))
+        step += 1
+        nxt = received[(episode, step)]
+        assert (nxt.reward[0], nxt.terminated[0], nxt.truncated[0]) == (
+            reward[0], terminated[0], truncated[0])
+        if terminated[0] or truncated[0]:
+            np.testing.assert_array_equal(np.asarray(nxt.observation), obs[0].astype(np.float64))
+            obs = core.reset()
+            episode, step = episode + 1, 0
+    assert checked > 30
+
+
+def test_stale_duplicate_future_and_invalid_actions_are_dropped_not_applied(tmp_path):
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "seed:=5"])
+    try:
+        with spinning_node("adversary") as node:
+            agent = ScriptedAgent(node, choose=None)
+            wait_for(lambda: agent.unique_steps().get((0, 0)), 30, "the first step", process=env_proc)
+            agent.send(0, 5, 1)        # future step
+            agent.send(1, 0, 1)        # future episode
+            agent.send(0, 0, 7)        # out of range
+            agent.send(0, 0, 1, env_id=3)  # no such environment
+            agent.send(0, 0, 0)        # the valid answer: the env advances to step 1
+            wait_for(lambda: agent.unique_steps().get((0, 1)), 10, "step 1", process=env_proc)
+            agent.send(0, 0, 1)        # stale: step 0 is over
+            agent.send(0, 1, 1)        # valid
+            agent.send(0, 1, 0)        # duplicate of an action already applied -> stale now
+            wait_for(lambda: agent.unique_steps().get((0, 2)), 10, "step 2", process=env_proc)
+            # Nothing else may have advanced the env: no step 3 without an answer.
+            threading.Event().wait(0.5)
+            assert (0, 3) not in agent.unique_steps()
+    finally:
+        env_proc.interrupt()
+    steps = agent.unique_steps()
+
+    from rsrl_env_node.vector_env import make_vector_env
+    core = make_vector_env("CartPole", seed=5)
+    core.reset()
+    core.step(np.array([0]))
+    obs, *_ = core.step(np.array([1]))
+    np.testing.assert_array_equal(np.asarray(steps[(0, 2)].observation), obs[0].astype(np.float64))
+    log = env_proc.output
+    assert "dropped actions: {" in log, log
+    summary = log[log.index("dropped actions: {"):].splitlines()[0]
+    for reason, count in (("future", 2), ("out_of_range", 1), ("unknown_env", 1), ("stale", 2)):
+        assert f"'{reason}': {count}" in summary, summary
+
+
+def _set(client_node, target, name, value):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(client_node, target)
+    assert client.wait_for_services(timeout_sec=20)
+    future = client.set_parameters([Parameter(name, value=value)])
+    wait_for(future.done, 10, f"set {name}")
+    return future.result().results[0]
+
+
+def _get(client_node, target, name):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(client_node, target)
+    future = client.get_parameters([name])
+    wait_for(future.done, 10, f"get {name}")
+    value = future.result().values[0]
+    return value.double_value if value.type == 3 else value
+
+
+def test_pole_length_parameter_refused_or_applied_at_next_episode(tmp_path):
+    """Through the set_parameters service `ros2 param set` uses, under a namespace."""
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
+        "-r", "__ns:=/run7", "-p", "max_episode_steps:=15", "-p", "seed:=1"])
+    try:
+        with spinning_node("param_client", namespace="/run7") as node:
+            agent = ScriptedAgent(node, choose=lambda e, s: s % 2)
+            wait_for(lambda: agent.unique_steps().get((0, 3)), 30, "episode 0 running", process=env_proc)
+            agent.paused.set()  # hold the env mid-episode while the parameter changes
+
+
+            for bad, why in [(-1.0, "range"), (0.0, "range"), (float("nan"), ""), (float("inf"), ""),
+                             (100.0, "range"), ("long", "type"), (True, "type")]:
+                result = _set(node, "/run7/rsrl_env", "pole_length", bad)
+                assert not result.successful, bad
+                assert result.reason, bad
+                assert why.lower() in result.reason.lower() or why == "", (bad, result.reason)
+                assert _get(node, "/run7/rsrl_env", "pole_length") == 0.5
+
+            assert _set(node, "/run7/rsrl_env", "pole_length", 0.7).successful
+            assert _get(node, "/run7/rsrl_env", "pole_length") == 0.7
+            # An INTEGER, as `ros2 param set /rsrl_env pole_length 1` sends, is that number of metres.
+            result = _set(node, "/run7/rsrl_env", "pole_length", 1)
+            assert result.successful, result.reason
+            assert _get(node, "/run7/rsrl_env", "pole_length") == 1.0
+            # Read-only parameters stay put.
+            assert not _set(node, "/run7/rsrl_env", "env", "Acrobot").successful
+            assert not _set(node, "/run7/rsrl_env", "num_envs", 3).successful
+            held = max(agent.unique_steps())
+            agent.paused.clear()
+            agent.send(*held, 0)
+            wait_for(lambda: agent.unique_steps().get((2, 1)), 30, "episode 2", process=env_proc)
+    finally:
+        env_proc.interrupt()
+    steps = agent.unique_steps()
+    assert held[0] == 0
+    first_changed = min(e for (e, s), m in steps.items() if m.pole_length[0] != 0.5)
+    # The episode running during the change keeps 0.5 throughout; the next one runs with 1.0.
+    assert all(m.pole_length[0] == 0.5 for (e, s), m in steps.items() if e < first_changed)
+    assert all(m.pole_length[0] == 1.0 for (e, s), m in steps.items() if e >= first_changed)
+    assert first_changed == held[0] + 1
+    assert all(m.pole_length[0] in (0.5, 1.0) for m in steps.values())  # 0.7 was overtaken
+
+
+def test_reset_service_with_seed_restarts_the_same_initial_state(tmp_path):
+    from rsrl_env_node.vector_env import make_vector_env
+    from rsrl_msgs.srv import Reset
+
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "seed:=9"])
+    try:
+        with spinning_node("resetter") as node:
+            agent = ScriptedAgent(node, choose=None)
+            wait_for(lambda: agent.unique_steps().get((0, 0)), 30, "first step", process=env_proc)
+            client = node.create_client(Reset, "env/reset")
+            assert client.wait_for_service(timeout_sec=20)
+            responses = []
+            for use_seed, seed in ((True, 77), (True, -4)):
+                request = Reset.Request(use_seed=use_seed, seed=seed)
+                future = client.call_async(request)
+                wait_for(future.done, 10, "reset response", process=env_proc)
+                responses.append(future.result())
+            wait_for(lambda: agent.unique_steps().get((1, 0)), 10, "episode 1", process=env_proc)
+    finally:
+        env_proc.interrupt()
+    assert responses[0].success and responses[0].episode == 1
+    assert not responses[1].success and "seed" in responses[1].message
+    expected = make_vector_env("CartPole", seed=77).reset()[0]
+    np.testing.assert_array_equal(np.asarray(agent.unique_steps()[(1, 0)].observation),
+                                  expected.astype(np.float64))
+
+
+def test_realtime_mode_advances_by_itself_holding_the_last_action(tmp_path):
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
+        "-p", "mode:=realtime", "-p", "rate_hz:=200.0", "-p", "env:=Acrobot", "-p", "seed:=3"])
+    try:
+        with spinning_node("observer") as node:
+            agent = ScriptedAgent(node, choose=None)
+            wait_for(lambda: agent.count() >= 20, 30, "20 steps without any action", process=env_proc)
+            result = _set(node, "/rsrl_env", "rate_hz", 0)  # zero Hz is refused
+            assert not result.successful
+    finally:
+        env_proc.interrupt()
+    steps = agent.unique_steps()
+    assert len(steps) >= 20
+    assert all(len(m.observation) == 6 for m in steps.values())
+    # With action 0 held, the core gives the same trajectory.
+    from rsrl_env_node.vector_env import make_vector_env
+    # (The first steps may go out before the subscription matches: realtime waits for nobody.)
+    core = make_vector_env("Acrobot", seed=3)
+    core.reset()
+    compared = 0
+    for t in range(1, max(s for e, s in steps if e == 0) + 1):
+        obs, *_ = core.step(np.array([0]))
+        if (0, t) in steps:
+            np.testing.assert_array_equal(np.asarray(steps[(0, t)].observation), obs[0].astype(np.float64))
+            compared += 1
+    assert compared >= 10
+
+
+def test_ctrl_c_shuts_down_cleanly(tmp_path):
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path)
+    wait_for(lambda: "publishing" in env_proc.output, 30, "start-up", process=env_proc)
+    assert env_proc.interrupt() == 0
+    assert "shutting down" in env_proc.output
+    assert "Traceback" not in env_proc.output
+
+
+def test_bad_startup_parameter_exits_with_a_reason(tmp_path):
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "env:=Pendulum"])
+    wait_for(lambda: not env_proc.alive(), 30, "exit")
+    assert env_proc.popen.returncode == 2
+    assert "parameter env must be one of" in env_proc.output
