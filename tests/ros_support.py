@@ -68,12 +68,13 @@ class Process:
 
 
 def start_node(package: str, executable: str, tmp_path: Path, ros_args: list[str] | None = None,
-               name: str | None = None) -> Process:
+               name: str | None = None, env: dict | None = None) -> Process:
+    """Start a node executable as `ros2 run` does; env: extra environment variables."""
     args = [node_executable(package, executable)]
     if ros_args:
         args += ["--ros-args", *ros_args]
     log = tmp_path / f"{name or executable}.log"
-    return Process(args, log)
+    return Process(args, log, env={**os.environ, **(env or {})})
 
 
 def start_python(script: Path, tmp_path: Path, *script_args: str, name: str | None = None) -> Process:
