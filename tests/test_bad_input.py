@@ -1,0 +1,90 @@
+"""Random and malformed input: nodes stay up, refuse what is invalid with a reason, keep their state."""
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+from fuzz_support import finite_in, fuzz_parameters, is_number
+from ros_support import spinning_node, start_node, wait_for
+
+pytestmark = pytest.mark.ros
+
+READ_ONLY_ENV = ["env", "length_convention", "seed", "max_episode_steps", "num_envs", "mode"]
+
+
+def _env_rules(name, value, current):
+    if name in READ_ONLY_ENV:
+        return None
+    if name == "pole_length":
+        return finite_in(value, 0.05, 5.0)
+    if name == "rate_hz":
+        return finite_in(value, 0.1, 10_000.0)
+    if name == "resend_period":
+        return finite_in(value, 0.05, 60.0)
+    if name == "pole_length_range":
+        if not isinstance(value, list) or len(value) != 2 or not all(is_number(v) for v in value):
+            return None
+        if all(isinstance(v, bool) for v in value):
+            return None
+        if not all(isinstance(v, float) for v in value):
+            return None  # a parameter holds one type: an integer array is not a double array
+        if value == [0.0, 0.0]:
+            return value
+        low, high = value
+        ok = all(finite_in(v, 0.05, 5.0) is not None for v in value) and low <= high
+        return [float(low), float(high)] if ok else None
+    raise AssertionError(name)
+
+
+def test_env_node_parameter_fuzz(tmp_path):
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "mode:=realtime"])
+    try:
+        with spinning_node("fuzzer") as node:
+            names = ["pole_length", "pole_length_range", "rate_hz", "resend_period", *READ_ONLY_ENV]
+            accepted, refused = fuzz_parameters(node, "/rsrl_env", names, _env_rules, count=300, seed=1)
+            assert env_proc.alive(), env_proc.output[-2000:]
+    finally:
+        env_proc.interrupt()
+    assert accepted > 20 and refused > 150, (accepted, refused)
+    assert "Traceback" not in env_proc.output
+
+
+def test_env_node_survives_an_action_flood_and_applies_only_valid_actions(tmp_path):
+    from rsrl_common.topics import STREAM_QOS
+    from rsrl_env_node.vector_env import make_vector_env
+    from rsrl_msgs.msg import Action, EnvStep
+
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "seed:=11"])
+    steps = {}
+    rng = random.Random(3)
+    try:
+        with spinning_node("flooder") as node:
+            publisher = node.create_publisher(Action, "agent/action", STREAM_QOS)
+            node.create_subscription(EnvStep, "env/step",
+                                     lambda m: steps.setdefault((m.episode[0], m.step[0]), m), STREAM_QOS)
+            wait_for(lambda: (0, 0) in steps, 30, "first step", process=env_proc)
+            for _ in range(3000):
+                n = rng.choice([0, 1, 1, 2, 5])
+                msg = Action()
+                msg.env_id = [rng.choice([0, 0, 1, 7, 2**32 - 1]) for _ in range(n)]
+                msg.episode = [rng.choice([1, 2, 2**32 - 1]) for _ in range(n)]   # never the current one
+                msg.step = [rng.choice([0, 1, 2**32 - 1]) for _ in range(n + rng.choice([0, 0, 1]))]
+                msg.action = [rng.choice([0, 1, -1, 2, 2**31 - 1, -2**31]) for _ in range(n)]
+                publisher.publish(msg)
+            # Out-of-range actions for the right (episode, step): dropped too.
+            for bad in (-1, 2, 2**31 - 1):
+                publisher.publish(Action(env_id=[0], episode=[0], step=[0], action=[bad]))
+            wait_for(lambda: "dropped action" in env_proc.output, 20, "the drop log", process=env_proc)
+            assert (0, 1) not in steps, "an invalid action advanced the env"
+            publisher.publish(Action(env_id=[0], episode=[0], step=[0], action=[1]))
+            wait_for(lambda: (0, 1) in steps, 20, "the valid step", process=env_proc)
+            assert env_proc.alive()
+    finally:
+        env_proc.interrupt()
+    core = make_vector_env("CartPole", seed=11)
+    core.reset()
+    obs, *_ = core.step(np.array([1]))
+    np.testing.assert_array_equal(np.asarray(steps[(0, 1)].observation), obs[0].astype(np.float64))
+    assert "Traceback" not in env_proc.output
