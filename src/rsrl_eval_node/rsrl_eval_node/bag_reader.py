@@ -31,7 +31,7 @@ import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Tuple, Union
+from typing import Any, Collection, Dict, List, Optional, Tuple, Union
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
@@ -205,8 +205,14 @@ def _add_summary(contents: BagContents, msg: Dict[str, Any]) -> None:
         ep.pole_length = float(msg["pole_length"])
 
 
-def read_bag(path: PathLike, *, strict: bool = False) -> BagContents:
-    """Read an rsrl bag; see the module docstring. ``strict`` raises on a truncated file."""
+def read_bag(path: PathLike, *, strict: bool = False,
+             topics: Optional[Collection[str]] = None) -> BagContents:
+    """Read an rsrl bag; see the module docstring. ``strict`` raises on a truncated file.
+
+    ``topics``: decode only the messages on these topics (exact names); the others are still
+    counted in ``message_counts`` and listed in ``topics``. None reads every topic.
+    """
+    only = None if topics is None else frozenset(topics)
     p = Path(path)
     size = p.stat().st_size
     contents = BagContents(path=str(p), file_size=size)
@@ -240,7 +246,7 @@ def read_bag(path: PathLike, *, strict: bool = False) -> BagContents:
                     contents.topics[record.topic] = schema.name if schema else ""
                     contents.channel_metadata[record.topic] = dict(record.metadata)
                 elif isinstance(record, Message):
-                    _handle_message(contents, record, channels, schemas_by_id, factory)
+                    _handle_message(contents, record, channels, schemas_by_id, factory, only)
                 elif isinstance(record, Footer):
                     footer_seen = True
             contents.readable_bytes = f.tell()
@@ -274,7 +280,8 @@ def read_bag(path: PathLike, *, strict: bool = False) -> BagContents:
 
 
 def _handle_message(contents: BagContents, record: Message, channels: Dict[int, Channel],
-                    schemas_by_id: Dict[int, Schema], factory: DecoderFactory) -> None:
+                    schemas_by_id: Dict[int, Schema], factory: DecoderFactory,
+                    only: Optional[frozenset] = None) -> None:
     channel = channels.get(record.channel_id)
     if channel is None:
         contents.problems.append(f"message on unknown channel {record.channel_id}")
@@ -285,6 +292,8 @@ def _handle_message(contents: BagContents, record: Message, channels: Dict[int, 
     if name not in (schemas.ENV_STEP, schemas.ACTION, schemas.EPISODE_SUMMARY,
                     schemas.RISK_REPORT):
         return  # JointState and foreign topics: counted, not decoded
+    if only is not None and channel.topic not in only:
+        return  # deselected by the caller: counted, not decoded
     try:
         decoder = factory.decoder_for(channel.message_encoding, schema)
         if decoder is None:
