@@ -53,7 +53,11 @@ def declare(node: Node, name: str, default, descriptor: ParameterDescriptor):
 
 
 def accept_integers_for_doubles(node: Node, double_names: Iterable[str]) -> None:
-    """Register a pre-set callback: INTEGER values for the given double parameters become DOUBLE."""
+    """Register a pre-set callback: INTEGER values for the given double parameters become DOUBLE.
+
+    rclpy concatenates the lists returned by several pre-set callbacks, so a node must not
+    register another one beside this.
+    """
     names = set(double_names)
 
     def convert(parameters: list[Parameter]) -> list[Parameter]:

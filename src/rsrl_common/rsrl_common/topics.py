@@ -11,7 +11,8 @@ EPISODE_SUMMARY = "agent/episode"  # rsrl_msgs/msg/EpisodeSummary, agent -> eval
 RISK_REPORT = "eval/risk_report"   # rsrl_msgs/msg/RiskReport, evaluator -> anyone
 RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
 
-# Reliable, keep-last: in lockstep every step message must arrive; a deep queue lets a
-# recorder that is briefly busy (flushing a finished episode to disk) catch up.
-STREAM_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# Reliable, keep-last: in lockstep every step message must arrive; a deep queue (1000 steps,
+# about half a second of a lockstep loop) lets a recorder that is briefly busy (fsyncing a
+# finished episode) catch up without the writer overwriting samples it has not delivered.
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)

@@ -1,0 +1,219 @@
+"""Risk reports as JSON, CSV and a Markdown table, written atomically. Pure Python, no rclpy.
+
+::
+
+    report = build_report({0.3: [12.0, 30.0, 30.0], 0.5: [30.0]}, alphas=(0.1, 0.9),
+                          algorithm="r_reinforce", beta=-0.01)
+    print(to_markdown(report))                   # the table the evaluator logs
+    write_report_files(report, "bags/rsrl_20250101-120000_000000.mcap")
+    # -> bags/rsrl_....json, .csv, .md beside the bag (each: write a temp file, os.replace)
+
+One row per pole length, sorted by length; every row holds the
+:class:`rsrl_eval_node.risk_metrics.RiskSummary` of that length's returns (n, mean, std ddof 1,
+VaR_a, CVaR_a Acerbi-Tasche, and the paper's estimator E[R | R <= VaR_a] at each alpha).
+Field names follow rsrl_msgs/msg/RiskRow; :func:`risk_report_fields` gives the fields of an
+rsrl_msgs/msg/RiskReport as plain Python for the node to copy into the message.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Union
+
+from .risk_metrics import RiskSummary, risk_summary
+
+PathLike = Union[str, os.PathLike]
+EpisodeKey = Tuple[int, int]  # (env_id, episode)
+
+REPORT_SUFFIXES = (".json", ".csv", ".md")
+MARKDOWN_NOTE = ("CVaR_a: mean of the worst a-fraction of the returns (Acerbi-Tasche, ties at VaR_a "
+                 "weighted fractionally); mean(R<=VaR_a): the paper's estimator E[R | R <= VaR_a].")
+
+
+@dataclass(frozen=True)
+class ReportRow:
+    """The risk metrics of the returns at one pole length (and which episodes they came from)."""
+
+    pole_length: float
+    summary: RiskSummary
+    episodes: Tuple[EpisodeKey, ...] = ()
+
+
+@dataclass(frozen=True)
+class Report:
+    """Rows sorted by pole length; ``info`` holds extra JSON fields (bag path, sweep state...)."""
+
+    alphas: Tuple[float, ...]
+    rows: Tuple[ReportRow, ...]
+    algorithm: str = ""
+    beta: float = 0.0
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def num_episodes(self) -> int:
+        return sum(row.summary.n for row in self.rows)
+
+
+def build_report(
+    returns_by_length: Mapping[float, Sequence[float]],
+    alphas: Sequence[float] = (0.1, 0.9),
+    *,
+    algorithm: str = "",
+    beta: float = 0.0,
+    episodes_by_length: Optional[Mapping[float, Sequence[EpisodeKey]]] = None,
+    info: Optional[Mapping[str, Any]] = None,
+) -> Report:
+    """A report with one row per pole length that has at least one return.
+
+    ``episodes_by_length`` (same keys) names the (env_id, episode) behind each return, for
+    traceability from a row back to the bag. Invalid returns or alphas raise ValueError
+    (risk_metrics' checks).
+    """
+    alphas = tuple(float(a) for a in alphas)
+    rows = []
+    for length in sorted(returns_by_length):
+        returns = list(returns_by_length[length])
+        if not returns:
+            continue
+        episodes = tuple((int(e), int(k)) for e, k in (episodes_by_length or {}).get(length, ()))
+        rows.append(ReportRow(float(length), risk_summary(returns, alphas), episodes))
+    return Report(alphas=alphas, rows=tuple(rows), algorithm=str(algorithm), beta=float(beta),
+                  info=dict(info or {}))
+
+
+# ----------------------------------------------------------------------------- formats
+def risk_report_fields(report: Report) -> Dict[str, Any]:
+    """The fields of an rsrl_msgs/msg/RiskReport (without header); rows as RiskRow field dicts."""
+    return {
+        "algorithm": report.algorithm,
+        "beta": report.beta,
+        "alphas": list(report.alphas),
+        "rows": [row.summary.as_risk_row(row.pole_length) for row in report.rows],
+    }
+
+
+def to_json_dict(report: Report) -> Dict[str, Any]:
+    """JSON-ready: the RiskReport fields, each row with its episodes, then ``info``'s entries."""
+    out = risk_report_fields(report)
+    for row_dict, row in zip(out["rows"], report.rows):
+        row_dict["episodes"] = [list(key) for key in row.episodes]
+    out["num_episodes"] = report.num_episodes
+    for key, value in report.info.items():
+        out.setdefault(key, value)
+    return out
+
+
+def to_json(report: Report) -> str:
+    # allow_nan=False: a NaN would make the file unreadable for strict JSON parsers.
+    return json.dumps(to_json_dict(report), indent=2, allow_nan=False) + "\n"
+
+
+def _alpha_label(alpha: float) -> str:
+    return f"{alpha:g}"
+
+
+def csv_header(alphas: Sequence[float]) -> list:
+    labels = [_alpha_label(a) for a in alphas]
+    return (["algorithm", "beta", "pole_length", "num_episodes", "mean", "std"]
+            + [f"var_{a}" for a in labels] + [f"cvar_{a}" for a in labels]
+            + [f"cvar_conditional_mean_{a}" for a in labels])
+
+
+def to_csv(report: Report) -> str:
+    """One line per row, full precision (Python's shortest round-trip float repr)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(csv_header(report.alphas))
+    for row in report.rows:
+        r = row.summary.as_risk_row(row.pole_length)
+        writer.writerow([report.algorithm, repr(report.beta), repr(r["pole_length"]),
+                         r["num_episodes"], repr(r["mean"]), repr(r["std"])]
+                        + [repr(v) for v in r["value_at_risk"]] + [repr(v) for v in r["cvar"]]
+                        + [repr(v) for v in r["cvar_conditional_mean"]])
+    return buffer.getvalue()
+
+
+def markdown_header(alphas: Sequence[float]) -> list:
+    labels = [_alpha_label(a) for a in alphas]
+    return (["pole length", "n", "mean", "std"] + [f"VaR_{a}" for a in labels]
+            + [f"CVaR_{a}" for a in labels] + [f"mean(R<=VaR_{a})" for a in labels])
+
+
+def _number(value: float) -> str:
+    return f"{value:.2f}" if math.isfinite(value) else str(value)
+
+
+def to_markdown(report: Report) -> str:
+    """A Markdown table whose columns line up in a terminal (numbers right-aligned).
+
+    CVaR_a is the Acerbi-Tasche CVaR; mean(R<=VaR_a) is the paper's conditional-mean estimator
+    E[R | R <= VaR_a] (a "|" would split a Markdown cell). A caption line names the algorithm,
+    beta and the episode count; a note under the table says what the columns are.
+    """
+    header = markdown_header(report.alphas)
+    body = []
+    for row in report.rows:
+        r = row.summary.as_risk_row(row.pole_length)
+        body.append([f"{r['pole_length']:g}", str(r["num_episodes"]), _number(r["mean"]),
+                     _number(r["std"])]
+                    + [_number(v) for v in r["value_at_risk"]] + [_number(v) for v in r["cvar"]]
+                    + [_number(v) for v in r["cvar_conditional_mean"]])
+    widths = [max([len(h)] + [len(cells[i]) for cells in body]) for i, h in enumerate(header)]
+
+    def line(cells):
+        return "| " + " | ".join(c.rjust(w) for c, w in zip(cells, widths)) + " |"
+
+    caption = (f"Evaluation returns by pole length: {report.num_episodes} episodes"
+               + (f", algorithm {report.algorithm}" if report.algorithm else "")
+               + f", beta {report.beta:g}")
+    lines = [caption, "", line(header), "|" + "|".join("-" * (w + 1) + ":" for w in widths) + "|"]
+    lines += [line(cells) for cells in body]
+    lines.append("")
+    lines.append("(no evaluation episodes yet)" if not body else MARKDOWN_NOTE)
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------- files
+def atomic_write_text(path: PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` so a reader sees the old file or the new one, never a part.
+
+    Writes a temporary file in the same directory, fsyncs it, then os.replace()s it over
+    ``path``. On any error the temporary file is removed and ``path`` is left as it was.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return target
+
+
+def report_paths(stem: PathLike) -> Dict[str, Path]:
+    """{'json': <stem>.json, 'csv': <stem>.csv, 'md': <stem>.md}; a suffix on ``stem`` is replaced."""
+    base = Path(stem)
+    return {suffix[1:]: base.with_suffix(suffix) for suffix in REPORT_SUFFIXES}
+
+
+def write_report_files(report: Report, stem: PathLike) -> Dict[str, Path]:
+    """Write the JSON, CSV and Markdown files of ``report`` beside ``stem`` (e.g. the bag path)."""
+    paths = report_paths(stem)
+    atomic_write_text(paths["json"], to_json(report))
+    atomic_write_text(paths["csv"], to_csv(report))
+    atomic_write_text(paths["md"], to_markdown(report))
+    return paths

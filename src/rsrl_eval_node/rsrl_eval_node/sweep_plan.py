@@ -1,0 +1,167 @@
+"""Which evaluation returns count, and the pole-length sweep as a small state machine. No rclpy.
+
+:class:`ReturnTally` groups finished episodes' returns by the pole length they ran with.
+:class:`SweepPlan` walks a list of pole lengths::
+
+    plan = SweepPlan([0.3, 0.5], episodes_per_length=100)
+    plan.current_length            # 0.3: the node asks the env to use it ...
+    plan.length_requested()        # ... and from now on counts episodes that ran with it
+    plan.count(0.5, 200.0, (0, 7)) # NOT_COUNTED: an episode with another length
+    plan.count(0.3, 187.0, (0, 8)) # COUNTED ... LEVEL_DONE after the 100th; then the next length
+    plan.finished, plan.failed, plan.tally
+
+Only episodes whose EpisodeSummary.pole_length is the current level's length count, so the
+episode that was in progress when the length changed (it still has the old length) is left out.
+Counting starts when the node has sent the length to the environment, not before: episodes that
+finished earlier belong to no level.
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Optional, Sequence, Tuple
+
+EpisodeKey = Tuple[int, int]  # (env_id, episode)
+
+# Pole lengths are equal when they agree to 1e-9 m; the env stamps the exact double it was
+# given, so this only absorbs text round trips (e.g. "0.30000000000000004").
+LENGTH_DECIMALS = 9
+
+NOT_COUNTED = "not_counted"
+COUNTED = "counted"
+LEVEL_DONE = "level_done"
+SWEEP_DONE = "sweep_done"
+
+
+def length_key(pole_length: float) -> float:
+    return round(float(pole_length), LENGTH_DECIMALS)
+
+
+def check_sweep_lengths(lengths: Sequence[float]) -> Optional[str]:
+    """None if ``lengths`` is a usable sweep (finite, > 0, no repeats); else the reason."""
+    seen = set()
+    for value in lengths:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return f"must hold finite numbers of metres, got {value!r}"
+        if value <= 0:
+            return f"must hold positive lengths in metres, got {value}"
+        key = length_key(value)
+        if key in seen:
+            return f"lists {value:g} m twice (each length is one row of the report)"
+        seen.add(key)
+    return None
+
+
+class ReturnTally:
+    """Returns (and episode keys) grouped by pole length, in arrival order within a length."""
+
+    def __init__(self):
+        self._returns: Dict[float, List[float]] = {}
+        self._episodes: Dict[float, List[EpisodeKey]] = {}
+
+    def add(self, pole_length: float, episode_return: float,
+            episode: EpisodeKey = (0, 0)) -> None:
+        if not math.isfinite(episode_return):
+            raise ValueError(f"episode return must be finite, got {episode_return}")
+        key = length_key(pole_length)
+        self._returns.setdefault(key, []).append(float(episode_return))
+        self._episodes.setdefault(key, []).append((int(episode[0]), int(episode[1])))
+
+    def returns_by_length(self) -> Dict[float, List[float]]:
+        return {k: list(self._returns[k]) for k in sorted(self._returns)}
+
+    def episodes_by_length(self) -> Dict[float, List[EpisodeKey]]:
+        return {k: list(self._episodes[k]) for k in sorted(self._episodes)}
+
+    def count(self, pole_length: Optional[float] = None) -> int:
+        if pole_length is None:
+            return sum(len(v) for v in self._returns.values())
+        return len(self._returns.get(length_key(pole_length), ()))
+
+    def __len__(self) -> int:
+        return self.count()
+
+
+class SweepPlan:
+    """A sweep over pole lengths, ``episodes_per_length`` counted evaluation episodes each."""
+
+    def __init__(self, lengths: Sequence[float], episodes_per_length: int):
+        lengths = [float(v) for v in lengths]
+        if not lengths:
+            raise ValueError("a sweep needs at least one pole length")
+        reason = check_sweep_lengths(lengths)
+        if reason is not None:
+            raise ValueError(f"sweep lengths {reason}")
+        if int(episodes_per_length) < 1:
+            raise ValueError(f"episodes per length must be >= 1, got {episodes_per_length}")
+        self.lengths: Tuple[float, ...] = tuple(lengths)
+        self.episodes_per_length = int(episodes_per_length)
+        self.level = 0            # index into lengths of the level being collected
+        self.counted = 0          # episodes counted at the current level
+        self.requested = False    # the current length has been sent to the environment
+        self.error: Optional[str] = None
+        self.tally = ReturnTally()
+
+    # --- state ------------------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.error is None and self.level >= len(self.lengths)
+
+    @property
+    def failed(self) -> bool:
+        return self.error is not None
+
+    @property
+    def running(self) -> bool:
+        return not (self.finished or self.failed)
+
+    @property
+    def current_length(self) -> Optional[float]:
+        return self.lengths[self.level] if self.running else None
+
+    @property
+    def status(self) -> str:
+        return "failed" if self.failed else "done" if self.finished else "running"
+
+    # --- transitions ------------------------------------------------------------------------
+    def length_requested(self) -> None:
+        """The current length was sent to the environment: count its episodes from now on."""
+        if self.running:
+            self.requested = True
+
+    def count(self, pole_length: float, episode_return: float,
+              episode: EpisodeKey = (0, 0)) -> str:
+        """Offer one finished evaluation episode; returns NOT_COUNTED, COUNTED, LEVEL_DONE or SWEEP_DONE.
+
+        After LEVEL_DONE the plan is at the next length (``requested`` is False again).
+        """
+        if not (self.running and self.requested):
+            return NOT_COUNTED
+        if length_key(pole_length) != length_key(self.lengths[self.level]):
+            return NOT_COUNTED
+        self.tally.add(self.lengths[self.level], episode_return, episode)
+        self.counted += 1
+        if self.counted < self.episodes_per_length:
+            return COUNTED
+        self.level += 1
+        self.counted = 0
+        self.requested = False
+        return SWEEP_DONE if self.finished else LEVEL_DONE
+
+    def fail(self, reason: str) -> None:
+        if self.running:
+            self.error = str(reason)
+
+    # --- description ------------------------------------------------------------------------
+    def progress(self) -> str:
+        total = len(self.lengths)
+        if self.failed:
+            return f"failed at level {self.level + 1}/{total}: {self.error}"
+        if self.finished:
+            return f"done: {total} lengths x {self.episodes_per_length} episodes"
+        return (f"level {self.level + 1}/{total}, pole_length {self.lengths[self.level]:g} m, "
+                f"{self.counted}/{self.episodes_per_length} episodes")
+
+    def as_dict(self) -> Dict[str, object]:
+        """For the JSON report."""
+        return {"lengths": list(self.lengths), "episodes_per_length": self.episodes_per_length,
+                "status": self.status, "level": self.level, "error": self.error}
