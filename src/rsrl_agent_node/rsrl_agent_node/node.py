@@ -1,0 +1,301 @@
+"""agent_node: online R-REINFORCE / R-AC (and REINFORCE + baseline) over topics.
+
+A thin rclpy adapter around the algorithm core (rsrl_agent_node.algorithms, K = 1) and the step
+protocol core (protocol.OnlineAgent; read its docstring for the per-entry rules). Subscribes
+`env/step` (rsrl_msgs/EnvStep), publishes `agent/action` (rsrl_msgs/Action) for every message
+and `agent/episode` (rsrl_msgs/EpisodeSummary) after every finished episode.
+
+- mode 'train': learns online (R-AC every step, R-REINFORCE at each episode end); needs
+  num_envs = 1 on the env node (a message with more environments is refused and dropped).
+  mode 'eval': frozen policy (sampled, or argmax with greedy:=true), for any number of envs.
+  `mode` can change at runtime; the partial episode is abandoned at a switch.
+- Checkpoints (checkpoint_dir non-empty): written atomically every checkpoint_every training
+  episodes, after max_episodes and at a clean shutdown; a restart with the same checkpoint_dir
+  resumes from the newest one (refused if its hyperparameters differ from the parameters).
+- max_episodes > 0: after that many training episodes (counted across restarts) the agent saves
+  and then, with after_training 'exit' (default), exits with code 0 so a launched training run
+  finishes; with 'eval' it switches to eval mode and keeps answering.
+Training hyperparameters (algorithm, beta, gamma, lr_actor, lr_critic, hidden, seed, env,
+checkpoint, checkpoint_dir) are fixed while the node runs: a change is refused with the reason.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from rsrl_common import arrays
+from rsrl_common.lifecycle import run
+from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
+                                    describe, validate_changes)
+from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_QOS
+from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
+
+MODES = ("train", "eval")
+AFTER_TRAINING = ("exit", "eval")
+# environment kind -> (observation size, number of actions) of the env node's models
+ENV_SPACES = {"CartPole": (4, 2), "Acrobot": (6, 3)}
+HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "hidden", "seed", "env")
+FIXED_REASON = ("is a training hyperparameter, fixed while the agent runs (the network, its Adam "
+                "state and its checkpoints belong to the current value); restart the node with "
+                "-p {name}:=VALUE (and a new checkpoint_dir) to train with another value")
+CHECKPOINT_PREFIX = "agent_"
+
+
+class AgentNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("rsrl_agent", **kwargs)
+        import torch  # heavy: imported when the node starts, not when the module is read
+        torch.set_num_threads(1)
+        from rsrl_agent_node import algorithms, protocol
+        from rsrl_agent_node.episode_stats import Progress
+
+        self.algorithms, self.protocol = algorithms, protocol
+        self._declare_parameters()
+        self.agents, origin = self._make_or_resume_agents()
+        self.online = protocol.OnlineAgent(self.agents, self.gamma, mode=self.get_parameter("mode").value,
+                                           greedy=self.get_parameter("greedy").value)
+        self.progress = Progress(window=20)
+        self.malformed = 0
+        self.refused_vectorised = 0
+        self.saved_at = None          # training_episodes of the last checkpoint written
+        self.finished = False         # max_episodes reached
+
+        self.action_publisher = self.create_publisher(Action, ACTION, STREAM_QOS)
+        self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_QOS)
+        self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS)
+        self.get_logger().info(
+            f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
+            f"lr_critic {self.lr_critic:g} hidden {self.hidden} seed {self.seed} on {self.env_kind}, "
+            f"mode {self.online.mode}; {origin}; training episodes so far "
+            f"{self.online.training_episodes}; listening on '{self.resolve_topic_name(ENV_STEP)}'")
+
+    # --- parameters ---------------------------------------------------------------------------
+    def _declare_parameters(self):
+        from rsrl_agent_node.algorithms import ALGORITHMS
+        fixed = " Fixed while the node runs."
+        self.algorithm = self.algorithms.canonical_algorithm(declare(self, "algorithm", "r_reinforce", describe(
+            "Learning algorithm: 'r_reinforce' (Alg. 1; beta = 0 is REINFORCE), 'reinforce_baseline' "
+            "(risk-neutral REINFORCE with a learned baseline, beta must be 0) or 'r_ac' (Alg. 2, online "
+            "risk-sensitive actor-critic)." + fixed, choices=ALGORITHMS)))
+        self.beta = declare(self, "beta", 0.0, describe(
+            "Risk parameter of the exponential criterion: 0 risk-neutral, < 0 risk-averse, > 0 "
+            "risk-seeking." + fixed, float_range=(-100.0, 100.0)))
+        self.gamma = declare(self, "gamma", 0.99, describe(
+            "Discount factor (also used for EpisodeSummary.discounted_return)." + fixed,
+            float_range=(1e-6, 1.0)))
+        self.lr_actor = declare(self, "lr_actor", 0.01, describe(
+            "Actor (policy) Adam learning rate alpha." + fixed, float_range=(0.0, 10.0)))
+        self.lr_critic = declare(self, "lr_critic", 0.002, describe(
+            "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline)." + fixed, float_range=(0.0, 10.0)))
+        self.hidden = declare(self, "hidden", 16, describe(
+            "Hidden units of the one-hidden-layer actor/critic networks (paper: 16 CartPole, 64 Acrobot)."
+            + fixed, int_range=(1, 4096)))
+        self.seed = declare(self, "seed", 0, describe(
+            "Seed of the initial weights and of the action sampling stream." + fixed, int_range=(0, 2**31 - 1)))
+        self.env_kind = declare(self, "env", "CartPole", describe(
+            "Environment the agent acts in; fixes the observation size and action count "
+            "(CartPole 4/2, Acrobot 6/3). Messages from another kind are dropped." + fixed,
+            choices=tuple(ENV_SPACES)))
+        if self.env_kind not in ENV_SPACES:
+            raise SystemExit(f"parameter env must be one of {list(ENV_SPACES)}, got {self.env_kind!r}")
+        mode = declare(self, "mode", "train", describe(
+            "'train': learn online (needs num_envs = 1); 'eval': frozen policy for any number of "
+            "environments. Changeable at runtime; a switch abandons the partial episode.", choices=MODES))
+        if mode not in MODES:
+            raise SystemExit(f"parameter mode must be one of {list(MODES)}, got {mode!r}")
+        declare(self, "greedy", False, describe(
+            "eval mode: act with the most probable action instead of sampling."))
+        declare(self, "checkpoint", "", describe(
+            "Checkpoint file to start from (its hyperparameters must equal the parameters); empty: "
+            "fresh weights. A newer checkpoint in checkpoint_dir takes precedence (resume)." + fixed))
+        declare(self, "checkpoint_dir", "", describe(
+            "Directory for checkpoints (empty: none). A restart with the same directory resumes from "
+            "its newest checkpoint." + fixed))
+        declare(self, "checkpoint_every", 50, describe(
+            "Write a checkpoint every this many training episodes (0: only after max_episodes and at "
+            "shutdown).", int_range=(0, 1_000_000)))
+        declare(self, "keep_checkpoints", 3, describe(
+            "How many of the newest checkpoints to keep in checkpoint_dir (older ones are deleted).",
+            int_range=(1, 1_000_000)))
+        declare(self, "max_episodes", 0, describe(
+            "Training episodes (counted across restarts) after which the agent saves and stops "
+            "training, see after_training; 0: no limit.", int_range=(0, 1_000_000_000)))
+        declare(self, "after_training", "exit", describe(
+            "What to do at max_episodes: 'exit' the node (code 0) or switch to 'eval' mode.",
+            choices=AFTER_TRAINING))
+        declare(self, "log_every", 10, describe(
+            "Log progress every this many training episodes (eval episodes: every one is logged at "
+            "debug level).", int_range=(1, 1_000_000)))
+
+        accept_integers_for_doubles(self, ["beta", "gamma", "lr_actor", "lr_critic"])
+        validate_changes(self, validators={
+            "mode": lambda v: None if v in MODES else f"must be one of {list(MODES)}, got {v!r}",
+            "after_training": lambda v: None if v in AFTER_TRAINING else f"must be one of {list(AFTER_TRAINING)}, got {v!r}",
+        }, frozen={name: FIXED_REASON.format(name=name)
+                   for name in HYPERPARAMETERS + ("checkpoint", "checkpoint_dir")})
+        self.add_post_set_parameters_callback(self.on_parameters_set)
+        for name, value in (("gamma", self.gamma), ("lr_actor", self.lr_actor), ("lr_critic", self.lr_critic)):
+            high = 1.0 if name == "gamma" else 10.0
+            reason = check_finite_in_range(value, 1e-6 if name == "gamma" else 0.0, high)
+            if reason is not None:
+                raise SystemExit(f"parameter {name} {reason}")
+
+    def on_parameters_set(self, parameters: list[Parameter]):
+        for p in parameters:
+            if p.name == "mode" and p.value != self.online.mode:
+                self.online.set_mode(p.value)
+                self.get_logger().info(
+                    f"mode {p.value}: partial episode abandoned; "
+                    + ("learning from the next step 0" if p.value == "train" else "policy frozen"))
+            elif p.name == "greedy":
+                self.online.frozen.set_greedy(p.value)
+
+    # --- agents: fresh, from a checkpoint, or resumed -----------------------------------------
+    def _make_or_resume_agents(self):
+        alg = self.algorithms
+        obs_size, num_actions = ENV_SPACES[self.env_kind]
+        try:
+            wanted = alg.make_agents(self.algorithm, obs_size, num_actions, self.hidden, beta=self.beta,
+                                     gamma=self.gamma, lr_actor=self.lr_actor, lr_critic=self.lr_critic,
+                                     seed=self.seed)
+        except ValueError as e:
+            raise SystemExit(f"invalid hyperparameters: {e}")
+        directory = self.get_parameter("checkpoint_dir").value
+        start_file = self.get_parameter("checkpoint").value
+        path = alg.latest_checkpoint(directory) if directory else None
+        origin = f"resumed from {path}" if path is not None else None
+        if path is None and start_file:
+            path, origin = Path(start_file), f"started from {start_file}"
+        if path is None:
+            return wanted, "fresh weights" + (f"; checkpoints in {directory}" if directory else "")
+        try:
+            agents = alg.load(path)
+        except alg.CheckpointError as e:
+            raise SystemExit(f"cannot load checkpoint: {e}")
+        have, want = agents.hyperparameters(), wanted.hyperparameters()
+        differ = [f"{k}: checkpoint {have.get(k)!r}, parameters {want[k]!r}" for k in want if have.get(k) != want[k]]
+        if differ:
+            raise SystemExit(f"checkpoint {path} was trained with other hyperparameters ("
+                             + "; ".join(differ) + "): pass the checkpoint's values or use another "
+                             "checkpoint_dir / checkpoint")
+        if bool(agents.pending[0]) or int(agents.t[0]) > 0:
+            agents.abandon_episode()   # the env has moved on; never continue a stale partial episode
+        agents.train = True
+        return agents, origin
+
+    def save_checkpoint(self, why: str) -> None:
+        directory = self.get_parameter("checkpoint_dir").value
+        if not directory:
+            return
+        episodes = self.online.training_episodes
+        path = Path(directory) / f"{CHECKPOINT_PREFIX}{episodes:09d}.pt"
+        self.algorithms.save(self.agents, path)
+        self.saved_at = episodes
+        keep = self.get_parameter("keep_checkpoints").value
+        old = sorted(Path(directory).glob(f"{CHECKPOINT_PREFIX}*.pt"))[:-keep]
+        for stale in old:
+            stale.unlink(missing_ok=True)
+        self.get_logger().info(f"checkpoint {path} ({why}, {episodes} training episodes)")
+
+    # --- the step loop ------------------------------------------------------------------------
+    def on_env_step(self, msg: EnvStep):
+        try:
+            if msg.header.frame_id and msg.header.frame_id != self.env_kind:
+                raise self.protocol.MalformedStep(
+                    f"message is from a {msg.header.frame_id} environment, this agent acts in {self.env_kind}")
+            entries = self.protocol.entries_from_arrays(
+                msg.env_id, msg.episode, msg.step, msg.observation_size, arrays.to_numpy(msg.observation, np.float64),
+                arrays.to_numpy(msg.reward, np.float64), msg.terminated, msg.truncated,
+                arrays.to_numpy(msg.pole_length, np.float64), ENV_SPACES[self.env_kind][0])
+        except self.protocol.MalformedStep as e:
+            self.malformed += 1
+            self.get_logger().error(f"dropped a malformed env step ({e}); malformed so far: {self.malformed}",
+                                    throttle_duration_sec=2.0)
+            return
+        if self.online.mode == "train" and len(entries) > 1:
+            self.refused_vectorised += 1
+            self.get_logger().error(
+                f"training needs num_envs = 1 on the env node, this message has {len(entries)} "
+                "environments: dropped (start the env with -p num_envs:=1, or set mode:=eval here)",
+                throttle_duration_sec=5.0)
+            return
+        mode = self.online.mode
+        answers = [self.online.answer(entry) for entry in entries]
+        self.publish_actions(entries, [a for a, _ in answers])
+        self.progress.add_steps(len(entries))
+        for record in (r for _, r in answers if r is not None):
+            self.publish_summary(record, mode)
+            if mode == "train":
+                self.after_training_episode(record)
+
+    def publish_actions(self, entries, actions):
+        msg = Action()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.env_id = arrays.uint32s([e.env_id for e in entries])
+        msg.episode = arrays.uint32s([e.episode for e in entries])
+        msg.step = arrays.uint32s([e.step for e in entries])
+        msg.action = arrays.int32s(actions)
+        self.action_publisher.publish(msg)
+
+    def publish_summary(self, record, mode: str):
+        msg = EpisodeSummary()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.env_id, msg.episode, msg.mode = record.env_id, record.episode, mode
+        msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
+        msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
+        msg.algorithm, msg.beta, msg.training_episodes = self.algorithm, self.beta, record.training_episodes
+        self.summary_publisher.publish(msg)
+        if mode == "eval":
+            self.get_logger().debug(
+                f"eval env {record.env_id} episode {record.episode}: return {record.episode_return:g} "
+                f"at pole length {record.pole_length:g}")
+
+    def after_training_episode(self, record):
+        n = record.training_episodes
+        self.progress.add_return(record.episode_return)
+        if n % self.get_parameter("log_every").value == 0:
+            self.get_logger().info(
+                f"train episode {n}: return {record.episode_return:g}, mean of last "
+                f"{len(self.progress.returns)} {self.progress.running_mean:.1f}, "
+                f"{self.progress.steps_per_second():.0f} steps/s")
+        every = self.get_parameter("checkpoint_every").value
+        max_episodes = self.get_parameter("max_episodes").value
+        if max_episodes and n >= max_episodes:
+            self.finish_training(n)
+        elif every and n % every == 0:
+            self.save_checkpoint(f"every {every} episodes")
+
+    def finish_training(self, n: int):
+        self.finished = True
+        self.save_checkpoint(f"max_episodes {self.get_parameter('max_episodes').value} reached")
+        if self.get_parameter("after_training").value == "eval":
+            self.set_parameters([Parameter("mode", Parameter.Type.STRING, "eval")])
+            self.get_logger().info(f"training finished after {n} episodes; now in eval mode")
+            return
+        self.get_logger().info(f"training finished after {n} episodes; exiting")
+        raise SystemExit(0)
+
+    def on_shutdown(self):
+        if self.online.training_episodes != self.saved_at:
+            self.save_checkpoint("shutdown")
+        # the last summary (and answer) must reach reliable subscribers before the process ends
+        for publisher in (self.action_publisher, self.summary_publisher):
+            if publisher.get_subscription_count() > 0:
+                publisher.wait_for_all_acked(Duration(seconds=1.0))
+        self.get_logger().info(
+            f"shutting down: {self.online.training_episodes} training episodes, "
+            f"{int(self.agents.updates_done[0])} updates; unexpected entries: "
+            f"{dict(self.online.counts) or 'none'}; abandoned episodes: {dict(self.online.abandoned) or 'none'}; "
+            f"malformed messages: {self.malformed}; refused multi-env messages: {self.refused_vectorised}")
+
+
+def main(args=None):
+    raise SystemExit(run(AgentNode, args))
+
+
+if __name__ == "__main__":
+    main()

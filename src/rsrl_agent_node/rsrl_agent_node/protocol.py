@@ -1,0 +1,268 @@
+"""The agent side of the env <-> agent step protocol, as a pure core (no rclpy).
+
+The agent node is a thin adapter around `OnlineAgent`: every entry of an EnvStep message goes
+through `OnlineAgent.answer(entry)`, which returns the action to send back and, when an episode
+ended, its EpisodeRecord. The calls it makes on the algorithm core are exactly those of
+local_loop.run_episodes (act, observe, act, observe, ...), so a run over topics and an in-process
+run with the same seeds end with the same parameters.
+
+Protocol (per environment, lockstep):
+- an episode starts with step 0; after answering (e, t) the agent expects (e, t + 1), or
+  (e + 1, 0) after answering a terminated/truncated entry;
+- a terminated/truncated entry is observed (its final observation is needed to bootstrap a
+  truncation) and answered with action 0 *without* calling act() -- the env ignores that action,
+  and not drawing keeps the core's random stream equal to the local loop's;
+- a duplicate of the entry answered last (the env's resend) gets the same action again, with no
+  learning and no new draw;
+- anything else unexpected (an old episode, a gap in steps, a step 0 in the middle of an episode
+  = env reset or restart) abandons the partial episode (core's abandon_episode: nothing is
+  learnt from it), is counted by reason, and is still answered -- by a frozen copy of the
+  policy, so the loop never deadlocks -- until the next step 0 resynchronises.
+In eval mode every environment is acted for by a frozen copy of the policy (one K = 1 copy per
+environment: the core's act() takes [K, D] for K agents, so N environments need N copies);
+only complete episodes (seen from step 0) are reported.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .algorithms import agents_from_state
+from .episode_stats import EpisodeAccumulator, EpisodeRecord
+
+# EnvStep reasons counted per entry
+DUPLICATE = "duplicate"            # the env's resend of the entry answered last
+RESTART = "restart"                # step 0 in the middle of an episode (env reset / restarted)
+EPISODE_JUMP = "episode_jump"      # a new episode with another id than expected (between episodes)
+OLD_EPISODE = "old_episode"        # an entry of an episode before the current one
+FUTURE_EPISODE = "future_episode"  # an entry of a later episode that did not start at step 0
+GAP = "gap"                        # steps missing within the current episode
+STALE_STEP = "stale_step"          # an older step of the current episode (not the last answered)
+UNSYNCHRONISED = "unsynchronised"  # mid-episode entry while waiting for a step 0
+MODE_SWITCH = "mode_switch"        # train <-> eval switch (abandons the partial episode)
+RESUMED = "resumed"                # a partial episode inside a loaded checkpoint
+
+
+class MalformedStep(ValueError):
+    """An EnvStep whose arrays cannot be read as N consistent entries."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    env_id: int
+    episode: int
+    step: int
+    observation: np.ndarray   # [D] float64
+    reward: float
+    terminated: bool
+    truncated: bool
+    pole_length: float
+
+    @property
+    def done(self) -> bool:
+        return self.terminated or self.truncated
+
+
+def entries_from_arrays(env_id, episode, step, observation_size, observation, reward, terminated,
+                        truncated, pole_length, expected_observation_size: int) -> List[Entry]:
+    """Split one EnvStep's arrays into entries; MalformedStep says what is wrong."""
+    n = len(env_id)
+    lengths = {"episode": len(episode), "step": len(step), "reward": len(reward),
+               "terminated": len(terminated), "truncated": len(truncated), "pole_length": len(pole_length)}
+    if n == 0:
+        raise MalformedStep("no environments in the message")
+    bad = {k: v for k, v in lengths.items() if v != n}
+    if bad:
+        raise MalformedStep(f"arrays of different lengths: env_id {n}, " +
+                            ", ".join(f"{k} {v}" for k, v in bad.items()))
+    if int(observation_size) != int(expected_observation_size):
+        raise MalformedStep(f"observation_size {observation_size}, but this agent's environment "
+                            f"has {expected_observation_size}")
+    obs = np.asarray(observation, dtype=np.float64)
+    if obs.size != n * expected_observation_size:
+        raise MalformedStep(f"observation has {obs.size} values, expected {n} x {expected_observation_size}")
+    obs = obs.reshape(n, expected_observation_size)
+    rew = np.asarray(reward, dtype=np.float64)
+    if not (np.isfinite(obs).all() and np.isfinite(rew).all()):
+        raise MalformedStep("observation or reward contains inf/NaN")
+    if len(set(int(i) for i in env_id)) != n:
+        raise MalformedStep("an env_id appears twice")
+    return [Entry(int(env_id[i]), int(episode[i]), int(step[i]), obs[i], float(rew[i]),
+                  bool(terminated[i]), bool(truncated[i]), float(pole_length[i])) for i in range(n)]
+
+
+class EnvSync:
+    """Where one environment's episode stands from the agent's point of view."""
+
+    def __init__(self):
+        self.expected: Optional[Tuple[int, int]] = None   # None: waiting for a step 0
+        self.last: Optional[Tuple[int, int, int]] = None  # (episode, step, action) answered last
+        self.in_episode = False                           # an episode is being played from step 0
+
+    def classify(self, e: int, t: int) -> Tuple[str, Optional[str]]:
+        """('duplicate'|'next'|'start'|'unexpected', reason or None)."""
+        if self.last is not None and (e, t) == self.last[:2]:
+            return "duplicate", DUPLICATE
+        if self.expected is not None and (e, t) == self.expected:
+            return ("start" if t == 0 else "next"), None
+        if t == 0:
+            if self.in_episode:
+                return "start", RESTART
+            return "start", (EPISODE_JUMP if self.expected is not None else None)
+        if self.expected is None:
+            return "unexpected", UNSYNCHRONISED
+        exp_e, exp_t = self.expected
+        if e < exp_e:
+            return "unexpected", OLD_EPISODE
+        if e > exp_e:
+            return "unexpected", FUTURE_EPISODE
+        return "unexpected", (GAP if t > exp_t else STALE_STEP)
+
+    def answered(self, e: int, t: int, action: int, done: bool, synced: bool) -> None:
+        self.last = (e, t, int(action))
+        if not synced:
+            self.expected, self.in_episode = None, False
+        elif done:
+            self.expected, self.in_episode = (e + 1, 0), False
+        else:
+            self.expected, self.in_episode = (e, t + 1), True
+
+    def desync(self) -> None:
+        self.expected, self.in_episode = None, False
+
+
+class FrozenPolicy:
+    """Frozen K = 1 copies of the agent (one per environment), refreshed when the agent learnt."""
+
+    def __init__(self, agents, greedy: bool = False):
+        self.agents = agents
+        self.greedy = bool(greedy)
+        self.copies: Dict[int, object] = {}
+        self._version = None
+
+    def _copy(self, env_id: int):
+        version = (int(self.agents.updates_done.sum()), int(self.agents.episodes_completed.sum()))
+        if version != self._version:
+            self.copies, self._version = {}, version
+        if env_id not in self.copies:
+            state = self.agents.state_dict()
+            # environment i samples from its own counter-based stream (seed + i), weights unchanged
+            state["hyper"] = dict(state["hyper"], seed=[int(s) + env_id for s in state["hyper"]["seed"]])
+            copy = agents_from_state(state)
+            copy.train = False
+            copy.greedy = self.greedy
+            self.copies[env_id] = copy
+        return self.copies[env_id]
+
+    def set_greedy(self, greedy: bool) -> None:
+        self.greedy = bool(greedy)
+        for copy in self.copies.values():
+            copy.greedy = self.greedy
+
+    def act(self, env_id: int, observation: np.ndarray) -> int:
+        return int(self._copy(env_id).act(observation[None])[0])
+
+
+class OnlineAgent:
+    """One learning agent (K = 1) answering env entries; eval mode acts frozen for N envs."""
+
+    def __init__(self, agents, gamma: float, mode: str = "train", greedy: bool = False):
+        if agents.K != 1:
+            raise ValueError(f"the online agent drives K = 1 agents, got K = {agents.K}")
+        self.agents = agents
+        self.gamma = float(gamma)
+        self.frozen = FrozenPolicy(agents, greedy)
+        self.mode = mode
+        self.train_sync = EnvSync()
+        self.train_episode = EpisodeAccumulator(gamma)
+        self.eval_syncs: Dict[int, EnvSync] = {}
+        self.eval_episodes: Dict[int, EpisodeAccumulator] = {}
+        self.counts: Counter = Counter()      # unexpected entries by reason
+        self.abandoned: Counter = Counter()   # training episodes abandoned by reason
+        self.steps = 0                        # entries answered with a real action choice
+
+    @property
+    def training_episodes(self) -> int:
+        return int(self.agents.episodes_completed[0])
+
+    def abandon(self, reason: str) -> None:
+        """Drop the partial training episode (nothing is learnt from it)."""
+        if self.train_sync.in_episode or bool(self.agents.t[0] > 0) or bool(self.agents.pending[0]):
+            self.agents.abandon_episode()
+            self.abandoned[reason] += 1
+        self.train_sync.desync()
+
+    def set_mode(self, mode: str) -> None:
+        if mode == self.mode:
+            return
+        self.abandon(MODE_SWITCH)
+        for sync in self.eval_syncs.values():
+            sync.desync()
+        self.mode = mode
+
+    def answer(self, entry: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
+        if self.mode == "train":
+            return self._answer_training(entry)
+        return self._answer_eval(entry)
+
+    # --- training: the core learns ------------------------------------------------------------
+    def _answer_training(self, x: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
+        sync = self.train_sync
+        kind, reason = sync.classify(x.episode, x.step)
+        if reason is not None:
+            self.counts[reason] += 1
+        if kind == "duplicate":
+            return sync.last[2], None
+        if kind == "start":
+            if reason == RESTART:
+                self.abandon(RESTART)
+            action = int(self.agents.act(x.observation[None])[0])
+            self.train_episode.start(x.pole_length)
+            self.steps += 1
+            sync.answered(x.episode, x.step, action, done=False, synced=True)
+            return action, None
+        if kind == "next":
+            self.agents.observe(np.array([x.reward], dtype=np.float64), x.observation[None],
+                                np.array([x.terminated]), np.array([x.truncated]))
+            self.train_episode.add(x.reward)
+            if x.done:
+                record = self.train_episode.finish(x.env_id, x.episode, x.terminated, self.training_episodes)
+                sync.answered(x.episode, x.step, 0, done=True, synced=True)
+                return 0, record
+            action = int(self.agents.act(x.observation[None])[0])
+            self.steps += 1
+            sync.answered(x.episode, x.step, action, done=False, synced=True)
+            return action, None
+        # unexpected: never learn from the partial episode; keep the loop going frozen
+        self.abandon(reason)
+        action = 0 if x.done else self.frozen.act(x.env_id, x.observation)
+        sync.answered(x.episode, x.step, action, done=x.done, synced=False)
+        return action, None
+
+    # --- evaluation: frozen policy, every environment -----------------------------------------
+    def _answer_eval(self, x: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
+        sync = self.eval_syncs.setdefault(x.env_id, EnvSync())
+        episode = self.eval_episodes.setdefault(x.env_id, EpisodeAccumulator(self.gamma))
+        kind, reason = sync.classify(x.episode, x.step)
+        if reason is not None:
+            self.counts[reason] += 1
+        if kind == "duplicate":
+            return sync.last[2], None
+        if kind == "start":
+            episode.start(x.pole_length)
+        elif kind == "next":
+            episode.add(x.reward)
+        record = None
+        synced = kind in ("start", "next")
+        if x.done:
+            action = 0
+            if synced:
+                record = episode.finish(x.env_id, x.episode, x.terminated, self.training_episodes)
+        else:
+            action = self.frozen.act(x.env_id, x.observation)
+            self.steps += 1
+        sync.answered(x.episode, x.step, action, done=x.done, synced=synced)
+        return action, record

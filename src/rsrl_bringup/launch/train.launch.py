@@ -1,0 +1,52 @@
+"""ROS 2 launch file of the training graph (needs a full ROS install with launch_ros):
+
+    ros2 launch rsrl_bringup train.launch.py env:=CartPole algorithm:=r_ac beta:=-0.001 episodes:=500
+
+The nodes and their parameters come from rsrl_bringup.launch_graph.train_graph(), the same
+description `rsrl launch train` uses. The launch ends when the agent exits after its episodes.
+"""
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from rsrl_bringup.launch_graph import train_graph
+
+ARGUMENTS = {
+    "env": ("CartPole", "CartPole or Acrobot"),
+    "algorithm": ("r_reinforce", "r_reinforce | reinforce_baseline | r_ac"),
+    "beta": ("0.0", "risk parameter (0 = risk-neutral)"),
+    "episodes": ("500", "training episodes; the launch ends after them"),
+    "seed": ("0", "seed of the env and the agent"),
+    "max_episode_steps": ("200", "episode cap (paper: 200)"),
+    "eval": ("false", "also start the evaluator node"),
+    "checkpoint_dir": ("", "agent checkpoint directory (empty: none)"),
+    "namespace": ("", "namespace of the whole graph, e.g. /run1"),
+}
+
+
+def _nodes(context):
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    graph = train_graph(env=value["env"], algorithm=value["algorithm"], beta=float(value["beta"]),
+                        episodes=int(value["episodes"]), seed=int(value["seed"]),
+                        max_episode_steps=int(value["max_episode_steps"]),
+                        evaluate=value["eval"].lower() in ("1", "true", "yes"),
+                        checkpoint_dir=value["checkpoint_dir"])
+    actions = []
+    for spec in graph:
+        node = Node(package=spec.package, executable=spec.executable, name=spec.name,
+                    namespace=value["namespace"], parameters=[spec.parameters], output="screen")
+        actions.append(node)
+        if spec.key == "agent":
+            actions.append(RegisterEventHandler(OnProcessExit(
+                target_action=node, on_exit=[EmitEvent(event=Shutdown(reason="agent finished"))])))
+    return actions
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, (default, text) in ARGUMENTS.items()]
+        + [OpaqueFunction(function=_nodes)])

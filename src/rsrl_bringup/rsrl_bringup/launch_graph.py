@@ -1,0 +1,258 @@
+"""`rsrl launch`: start the rsrl node graph the way `ros2 run` would, stop it on Ctrl-C.
+
+For pip-only setups without `ros2 launch`. Each node is found like `ros2 run PKG EXE` finds it
+(ament index -> <prefix>/lib/<pkg>/<exe>) and started with
+`--ros-args -p name:=value ... [-r __ns:=NAMESPACE]`. Every output line of a child is prefixed
+with its name. `rsrl launch train` exits when the agent has trained its episodes (the agent node
+exits by itself at max_episodes), with the agent's exit code. Ctrl-C (or SIGTERM) stops every
+child: SIGINT to each, a grace period, then SIGKILL for stragglers -- no orphans.
+
+The graph itself (which nodes, which parameters) is `train_graph()`, shared with the ROS 2
+launch file share/rsrl_bringup/launch/train.launch.py.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+ENV_KINDS = ("CartPole", "Acrobot")
+STOP_GRACE_SECONDS = 10.0
+_EPISODE_LINE = re.compile(r"train episode (\d+): return ([-\d.e+]+), mean of last \d+ ([-\d.e+na]+)")
+
+
+@dataclass
+class NodeSpec:
+    key: str                   # short name: prefixes its output, and `-p KEY:name:=value` targets it
+    package: str
+    executable: str
+    name: str                  # the ROS node name (the node's default)
+    parameters: Dict[str, object] = field(default_factory=dict)
+
+
+def train_graph(env: str = "CartPole", algorithm: str = "r_reinforce", beta: float = 0.0,
+                episodes: int = 500, seed: int = 0, max_episode_steps: int = 200,
+                evaluate: bool = False, checkpoint_dir: str = "") -> List[NodeSpec]:
+    """The training graph: env (lockstep, one environment) + agent (+ evaluator)."""
+    graph = [
+        NodeSpec("env", "rsrl_env_node", "env_node", "rsrl_env", {
+            "env": env, "seed": int(seed), "max_episode_steps": int(max_episode_steps),
+            "num_envs": 1, "mode": "lockstep"}),
+        NodeSpec("agent", "rsrl_agent_node", "agent_node", "rsrl_agent", {
+            "env": env, "algorithm": algorithm, "beta": float(beta), "seed": int(seed),
+            "mode": "train", "max_episodes": int(episodes), "after_training": "exit",
+            "checkpoint_dir": checkpoint_dir, "log_every": max(1, int(episodes) // 20)}),
+    ]
+    if evaluate:
+        graph.append(NodeSpec("eval", "rsrl_eval_node", "eval_node", "rsrl_eval", {}))
+    return graph
+
+
+def ros_value(value) -> str:
+    """A parameter value as `-p name:=VALUE` text (ROS reads it as YAML)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str) and value == "":
+        return "''"
+    return str(value)
+
+
+def executable_path(package: str, executable: str) -> str:
+    """`ros2 run`'s lookup: <prefix of package in the ament index>/lib/<package>/<executable>."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise SystemExit(f"package {package!r} not found in the ament index (AMENT_PREFIX_PATH): "
+                         "is the workspace built and `source env.sh` done?")
+    path = os.path.join(prefix, "lib", package, executable)
+    if not (os.path.isfile(path) and os.access(path, os.X_OK)):
+        raise SystemExit(f"{path} is not an executable: is the workspace built?")
+    return path
+
+
+def command_line(spec: NodeSpec, namespace: str = "") -> List[str]:
+    args = [executable_path(spec.package, spec.executable), "--ros-args"]
+    for name, value in spec.parameters.items():
+        args += ["-p", f"{name}:={ros_value(value)}"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
+    return args
+
+
+def apply_overrides(graph: List[NodeSpec], overrides: List[str]) -> None:
+    """`-p KEY:name:=value` (value kept as text: ROS parses it) onto the graph's nodes."""
+    keys = {spec.key: spec for spec in graph}
+    for text in overrides:
+        match = re.fullmatch(r"([A-Za-z_]\w*):([A-Za-z_][\w.]*):=(.*)", text)
+        if not match:
+            raise SystemExit(f"-p {text!r}: expected NODE:name:=value, NODE one of {sorted(keys)}")
+        key, name, value = match.groups()
+        if key not in keys:
+            raise SystemExit(f"-p {text!r}: no node {key!r} in this graph (nodes: {sorted(keys)})")
+        keys[key].parameters[name] = _Raw(value)
+
+
+class _Raw(str):
+    """An override given on the command line: passed to ROS verbatim."""
+
+
+def _child_environment() -> Dict[str, str]:
+    env = os.environ.copy()
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # DDS stays on this machine
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _child_setup():  # runs in the child between fork and exec
+    os.setpgid(0, 0)          # its own process group: a terminal Ctrl-C reaches only the launcher,
+    signal.signal(signal.SIGINT, signal.SIG_DFL)   # which forwards it (even if we run in background)
+
+
+class Child:
+    def __init__(self, spec: NodeSpec, args: List[str], env: Dict[str, str]):
+        self.spec = spec
+        self.popen = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, env=env, preexec_fn=_child_setup)
+        self.thread: Optional[threading.Thread] = None
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def signal(self, signum) -> None:
+        if self.alive():
+            try:
+                os.killpg(self.popen.pid, signum)
+            except ProcessLookupError:
+                pass
+
+
+class Launcher:
+    def __init__(self, graph: List[NodeSpec], namespace: str = "", episodes: Optional[int] = None,
+                 out=sys.stdout):
+        self.graph, self.namespace, self.episodes, self.out = graph, namespace, episodes, out
+        self.children: List[Child] = []
+        self._lock = threading.Lock()
+        width = max(len(s.key) for s in graph)
+        self._prefix = {s.key: f"[{s.key}]".ljust(width + 3) for s in graph}
+
+    def say(self, text: str) -> None:
+        with self._lock:
+            self.out.write(text + "\n")
+            self.out.flush()
+
+    def _pump(self, child: Child) -> None:
+        prefix = self._prefix[child.spec.key]
+        for raw in iter(child.popen.stdout.readline, b""):
+            line = raw.decode(errors="replace").rstrip("\n")
+            self.say(prefix + line)
+            match = _EPISODE_LINE.search(line) if child.spec.key == "agent" and self.episodes else None
+            if match:
+                n = int(match.group(1))
+                self.say(f"[rsrl] training {n}/{self.episodes} episodes "
+                         f"({100.0 * n / self.episodes:.0f}%), mean return {match.group(3)}")
+        child.popen.stdout.close()
+
+    def start(self) -> None:
+        env = _child_environment()
+        commands = [(spec, command_line(spec, self.namespace)) for spec in self.graph]
+        for spec, args in commands:   # all forks before any reader thread exists
+            self.say(f"[rsrl] starting {spec.key}: {' '.join(args)}")
+            self.children.append(Child(spec, args, env))
+        for child in self.children:
+            child.thread = threading.Thread(target=self._pump, args=(child,), daemon=True)
+            child.thread.start()
+
+    def wait(self, until_key: str = "agent") -> int:
+        """Block until the `until_key` child exits (its code) or another child dies (1)."""
+        while True:
+            for child in self.children:
+                code = child.popen.poll()
+                if code is None:
+                    continue
+                if child.spec.key == until_key:
+                    self.say(f"[rsrl] {child.spec.key} finished with exit code {code}")
+                    return code
+                self.say(f"[rsrl] {child.spec.key} exited unexpectedly with code {code}; stopping the graph")
+                return 1 if code == 0 else code
+            time.sleep(0.1)
+
+    def stop(self, grace: float = STOP_GRACE_SECONDS) -> None:
+        """SIGINT to every live child, wait up to `grace` s, SIGKILL the rest."""
+        for child in self.children:
+            child.signal(signal.SIGINT)
+        deadline = time.monotonic() + grace
+        for child in self.children:
+            try:
+                child.popen.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.say(f"[rsrl] {child.spec.key} did not stop within {grace:g} s: SIGKILL")
+                child.signal(signal.SIGKILL)
+                child.popen.wait()
+        for child in self.children:
+            if child.thread is not None:
+                child.thread.join(2.0)
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("graph", choices=["train"], help="which graph to start (train: env + agent [+ eval])")
+    parser.add_argument("--env", choices=ENV_KINDS, default="CartPole")
+    parser.add_argument("--algorithm", default="r_reinforce", help="r_reinforce | reinforce_baseline | r_ac")
+    parser.add_argument("--beta", type=float, default=0.0, help="risk parameter (0 = risk-neutral)")
+    parser.add_argument("--episodes", type=int, default=500, help="training episodes, then the graph stops")
+    parser.add_argument("--namespace", default="", help="run the whole graph under this namespace, e.g. /run1")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the env and the agent")
+    parser.add_argument("--max-episode-steps", type=int, default=200, help="episode cap (paper: 200)")
+    parser.add_argument("--eval", dest="evaluate", action=argparse.BooleanOptionalAction, default=False,
+                        help="also start the evaluator node (default: --no-eval)")
+    parser.add_argument("--checkpoint-dir", default="", help="agent checkpoints (resume on restart)")
+    parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",
+                        help="set a parameter of one node (NODE: env, agent, eval), e.g. -p agent:lr_actor:=0.005")
+    parser.add_argument("--print", dest="print_only", action="store_true",
+                        help="print the commands and exit without starting anything")
+
+
+def main(args) -> int:
+    if args.episodes < 1:
+        raise SystemExit("--episodes must be >= 1")
+    if args.namespace and not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", args.namespace):
+        raise SystemExit(f"--namespace {args.namespace!r}: expected an absolute ROS namespace such as /run1")
+    graph = train_graph(env=args.env, algorithm=args.algorithm, beta=args.beta, episodes=args.episodes,
+                        seed=args.seed, max_episode_steps=args.max_episode_steps,
+                        evaluate=args.evaluate, checkpoint_dir=args.checkpoint_dir)
+    apply_overrides(graph, args.overrides)
+    if args.print_only:
+        for spec in graph:
+            print(" ".join(command_line(spec, args.namespace)))
+        return 0
+    launcher = Launcher(graph, args.namespace, episodes=args.episodes)
+    # Ctrl-C / SIGTERM -> KeyboardInterrupt, even if we were started with SIGINT ignored (background)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    code = 130
+    try:
+        launcher.start()
+        code = launcher.wait("agent")
+    except KeyboardInterrupt:
+        launcher.say("[rsrl] interrupted: stopping every node")
+        code = 130
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)   # a second Ctrl-C must not orphan children
+        launcher.stop()
+        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    launcher.say(f"[rsrl] all nodes stopped; exit code {code}")
+    return code
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
