@@ -3,14 +3,18 @@
 rclpy's own signal handler shuts the context down before our code runs, so a node could no
 longer log its final summary. We take SIGINT/SIGTERM ourselves: the node gets `on_shutdown()`
 while its context is still valid, then it is destroyed and rclpy shut down; the exit code is 0.
+Python only raises KeyboardInterrupt between bytecodes, so the executor is spun with a short
+timeout: a node with nothing to do still notices Ctrl-C within SPIN_TIMEOUT seconds.
 """
 from __future__ import annotations
 
 import signal
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+
+SPIN_TIMEOUT = 0.2  # s
 
 
 def _raise_keyboard_interrupt(signum, frame):
@@ -24,7 +28,10 @@ def run(node_factory, args=None) -> int:
     code = 0
     try:
         node = node_factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as stop:  # a node refusing its start-up parameters

@@ -19,6 +19,7 @@ what lets the node move on, so the agent always sees every final observation fir
 """
 from __future__ import annotations
 
+import time
 from collections import Counter
 
 import numpy as np
@@ -59,6 +60,7 @@ class EnvNode(Node):
         self.answered = np.zeros(n, dtype=bool)       # lockstep: valid action in for this step
         self.dropped = Counter()                      # reason -> count of dropped action entries
         self.steps_taken = 0
+        self.last_publish = time.monotonic()
 
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_QOS)
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS)
@@ -163,8 +165,8 @@ class EnvNode(Node):
             self.destroy_timer(self.timer)
         if self.mode == "realtime":
             self.timer = self.create_timer(1.0 / self.get_parameter("rate_hz").value, self.advance)
-        else:
-            self.timer = self.create_timer(self.get_parameter("resend_period").value, self.resend)
+        else:  # checks 4x per period, so an unanswered step waits between 1 and 1.25 periods
+            self.timer = self.create_timer(self.get_parameter("resend_period").value / 4, self.resend)
 
     # --- stepping -----------------------------------------------------------------------------
     def advance(self):
@@ -197,9 +199,12 @@ class EnvNode(Node):
         msg.truncated = arrays.bools(self.truncated)
         msg.pole_length = arrays.float64s(self.env.pole_length)
         self.step_publisher.publish(msg)
+        self.last_publish = time.monotonic()
 
     def resend(self):
-        if not self.answered.all():
+        """lockstep: publish the current step again if it has gone unanswered for resend_period."""
+        waited = time.monotonic() - self.last_publish
+        if not self.answered.all() and waited >= self.get_parameter("resend_period").value:
             self.publish_step()
 
     def on_action(self, msg: Action):
