@@ -219,6 +219,74 @@ def test_tiny_beta_matches_beta_zero_direction(algorithm):
         assert _cos(grads[beta], grads[0.0]) > 0.999
 
 
+# ----------------------------------------------------------------------------- closed form vs autograd
+def _batched_forward(net, flat, x):
+    """BatchedMLP.forward on an explicit flat parameter tensor (so autograd can differentiate it)."""
+    w1, b1, w2, b2 = net.unflatten(flat)
+    squeeze = x.dim() == 2
+    x = x.unsqueeze(1) if squeeze else x
+    y = torch.bmm(torch.relu(torch.bmm(x, w1) + b1.unsqueeze(1)), w2) + b2.unsqueeze(1)
+    return y.squeeze(1) if squeeze else y
+
+
+@pytest.mark.parametrize("algorithm", ["r_ac", "r_reinforce", "reinforce_baseline"])
+def test_closed_form_gradients_equal_autograd(algorithm):
+    """The hot path differentiates the MLPs in closed form; here every update's gradients are
+    recomputed with torch.autograd on the same losses (K = 3, mixed beta) and must be bit-identical
+    (the closed form runs autograd's own backward kernels in its order)."""
+    from rsrl_agent_node.algorithms.weights import (r_reinforce_unit, r_reinforce_weights, reward_to_go,
+                                                    td_error)
+    betas = [0.0, 0.0, 0.0] if algorithm == "reinforce_baseline" else [-0.6, 0.0, 0.6]
+    ag = make_agents(algorithm, D, A, H, beta=betas, gamma=0.9, lr_actor=0.05, lr_critic=0.05, seed=[41, 42, 43])
+    K, gamma = ag.K, 0.9
+    beta = torch.tensor(betas, dtype=torch.float64)
+    torch.manual_seed(3)
+    checked = 0
+    for episode in range(3):
+        T = 3 + episode
+        obs = torch.randn(T + 1, K, D, dtype=torch.float64)
+        rew = torch.randn(T, K, dtype=torch.float64)
+        acts = []
+        for t in range(T):
+            acts.append(ag.act(obs[t]))
+            fa = ag.actor.flat.detach().clone().requires_grad_(True)
+            fc = ag.critic.flat.detach().clone().requires_grad_(True) if ag.has_critic else None
+            last = t == T - 1
+            term, trunc = torch.full((K,), last and episode != 1), torch.full((K,), last and episode == 1)
+            updated = ag.observe(rew[t], obs[t + 1], term, trunc)
+            if algorithm == "r_ac":
+                s, a = obs[t], acts[t]
+                log_pi = torch.log_softmax(_batched_forward(ag.actor, fa, s), -1).gather(-1, a[:, None]).squeeze(-1)
+                v_s = _batched_forward(ag.critic, fc, s).squeeze(-1)
+                v_next = _batched_forward(ag.critic, fc.detach(), obs[t + 1]).squeeze(-1)
+                w = phi(td_error(rew[t], v_s.detach(), v_next, term, gamma), beta)
+                ref = {"actor": torch.autograd.grad(-(w * log_pi).sum(), [fa])[0],
+                       "critic": torch.autograd.grad(-(w * v_s).sum(), [fc])[0]}
+            elif last:
+                x, a = obs[:T].transpose(0, 1), torch.stack(acts, 1)              # [K, T, ...]
+                r = rew.transpose(0, 1)
+                valid = torch.ones(K, T, dtype=torch.bool)
+                R = reward_to_go(r, valid, gamma)
+                log_pi = torch.log_softmax(_batched_forward(ag.actor, fa, x), -1).gather(-1, a[..., None]).squeeze(-1)
+                if algorithm == "r_reinforce":
+                    w = r_reinforce_weights(R, valid, beta, gamma, r_reinforce_unit(R, valid, beta))
+                    ref = {"actor": torch.autograd.grad(-(w * log_pi).sum(), [fa])[0]}
+                else:
+                    V = _batched_forward(ag.critic, fc, x).squeeze(-1)
+                    w = gamma ** torch.arange(T, dtype=torch.float64) * (R - V.detach())
+                    ref = {"actor": torch.autograd.grad(-(w * log_pi).sum(), [fa])[0],
+                           "critic": torch.autograd.grad(((V - R) ** 2).mean(dim=1).sum(), [fc])[0]}
+            else:
+                assert not updated.any()
+                continue
+            assert updated.all()
+            for net, g in ref.items():
+                ours = torch.cat([p.reshape(K, -1) for p in ag.last_grads[net]], dim=1)
+                assert torch.equal(ours, g), (net, (ours - g).abs().max())
+                checked += 1
+    assert checked == {"r_ac": 24, "r_reinforce": 3, "reinforce_baseline": 6}[algorithm]
+
+
 # ----------------------------------------------------------------------------- signs
 @pytest.mark.parametrize("algorithm", ["r_reinforce", "r_ac"])
 def test_every_beta_sign_moves_toward_the_better_arm(algorithm):

@@ -13,6 +13,12 @@ Online interface (identical for a ROS topic loop and a local gymnasium loop):
     agents.observe(reward, next_obs, terminated, truncated)   # [K], [K, D], [K] bool, [K] bool
 After a done (terminated or truncated) the next act() starts a new episode for that agent (t = 0);
 next_obs at a done is the *final* observation of the episode (used to bootstrap a truncation).
+
+Speed (issue 9): the per-step path has no autograd -- the gradients of the one-hidden-layer MLPs
+are written out (policy.BatchedMLP.backward, the same kernels autograd would run, so the same
+bits), episode bookkeeping lives in numpy arrays (public counters are torch snapshots of them),
+uniforms are pre-drawn in blocks (the stream is a pure function of (seed, counter)), and an
+R-REINFORCE update touches only the agents whose episode ended.
 """
 from __future__ import annotations
 
@@ -21,12 +27,11 @@ from typing import Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from .batched_adam import BatchedAdam
 from .policy import DTYPE, BatchedMLP
-from .rng import sample_categorical, uniforms
-from .weights import (phi, r_reinforce_unit, r_reinforce_weights, reward_to_go, td_error)
+from .rng import mixed_seeds, sample_categorical_np, uniform_block
+from .weights import gamma_powers, r_reinforce_weights_np, reward_to_go_prefix
 
 ALGORITHMS = ("r_reinforce", "reinforce_baseline", "r_ac")
 _ALIASES = {
@@ -58,11 +63,48 @@ def _length(x) -> int:
     return 1
 
 
+def _np(x):
+    """numpy view of a tensor (no copy), anything else as given."""
+    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else x
+
+
+def _snapshot(name: str, doc: str):
+    """A public per-agent tensor backed by the numpy array self._<name>: reading gives a copy (a
+    snapshot, as when it was rebuilt every step), assigning copies the values in."""
+    private = "_" + name
+
+    def get(self) -> torch.Tensor:
+        return torch.from_numpy(getattr(self, private).copy())
+
+    def set(self, value) -> None:
+        arr = getattr(self, private)
+        arr[...] = np.asarray(_np(value)).reshape(arr.shape)
+        self._state_changed()
+
+    return property(get, set, doc=doc)
+
+
+_STATE = ("rng_counter", "t", "pending", "last_obs", "last_action", "episode_return",
+          "episodes_completed", "updates_done", "steps_done", "last_episode_return")
+_UNIFORM_BLOCK = 64
+
+
 class BatchedAgents:
     """Common part: the actor pi(a|s; theta), sampling, episode bookkeeping, counters."""
 
     algorithm = "base"
     has_critic = False
+
+    rng_counter = _snapshot("rng_counter", "int64 [K]: uniforms drawn so far (sampling state)")
+    t = _snapshot("t", "int64 [K]: step index within the current episode")
+    pending = _snapshot("pending", "bool [K]: act() called, observe() due")
+    last_obs = _snapshot("last_obs", "float64 [K, D]: s_t of the last act()")
+    last_action = _snapshot("last_action", "int64 [K]: a_t of the last act()")
+    episode_return = _snapshot("episode_return", "float64 [K]: undiscounted return so far")
+    episodes_completed = _snapshot("episodes_completed", "int64 [K]")
+    updates_done = _snapshot("updates_done", "int64 [K]")
+    steps_done = _snapshot("steps_done", "int64 [K]")
+    last_episode_return = _snapshot("last_episode_return", "float64 [K]: NaN before the first episode end")
 
     def __init__(self, obs_size: int, num_actions: int, hidden: int = 16, beta: ArrayLike = 0.0,
                  gamma: float = 0.99, lr_actor: ArrayLike = 1e-3, lr_critic: ArrayLike = 1e-3,
@@ -82,6 +124,10 @@ class BatchedAgents:
         if not bool(torch.isfinite(self.beta).all()):
             raise ValueError(f"beta must be finite, got {self.beta.tolist()}")
         self._check_beta()
+        # beta is fixed for the agents' lifetime: the pieces of phi_beta that depend on it only
+        self._beta_np = self.beta.numpy()
+        self._beta_zero = self.beta == 0
+        self._safe_beta = torch.where(self._beta_zero, torch.ones_like(self.beta), self.beta)
         # Agent k draws its initial weights from its own generator, actor first then critic,
         # exactly as a K = 1 agent with seed_k would.
         gens = [torch.Generator().manual_seed(int(s)) for s in self.seed.tolist()]
@@ -91,23 +137,31 @@ class BatchedAgents:
             self.critic = BatchedMLP(obs_size, hidden, 1, gens)
             self.critic_opt = BatchedAdam([self.critic.flat], self.lr_critic)
         # sampling: counter-based, so agent k's draws do not depend on K
-        self.rng_counter = torch.zeros(K, dtype=torch.int64)
+        self._mixed_seed = mixed_seeds(self.seed)
+        self._rng_counter = np.zeros(K, dtype=np.int64)
         # episode state
-        self.t = torch.zeros(K, dtype=torch.int64)                # step index within the episode
-        self.pending = torch.zeros(K, dtype=torch.bool)           # act() called, observe() due
-        self.last_obs = torch.zeros(K, obs_size, dtype=DTYPE)
-        self.last_action = torch.zeros(K, dtype=torch.int64)
-        self.episode_return = torch.zeros(K, dtype=DTYPE)
+        self._t = np.zeros(K, dtype=np.int64)                 # step index within the episode
+        self._pending = np.zeros(K, dtype=bool)                # act() called, observe() due
+        self._last_obs = np.zeros((K, obs_size))
+        self._last_action = np.zeros(K, dtype=np.int64)
+        self._episode_return = np.zeros(K)
         # counters
-        self.episodes_completed = torch.zeros(K, dtype=torch.int64)
-        self.updates_done = torch.zeros(K, dtype=torch.int64)
-        self.steps_done = torch.zeros(K, dtype=torch.int64)
-        self.last_episode_return = torch.full((K,), float("nan"), dtype=DTYPE)
+        self._episodes_completed = np.zeros(K, dtype=np.int64)
+        self._updates_done = np.zeros(K, dtype=np.int64)
+        self._steps_done = np.zeros(K, dtype=np.int64)
+        self._last_episode_return = np.full(K, np.nan)
         self._train = True
         self.greedy = False                                       # only used when train is False
-        # the last update's loss gradients (descent direction) and their units e^{c}
-        self.last_grads: Dict[str, List[torch.Tensor]] = {}
-        self.last_units: Dict[str, torch.Tensor] = {}
+        # the last update's loss gradients (descent direction) and their units e^{c}, see last_grads
+        self._last_update: Dict[str, object] = {}
+        self._state_changed()
+
+    def _state_changed(self) -> None:
+        """Episode state was set from outside (load_state_dict, a property): redo derived caches."""
+        self._uniforms = None                                 # pre-drawn block, refilled on demand
+        self._uniform_pos = _UNIFORM_BLOCK
+        self._t_bound = int(self._t.max())                    # an upper bound of t.max()
+        self._last_obs_t = torch.from_numpy(self._last_obs.reshape(self.K, 1, self.obs_size))
 
     # ------------------------------------------------------------------ configuration
     def _check_beta(self) -> None:
@@ -123,7 +177,7 @@ class BatchedAgents:
         from an episode that was partly played by a frozen policy."""
         flag = bool(flag)
         if flag != self._train:
-            self.abandon_episode(self.t > 0)
+            self.abandon_episode(self._t > 0)
         self._train = flag
 
     def hyperparameters(self) -> Dict[str, object]:
@@ -132,30 +186,68 @@ class BatchedAgents:
                 "lr_actor": self.lr_actor.tolist(), "lr_critic": self.lr_critic.tolist(),
                 "seed": self.seed.tolist(), "num_agents": self.K}
 
+    # ------------------------------------------------------------------ the last update
+    @property
+    def last_grads(self) -> Dict[str, List[torch.Tensor]]:
+        """Loss gradients (descent direction) of the last update as [W1, b1, W2, b2] per net, [K, ...]
+        each (zero for agents that did not update), in units e^{last_units}."""
+        out = {}
+        for net in ("actor", "critic"):
+            if net in self._last_update:
+                rows, g = self._last_update[net]
+                if rows is None:
+                    full = g.copy()
+                else:
+                    full = np.zeros((self.K, g.shape[1]))
+                    full[rows] = g
+                out[net] = getattr(self, net).unflatten(torch.from_numpy(full))
+        return out
+
+    @property
+    def last_units(self) -> Dict[str, torch.Tensor]:
+        """Per-agent gradient units c [K] of the last update (literal gradient = last_grads * e^c)."""
+        return {net: torch.from_numpy(u.copy()) for net, u in self._last_update.get("units", {}).items()}
+
     # ------------------------------------------------------------------ acting
-    def _obs(self, obs) -> torch.Tensor:
+    def _obs(self, obs):
+        """obs [K, D] -> (numpy [K, D], torch [K, 1, D] on the same memory), checked finite."""
         # a copy: the caller may reuse/mutate its array before observe() (s_t must not change)
-        x = torch.as_tensor(np.asarray(obs), dtype=DTYPE).reshape(self.K, self.obs_size).clone()
-        if not bool(torch.isfinite(x).all()):
+        x = np.array(_np(obs), dtype=np.float64).reshape(self.K, self.obs_size)
+        if not np.isfinite(x).all():
             raise ValueError("observation contains inf/NaN")
-        return x
+        return x, torch.from_numpy(x.reshape(self.K, 1, self.obs_size))
 
-    @torch.no_grad()
+    def _policy_probs(self, x: torch.Tensor) -> torch.Tensor:
+        """pi(.|x) [K, 1, A] for x [K, 1, D]."""
+        _, logits = self.actor.forward_detached(x, self.actor.detached_params())
+        return torch.softmax(logits, dim=-1)
+
     def probs(self, obs) -> torch.Tensor:
-        return torch.softmax(self.actor(self._obs(obs)), dim=-1)
+        return self._policy_probs(self._obs(obs)[1]).squeeze(1)
 
-    @torch.no_grad()
+    def _next_uniforms(self) -> np.ndarray:
+        if self._uniform_pos == _UNIFORM_BLOCK:
+            self._uniforms = uniform_block(self._mixed_seed, self._rng_counter, _UNIFORM_BLOCK)
+            self._uniform_pos = 0
+        u = self._uniforms[:, self._uniform_pos]
+        self._uniform_pos += 1
+        self._rng_counter += 1
+        return u
+
     def act(self, obs) -> torch.Tensor:
         """a_t ~ pi(.|s_t; theta) for every agent; obs [K, D] -> int64 [K]."""
-        x = self._obs(obs)
-        p = torch.softmax(self.actor(x), dim=-1)
-        u = uniforms(self.seed, self.rng_counter)
-        self.rng_counter += 1
-        a = p.argmax(dim=-1) if (self.greedy and not self._train) else sample_categorical(p, u)
-        self.last_obs = x
-        self.last_action = a
-        self.pending = torch.ones(self.K, dtype=torch.bool)
-        return a
+        x_np, x = self._obs(obs)
+        w1, b1, w2, b2 = self.actor._views                    # actor.forward_detached, inlined
+        p = torch.softmax(torch.bmm(torch.relu(torch.bmm(x, w1) + b1), w2) + b2, dim=-1)
+        u = self._next_uniforms()   # drawn in greedy mode too, so the stream position is mode-independent
+        if self.greedy and not self._train:
+            a = p.argmax(dim=-1).reshape(self.K).numpy()
+        else:
+            a = sample_categorical_np(p.numpy().reshape(self.K, self.num_actions), u)
+        self._last_obs, self._last_obs_t = x_np, x
+        self._last_action = a
+        self._pending[:] = True
+        return torch.from_numpy(a)   # shares memory with last_action, as before
 
     # ------------------------------------------------------------------ observing
     def observe(self, reward, next_obs, terminated, truncated) -> torch.Tensor:
@@ -163,39 +255,53 @@ class BatchedAgents:
 
         Returns the bool [K] mask of agents whose parameters were updated by this call.
         """
-        if not bool(self.pending.all()):
+        if not self._pending.all():
             raise RuntimeError("observe() called for an agent without a preceding act()")
-        r = torch.as_tensor(np.asarray(reward), dtype=DTYPE).reshape(self.K)
-        s1 = self._obs(next_obs)
-        term = torch.as_tensor(np.asarray(terminated), dtype=torch.bool).reshape(self.K)
-        trunc = torch.as_tensor(np.asarray(truncated), dtype=torch.bool).reshape(self.K)
+        K = self.K
+        r = np.asarray(_np(reward), dtype=np.float64).reshape(K)
+        s1_np, s1 = self._obs(next_obs)
+        term = np.asarray(_np(terminated), dtype=bool).reshape(K)
+        trunc = np.asarray(_np(truncated), dtype=bool).reshape(K)
         done = term | trunc
-        updated = torch.zeros(self.K, dtype=torch.bool)
-        if self._train:
-            updated = self._learn(r, s1, term, done)
-        self.episode_return += r
-        self.t += 1
-        self.steps_done += 1
-        self.pending = torch.zeros(self.K, dtype=torch.bool)
+        any_done = bool(done.any())
+        updated = self._learn(r, s1, term, done, any_done) if self._train else None
+        self._episode_return += r
+        self._t += 1
+        self._t_bound += 1
+        self._steps_done += 1
+        self._pending[:] = False
         # a done closes the episode: the next act() is t = 0 of a new one
-        self.episodes_completed += done.to(torch.int64)
-        self.last_episode_return = torch.where(done, self.episode_return, self.last_episode_return)
-        self.episode_return = torch.where(done, torch.zeros_like(self.episode_return), self.episode_return)
-        self.t = torch.where(done, torch.zeros_like(self.t), self.t)
-        self.updates_done += updated.to(torch.int64)
-        return updated
+        if any_done:
+            self._episodes_completed += done
+            self._last_episode_return[done] = self._episode_return[done]
+            self._episode_return[done] = 0.0
+            self._t[done] = 0
+        if updated is None:
+            return torch.zeros(K, dtype=torch.bool)
+        self._updates_done += updated
+        return torch.from_numpy(updated)
 
     def abandon_episode(self, mask=None) -> None:
         """Drop the current partial episode of the agents in mask without learning from it
         (e.g. a step message went missing). For R-AC, updates already made stay made."""
-        mask = torch.ones(self.K, dtype=torch.bool) if mask is None else \
-            torch.as_tensor(np.asarray(mask), dtype=torch.bool).reshape(self.K)
-        self.t = torch.where(mask, torch.zeros_like(self.t), self.t)
-        self.pending = self.pending & ~mask
-        self.episode_return = torch.where(mask, torch.zeros_like(self.episode_return), self.episode_return)
+        mask = np.ones(self.K, dtype=bool) if mask is None else \
+            np.asarray(_np(mask), dtype=bool).reshape(self.K)
+        self._t[mask] = 0
+        self._pending[mask] = False
+        self._episode_return[mask] = 0.0
 
-    def _learn(self, r, s1, term, done) -> torch.Tensor:
+    def _learn(self, r: np.ndarray, s1: torch.Tensor, term: np.ndarray, done: np.ndarray,
+               any_done: bool) -> Optional[np.ndarray]:
+        """Learn from r_t, s_{t+1} (s1 [K, 1, D]); returns the bool [K] mask of updated agents (None: nobody)."""
         raise NotImplementedError
+
+    def _log_pi_grad(self, x, h, logits, act, w, params) -> torch.Tensor:
+        """d/d theta of -(sum w log pi(act|x)) for the actor (x [n, T, D], act/w [n, T]) -> numpy [n, P]."""
+        log_softmax = torch.log_softmax(logits, dim=-1)
+        grad_log_pi = torch.from_numpy(-w).unsqueeze(-1)                      # d loss / d log pi
+        grad_ls = torch.zeros_like(logits).scatter_add_(-1, act.unsqueeze(-1), grad_log_pi)
+        grad_logits = torch._log_softmax_backward_data(grad_ls, log_softmax, -1, DTYPE)
+        return self.actor.backward(x, h, grad_logits.reshape(h.shape[0], h.shape[1], -1), params)
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> Dict[str, object]:
@@ -203,13 +309,10 @@ class BatchedAgents:
             "format": FORMAT, "hyper": self.hyperparameters(),
             "actor": self.actor.flat.detach().clone(),
             "actor_opt": self.actor_opt.state_dict(),
-            "rng_counter": self.rng_counter.clone(), "t": self.t.clone(), "pending": self.pending.clone(),
-            "last_obs": self.last_obs.clone(), "last_action": self.last_action.clone(),
-            "episode_return": self.episode_return.clone(),
-            "episodes_completed": self.episodes_completed.clone(), "updates_done": self.updates_done.clone(),
-            "steps_done": self.steps_done.clone(), "last_episode_return": self.last_episode_return.clone(),
             "train": self._train, "greedy": bool(self.greedy),
         }
+        for name in _STATE:
+            sd[name] = getattr(self, name)     # snapshots
         if self.has_critic:
             sd["critic"] = self.critic.flat.detach().clone()
             sd["critic_opt"] = self.critic_opt.state_dict()
@@ -223,35 +326,42 @@ class BatchedAgents:
         self.actor_opt.load_state_dict(sd["actor_opt"])
         if self.has_critic:
             self.critic_opt.load_state_dict(sd["critic_opt"])
-        for name in ("rng_counter", "t", "pending", "last_obs", "last_action", "episode_return",
-                     "episodes_completed", "updates_done", "steps_done", "last_episode_return"):
-            setattr(self, name, sd[name].clone())
+        for name in _STATE:
+            value = sd[name]
+            value = _np(value)
+            old = getattr(self, "_" + name)
+            setattr(self, "_" + name, np.array(value, dtype=old.dtype).reshape(old.shape))
         self._train = bool(sd["train"])
         self.greedy = bool(sd["greedy"])
+        self._state_changed()
 
 
 class _EpisodeBuffer:
     """Per-agent storage of one episode (s_t, a_t, r_t), padded to the longest; grows by doubling."""
 
     def __init__(self, K: int, D: int, cap: int = 256):
-        self.obs = torch.zeros(K, cap, D, dtype=DTYPE)
-        self.act = torch.zeros(K, cap, dtype=torch.int64)
-        self.rew = torch.zeros(K, cap, dtype=DTYPE)
+        self.obs = np.zeros((K, cap, D))
+        self.act = np.zeros((K, cap), dtype=np.int64)
+        self.rew = np.zeros((K, cap))
+        self._k = np.arange(K)
 
-    def put(self, t: torch.Tensor, obs, act, rew) -> None:
-        need = int(t.max()) + 1
-        if need > self.obs.shape[1]:
-            cap = max(need, 2 * self.obs.shape[1])
-            K, old, D = self.obs.shape
+    @property
+    def capacity(self) -> int:
+        return self.obs.shape[1]
+
+    def grow(self, need: int) -> None:
+        if need > self.capacity:
+            cap = max(need, 2 * self.capacity)
             for name in ("obs", "act", "rew"):
                 buf = getattr(self, name)
-                new = torch.zeros((K, cap) + tuple(buf.shape[2:]), dtype=buf.dtype)
-                new[:, :old] = buf
+                new = np.zeros((buf.shape[0], cap) + buf.shape[2:], dtype=buf.dtype)
+                new[:, :buf.shape[1]] = buf
                 setattr(self, name, new)
-        k = torch.arange(t.shape[0])
-        self.obs[k, t] = obs
-        self.act[k, t] = act
-        self.rew[k, t] = rew
+
+    def put(self, t: np.ndarray, obs, act, rew) -> None:
+        self.obs[self._k, t] = obs
+        self.act[self._k, t] = act
+        self.rew[self._k, t] = rew
 
 
 class RReinforce(BatchedAgents):
@@ -262,6 +372,8 @@ class RReinforce(BatchedAgents):
     end of the episode (the usual implementation), with the constant 1/beta removed:
         weight_t = gamma^t phi_beta(R_t)           (see weights.py for why this is unbiased)
     carried in the unit c = max(0, max_t beta R_t) so e^{beta R} never overflows.
+    Agents whose episodes end together are updated in one batched pass over their padded
+    episodes; the other agents are not touched.
     """
 
     algorithm = "r_reinforce"
@@ -272,9 +384,10 @@ class RReinforce(BatchedAgents):
 
     def state_dict(self) -> Dict[str, object]:
         sd = super().state_dict()
-        T = int(self.t.max())  # the in-progress episodes, so a restore continues them exactly
-        sd["buffer"] = {"obs": self.buffer.obs[:, :T].clone(), "act": self.buffer.act[:, :T].clone(),
-                        "rew": self.buffer.rew[:, :T].clone()}
+        T = int(self._t.max())  # the in-progress episodes, so a restore continues them exactly
+        sd["buffer"] = {"obs": torch.from_numpy(self.buffer.obs[:, :T].copy()),
+                        "act": torch.from_numpy(self.buffer.act[:, :T].copy()),
+                        "rew": torch.from_numpy(self.buffer.rew[:, :T].copy())}
         return sd
 
     def load_state_dict(self, sd: Dict[str, object]) -> None:
@@ -282,43 +395,48 @@ class RReinforce(BatchedAgents):
         buf = sd["buffer"]
         T = buf["obs"].shape[1]
         self.buffer = _EpisodeBuffer(self.K, self.obs_size, cap=max(256, T))
-        self.buffer.obs[:, :T] = buf["obs"]
-        self.buffer.act[:, :T] = buf["act"]
-        self.buffer.rew[:, :T] = buf["rew"]
+        self.buffer.obs[:, :T] = np.asarray(buf["obs"])
+        self.buffer.act[:, :T] = np.asarray(buf["act"])
+        self.buffer.rew[:, :T] = np.asarray(buf["rew"])
 
-    def _episode_batch(self, done: torch.Tensor):
-        """The finished episodes of the agents in `done` as padded [n, T, ...] tensors."""
-        idx = torch.nonzero(done).flatten()
-        length = self.t[idx] + 1                              # t was not yet incremented
+    def _learn(self, r, s1, term, done, any_done):
+        if self._t_bound >= self.buffer.capacity:       # rarely: tighten the bound, grow if needed
+            self._t_bound = int(self._t.max())
+            self.buffer.grow(self._t_bound + 1)
+        self.buffer.put(self._t, self._last_obs, self._last_action, r)
+        if not any_done:
+            return None
+        self._update(np.flatnonzero(done))
+        return done.copy()
+
+    def _episode_batch(self, idx: np.ndarray):
+        """The finished episodes of agents idx as padded [n, T, ...] arrays, their lengths and R_t."""
+        length = self._t[idx] + 1                              # t was not yet incremented
         T = int(length.max())
-        valid = torch.arange(T).unsqueeze(0) < length.unsqueeze(1)
-        return (idx, self.buffer.obs[idx, :T], self.buffer.act[idx, :T], self.buffer.rew[idx, :T], valid)
+        valid = np.arange(T) < length[:, None]
+        obs = self.buffer.obs[idx, :T]
+        act = self.buffer.act[idx, :T]
+        R = reward_to_go_prefix(self.buffer.rew[idx, :T], length, self.gamma)   # R_t (discounted reward-to-go)
+        return obs, act, valid, R
 
-    def _log_pi(self, idx, obs, act) -> torch.Tensor:
-        logits = self.actor(obs, idx)                         # [n, T, A]
-        return F.log_softmax(logits, dim=-1).gather(-1, act.unsqueeze(-1)).squeeze(-1)
+    def _update(self, idx: np.ndarray) -> None:
+        obs, act, valid, R = self._episode_batch(idx)
+        beta = self._beta_np[idx]
+        c = np.maximum(np.where(valid, beta[:, None] * R, -np.inf).max(axis=1), 0.0)   # unit e^{c} of this episode
+        w = r_reinforce_weights_np(R, valid, beta, self.gamma, c)       # gamma^t phi_beta(R_t) e^{-c}
+        rows = None if idx.shape[0] == self.K else idx
+        x = torch.from_numpy(obs)
+        params = self.actor.detached_params(None if rows is None else torch.from_numpy(idx))
+        h, logits = self.actor.forward_detached(x, params)
+        grad = self._log_pi_grad(x, h, logits, torch.from_numpy(act), w, params)   # ascend sum_t w_t log pi
+        self.actor_opt.step_rows([grad], rows, c)
+        self._last_update = {"actor": (rows, grad), "units": {"actor": _scatter(self.K, idx, c)}}
 
-    def _learn(self, r, s1, term, done) -> torch.Tensor:
-        self.buffer.put(self.t, self.last_obs, self.last_action, r)
-        if not bool(done.any()):
-            return torch.zeros(self.K, dtype=torch.bool)
-        idx, obs, act, rew, valid = self._episode_batch(done)
-        self._update(idx, obs, act, rew, valid, done)
-        return done.clone()
 
-    def _update(self, idx, obs, act, rew, valid, done) -> None:
-        beta = self.beta[idx]
-        R = reward_to_go(rew, valid, self.gamma)                      # R_t (discounted reward-to-go)
-        c = r_reinforce_unit(R, valid, beta)                          # unit e^{c} of this episode
-        w = r_reinforce_weights(R, valid, beta, self.gamma, c)        # gamma^t phi_beta(R_t) e^{-c}
-        log_pi = self._log_pi(idx, obs, act)
-        actor_loss = -(w * log_pi).sum()                              # ascend sum_t w_t log pi
-        grads = torch.autograd.grad(actor_loss, [self.actor.flat])
-        unit = torch.zeros(self.K, dtype=torch.float64)
-        unit[idx] = c
-        self.actor_opt.step(grads, mask=done, unit=unit)
-        self.last_grads = {"actor": self.actor.unflatten(grads[0])}
-        self.last_units = {"actor": unit}
+def _scatter(K: int, idx: np.ndarray, values: np.ndarray) -> np.ndarray:
+    out = np.zeros(K)
+    out[idx] = values
+    return out
 
 
 class ReinforceBaseline(RReinforce):
@@ -336,22 +454,25 @@ class ReinforceBaseline(RReinforce):
             raise ValueError("reinforce_baseline is the risk-neutral baseline method: beta must be 0 "
                              f"(got {self.beta.tolist()}); use r_reinforce for beta != 0")
 
-    def _update(self, idx, obs, act, rew, valid, done) -> None:
-        R = reward_to_go(rew, valid, self.gamma)
-        V = self.critic(obs, idx).squeeze(-1)                         # V(s_t) [n, T]
-        gamma_t = self.gamma ** torch.arange(R.shape[1], dtype=DTYPE)
-        w = torch.where(valid, gamma_t * (R - V.detach()), torch.zeros_like(R))
-        log_pi = self._log_pi(idx, obs, act)
-        actor_loss = -(w * log_pi).sum()
-        n_valid = valid.sum(dim=1).to(DTYPE)
-        critic_loss = (torch.where(valid, (V - R) ** 2, torch.zeros_like(R)).sum(dim=1) / n_valid).sum()
-        ga = torch.autograd.grad(actor_loss, [self.actor.flat])
-        gc = torch.autograd.grad(critic_loss, [self.critic.flat])
-        self.actor_opt.step(ga, mask=done)
-        self.critic_opt.step(gc, mask=done)
-        zero = torch.zeros(self.K, dtype=torch.float64)
-        self.last_grads = {"actor": self.actor.unflatten(ga[0]), "critic": self.critic.unflatten(gc[0])}
-        self.last_units = {"actor": zero, "critic": zero}
+    def _update(self, idx: np.ndarray) -> None:
+        obs, act, valid, R = self._episode_batch(idx)
+        rows = None if idx.shape[0] == self.K else idx
+        x, idx_t = torch.from_numpy(obs), (None if rows is None else torch.from_numpy(idx))
+        critic_params = self.critic.detached_params(idx_t)
+        h_c, V = self.critic.forward_detached(x, critic_params)
+        V = V.squeeze(-1).numpy()                                      # V(s_t) [n, T]
+        w = np.where(valid, gamma_powers(self.gamma, R.shape[1]) * (R - V), 0.0)                    # actor loss -(sum w log pi)
+        # critic loss sum_k mean_t (V - R)^2: its gradient in V, as autograd forms it
+        grad_V = np.where(valid, 1.0 / valid.sum(axis=1).astype(np.float64)[:, None], 0.0) * (2.0 * (V - R))
+        params = self.actor.detached_params(idx_t)
+        h, logits = self.actor.forward_detached(x, params)
+        ga = self._log_pi_grad(x, h, logits, torch.from_numpy(act), w, params)
+        gc = self.critic.backward(x, h_c, torch.from_numpy(grad_V).unsqueeze(-1), critic_params)
+        zero = np.zeros(idx.shape[0])
+        self.actor_opt.step_rows([ga], rows, zero)
+        self.critic_opt.step_rows([gc], rows, zero)
+        self._last_update = {"actor": (rows, ga), "critic": (rows, gc),
+                             "units": {"actor": np.zeros(self.K), "critic": np.zeros(self.K)}}
 
 
 class RActorCritic(BatchedAgents):
@@ -367,32 +488,42 @@ class RActorCritic(BatchedAgents):
                 (= Alg. 2's step divided by the constant beta^2)
     Both use theta_t, w_t (the values before this step's updates). The factors gamma^t e^{beta v}
     and gamma^t e^{2 beta v} are the gradient units c (so Adam sees phi_beta(delta_t) grad ...).
+    Losses (differentiated in closed form): actor -(w log pi(a_t|s_t)), critic -(w v(s_t)),
+    w = phi_beta(delta_t) held fixed.
     """
 
     algorithm = "r_ac"
     has_critic = True
 
-    def _learn(self, r, s1, term, done) -> torch.Tensor:
-        s, a = self.last_obs, self.last_action
-        log_pi = F.log_softmax(self.actor(s), dim=-1).gather(-1, a.unsqueeze(-1)).squeeze(-1)
-        v_s = self.critic(s).squeeze(-1)                              # v_w(s_t), with grad
-        with torch.no_grad():
-            v_next = self.critic(s1).squeeze(-1)                      # target side, detached
-        delta = td_error(r, v_s.detach(), v_next, term, self.gamma)   # 0-bootstrap only if terminated
-        w = phi(delta, self.beta)                                     # normalised weight phi_beta(delta_t)
-        t_log_gamma = self.t.to(DTYPE) * math.log(self.gamma)
-        unit_actor = self.beta * v_s.detach() + t_log_gamma           # gamma^t e^{beta v(s_t)}
-        unit_critic = 2.0 * self.beta * v_s.detach() + t_log_gamma    # gamma^t e^{2 beta v(s_t)}
-        actor_loss = -(w * log_pi).sum()
-        critic_loss = -(w * v_s).sum()
-        ga = torch.autograd.grad(actor_loss, [self.actor.flat])
-        gc = torch.autograd.grad(critic_loss, [self.critic.flat])
-        self.actor_opt.step(ga, unit=unit_actor)
-        self.critic_opt.step(gc, unit=unit_critic)
-        self.last_grads = {"actor": self.actor.unflatten(ga[0]), "critic": self.critic.unflatten(gc[0])}
-        self.last_units = {"actor": unit_actor, "critic": unit_critic}
-        self.last_delta = delta
-        return torch.ones(self.K, dtype=torch.bool)
+    def _learn(self, r, s1, term, done, any_done):
+        K = self.K
+        x = self._last_obs_t                                          # s_t [K, 1, D]
+        actor_params, critic_params = self.actor.detached_params(), self.critic.detached_params()
+        h_a, logits = self.actor.forward_detached(x, actor_params)
+        h_c, v_s = self.critic.forward_detached(x, critic_params)
+        _, v_next = self.critic.forward_detached(s1, critic_params)
+        v_s, v_next = v_s.reshape(K).numpy(), v_next.reshape(K).numpy()
+        # td_error(): 0-bootstrap only if terminated
+        delta = r + self.gamma * np.where(term, 0.0, v_next) - v_s
+        delta_t = torch.from_numpy(delta)
+        # phi_beta(delta_t), the normalised weight (weights.phi with beta's pieces precomputed)
+        w = torch.where(self._beta_zero, delta_t, torch.expm1(self.beta * delta_t) / self._safe_beta).numpy()
+        t_log_gamma = self._t.astype(np.float64) * math.log(self.gamma)
+        unit_actor = self._beta_np * v_s + t_log_gamma                # gamma^t e^{beta v(s_t)}
+        unit_critic = 2.0 * self._beta_np * v_s + t_log_gamma         # gamma^t e^{2 beta v(s_t)}
+        ga = self._log_pi_grad(x, h_a, logits.squeeze(1), torch.from_numpy(self._last_action), w, actor_params)
+        gc = self.critic.backward(x, h_c, torch.from_numpy(-w).reshape(K, 1, 1), critic_params)
+        self.actor_opt.step_rows([ga], None, unit_actor)
+        self.critic_opt.step_rows([gc], None, unit_critic)
+        self._last_update = {"actor": (None, ga), "critic": (None, gc),
+                             "units": {"actor": unit_actor, "critic": unit_critic}}
+        self._last_delta = delta
+        return np.ones(K, dtype=bool)
+
+    @property
+    def last_delta(self) -> torch.Tensor:
+        """TD errors delta_t [K] of the last update."""
+        return torch.from_numpy(self._last_delta.copy())
 
 
 _CLASSES = {"r_reinforce": RReinforce, "reinforce_baseline": ReinforceBaseline, "r_ac": RActorCritic}

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from typing import List, Optional, Sequence
 
+import numpy as np
 import torch
 
 DTYPE = torch.float64
@@ -44,6 +45,12 @@ class BatchedMLP:
         layers = [torch.stack(t) for t in (w1, b1, w2, b2)]
         self.shapes = [tuple(t.shape[1:]) for t in layers]
         self.flat = torch.cat([t.reshape(t.shape[0], -1) for t in layers], dim=1).requires_grad_(True)
+        self.num_params = self.flat.shape[1]
+        # The agents' hot path runs without autograd (closed-form gradients below) on views of the
+        # same storage: `flat` is only ever updated in place, so these stay valid for its lifetime.
+        self._detached = self.flat.detach()
+        self._views = self._layer_views(self._detached)
+        self._w2_t = self._views[2].transpose(1, 2)
 
     def unflatten(self, flat: torch.Tensor) -> List[torch.Tensor]:
         """Views [W1, b1, W2, b2] ([n, in, h], [n, h], [n, h, out], [n, out]) of a [n, P] tensor."""
@@ -79,3 +86,44 @@ class BatchedMLP:
         return y.squeeze(1) if squeeze else y
 
     __call__ = forward
+
+    # ------------------------------------------------------------------ closed-form hot path
+    def _layer_views(self, flat: torch.Tensor):
+        w1, b1, w2, b2 = self.unflatten(flat)
+        return w1, b1.unsqueeze(1), w2, b2.unsqueeze(1)
+
+    def detached_params(self, idx: Optional[torch.Tensor] = None):
+        """(W1, b1[:, None], W2, b2[:, None]) without autograd, for all agents or rows idx (a copy)."""
+        return self._views if idx is None else self._layer_views(self._detached[idx])
+
+    @staticmethod
+    def forward_detached(x: torch.Tensor, params):
+        """x [n, T, D] -> (h [n, T, hidden] after the ReLU, y [n, T, out]); the same kernels as forward()."""
+        w1, b1, w2, b2 = params
+        h = torch.relu(torch.bmm(x, w1) + b1)
+        return h, torch.bmm(h, w2) + b2
+
+    def backward(self, x: torch.Tensor, h: torch.Tensor, grad_y: torch.Tensor, params) -> np.ndarray:
+        """d loss / d flat (numpy [n, P]) given d loss / d y (grad_y [n, T, out]) of forward_detached(x, params).
+
+        Written out for the one-hidden-layer MLP: y = relu(x W1 + b1) W2 + b2, so
+            dW2 = h^T gy,  db2 = sum_t gy,  gh = gy W2^T masked by h > 0,  dW1 = x^T gh,  db1 = sum_t gh.
+        These are exactly the kernels autograd runs for forward() (bmm backward, threshold_backward,
+        sum_to_size for the broadcast bias, slice-gradient accumulation into zeros), so the result is
+        bit-identical to torch.autograd.grad on the same loss (tests/test_algorithms.py cross-checks).
+        """
+        w1, _, w2, _ = params
+        n = grad_y.shape[0]
+        grad_w2 = h.transpose(1, 2).bmm(grad_y)
+        grad_h = grad_y.bmm(self._w2_t if params is self._views else w2.transpose(1, 2))
+        grad_pre = torch.ops.aten.threshold_backward(grad_h, h, 0)     # ReLU'
+        grad_w1 = x.transpose(1, 2).bmm(grad_pre)
+        out = np.concatenate([g.numpy().reshape(n, -1) for g in
+                              (grad_w1, _bias_grad(grad_pre), grad_w2, _bias_grad(grad_y))], axis=1)
+        out += 0.0   # autograd accumulates the four slices into zeros, which turns a -0 into +0
+        return out
+
+
+def _bias_grad(g: torch.Tensor) -> torch.Tensor:
+    """Gradient of a bias broadcast over the T axis: autograd's sum_to_size (no reduction if T == 1)."""
+    return g.sum(dim=1) if g.shape[1] != 1 else g.squeeze(1)

@@ -41,3 +41,29 @@ def sample_categorical(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
     cdf = torch.cumsum(probs, dim=-1)
     a = (cdf <= u.unsqueeze(-1)).sum(dim=-1)
     return a.clamp_(max=probs.shape[-1] - 1).to(torch.int64)
+
+
+# ---------------------------------------------------------------------- hot-path helpers (numpy)
+def mixed_seeds(seeds: torch.Tensor) -> np.ndarray:
+    """splitmix64(seed_k) as uint64 [K]: the per-agent half of uniforms() that never changes."""
+    return splitmix64(seeds.numpy().astype(np.int64).view(np.uint64))
+
+
+def uniform_block(mixed: np.ndarray, counters: np.ndarray, block: int) -> np.ndarray:
+    """float64 [K, block]: column j is uniforms(seeds, counters + j), bit for bit.
+
+    Drawing `block` numbers per agent at once costs about what one draw did, and since draw i of
+    agent k is a pure function of (seed_k, i), pre-drawing changes nothing about the stream.
+    """
+    c = (counters.astype(np.int64)[:, None] + np.arange(block, dtype=np.int64)).view(np.uint64)
+    z = splitmix64(mixed[:, None] ^ c)
+    return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
+def sample_categorical_np(probs: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """sample_categorical() on numpy arrays: the same cdf (the same sequential sum), the same result.
+
+    The clamp is folded in: the cdf is non-decreasing, so #{j : cdf_j <= u} clamped to A - 1
+    equals #{j < A - 1 : cdf_j <= u}.
+    """
+    return (np.cumsum(probs, axis=-1)[:, :-1] <= u[:, None]).sum(axis=-1)

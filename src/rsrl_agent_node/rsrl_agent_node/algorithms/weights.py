@@ -54,6 +54,7 @@ and keeps its trajectory and optimum. Units used:
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 
@@ -99,6 +100,34 @@ def reward_to_go(rewards: torch.Tensor, valid: torch.Tensor, gamma: float) -> to
     return torch.where(valid, R, torch.zeros_like(R))
 
 
+def reward_to_go_prefix(rewards: np.ndarray, lengths: np.ndarray, gamma: float) -> np.ndarray:
+    """reward_to_go() for episodes that occupy the first lengths[k] steps of row k (numpy [n, T]).
+
+    The same recursion R_t = r_t + gamma R_{t+1} (R_{T_k} = 0) in the same order, so the same bits;
+    only cheaper: per episode in Python floats (cost ~ sum of lengths), or, when many long
+    episodes end together, one vectorised step per t over all of them (cost ~ T numpy calls).
+    """
+    n, T = rewards.shape
+    R = np.zeros((n, T))
+    lengths = [int(L) for L in lengths]
+    if 16 * sum(lengths) < 250 * T:
+        gamma = float(gamma)
+        for k, (row, L) in enumerate(zip(rewards.tolist(), lengths)):
+            running, out = 0.0, [0.0] * L
+            for t in range(L - 1, -1, -1):
+                running = row[t] + gamma * running
+                out[t] = running
+            R[k, :L] = out
+        return R
+    r = np.where(np.arange(T) < np.asarray(lengths)[:, None], rewards, 0.0).T.copy()   # [T, n]
+    running = np.zeros(n)
+    out = R.T                                                             # a view: writes land in R
+    for t in range(T - 1, -1, -1):
+        running = r[t] + gamma * running
+        out[t] = running
+    return R
+
+
 def r_reinforce_unit(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     """Per-episode unit c_k = max(0, max_t beta_k R_t) over valid steps; R [K, T], beta [K]."""
     bR = torch.where(valid, beta.unsqueeze(1) * R, torch.full_like(R, -float("inf")))
@@ -112,6 +141,47 @@ def r_reinforce_weights(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor
     gamma_t = gamma ** torch.arange(T, dtype=R.dtype)
     w = gamma_t.unsqueeze(0) * phi_scaled(R, beta.unsqueeze(1), c.unsqueeze(1))
     return torch.where(valid, w, torch.zeros_like(w))
+
+
+_GAMMA_POWERS: dict = {}
+
+
+def gamma_powers(gamma: float, T: int) -> np.ndarray:
+    """gamma^t for t < T, as r_reinforce_weights() forms it (memoised per (gamma, T))."""
+    key = (float(gamma), int(T))
+    g = _GAMMA_POWERS.get(key)
+    if g is None:
+        if len(_GAMMA_POWERS) > 4096:
+            _GAMMA_POWERS.clear()
+        g = _GAMMA_POWERS[key] = (gamma ** torch.arange(T, dtype=torch.float64)).numpy()
+    return g
+
+
+def r_reinforce_weights_np(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamma: float,
+                           c: np.ndarray) -> np.ndarray:
+    """r_reinforce_weights() on numpy arrays, value for value (the same bits).
+
+    phi_scaled() evaluates every branch everywhere and selects with torch.where; here each
+    element's value comes from the same operations, but a branch no element selects is skipped
+    (typically the beta x > 1 branch and the beta == 0 one). exp and expm1 stay torch calls.
+    """
+    emc = torch.exp(torch.from_numpy(-c)).numpy()[:, None]          # e^{-c}
+    zero = beta == 0
+    if zero.all():
+        phi_c = R * emc
+    else:
+        bs = np.where(zero, 1.0, beta)[:, None]
+        bx = beta[:, None] * R
+        big = bx > 1.0
+        if big.any():
+            small = torch.expm1(torch.from_numpy(np.where(big, 0.0, bx))).numpy() * emc / bs
+            large = (torch.exp(torch.from_numpy(np.where(big, bx, 0.0) - c[:, None])).numpy() - emc) / bs
+            phi_c = np.where(big, large, small)
+        else:
+            phi_c = torch.expm1(torch.from_numpy(bx)).numpy() * emc / bs
+        if zero.any():
+            phi_c = np.where(zero[:, None], R * emc, phi_c)
+    return np.where(valid, gamma_powers(gamma, R.shape[1]) * phi_c, 0.0)
 
 
 def td_error(r: torch.Tensor, v_s: torch.Tensor, v_next: torch.Tensor, terminated: torch.Tensor,
