@@ -10,6 +10,10 @@
   <exec_depend>rsrl_env_node</exec_depend>
   <exec_depend>rsrl_agent_node</exec_depend>
   <exec_depend>rsrl_eval_node</exec_depend>
+  <exec_depend>rsrl_common</exec_depend>
+  <exec_depend>rsrl_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -138,8 +138,12 @@ class Child:
 
 class Launcher:
     def __init__(self, graph: List[NodeSpec], namespace: str = "", episodes: Optional[int] = None,
-                 out=sys.stdout):
+                 out=sys.stdout, echo=None, log_path=None):
+        """echo(key, line) -> bool filters which child lines are shown (default: all);
+        log_path, if given, receives every child line."""
         self.graph, self.namespace, self.episodes, self.out = graph, namespace, episodes, out
+        self.echo = echo
+        self.log = open(log_path, "a", buffering=1) if log_path else None
         self.children: List[Child] = []
         self._lock = threading.Lock()
         width = max(len(s.key) for s in graph)
@@ -154,7 +158,11 @@ class Launcher:
         prefix = self._prefix[child.spec.key]
         for raw in iter(child.popen.stdout.readline, b""):
             line = raw.decode(errors="replace").rstrip("\n")
-            self.say(prefix + line)
+            if self.log is not None:
+                with self._lock:
+                    self.log.write(prefix + line + "\n")
+            if self.echo is None or self.echo(child.spec.key, line):
+                self.say(prefix + line)
             match = _EPISODE_LINE.search(line) if child.spec.key == "agent" and self.episodes else None
             if match:
                 n = int(match.group(1))
@@ -201,6 +209,9 @@ class Launcher:
         for child in self.children:
             if child.thread is not None:
                 child.thread.join(2.0)
+        if self.log is not None:
+            self.log.close()
+            self.log = None
 
 
 def add_arguments(parser) -> None:

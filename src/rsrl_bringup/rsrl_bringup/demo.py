@@ -1,0 +1,181 @@
+"""`rsrl demo` (`make demo`): the main job, end to end over ROS topics.
+
+1. starts env_node (CartPole, lockstep, the paper's 200-step cap), agent_node (R-REINFORCE,
+   beta = -0.1, risk-averse) and eval_node as separate processes, as `ros2 run` would;
+2. the agent trains for --train-episodes episodes at the nominal pole length 0.5 m, then
+   freezes its policy (after_training = eval);
+3. the demo asks the evaluator for a sweep (its `eval/start_sweep` service): the evaluator sets
+   the env's `pole_length` to 0.2, 0.3, ... 0.8 m through the env's parameter service and waits
+   for --eval-episodes evaluation episodes at each length, recording everything to MCAP;
+4. prints the risk table (mean, CVaR_0.1, CVaR_0.9 per pole length) and the paths of the bag
+   and the report, then stops every node.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from pathlib import Path
+
+from rsrl_bringup.launch_graph import Launcher, NodeSpec, apply_overrides
+
+DEFAULT_LENGTHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+
+
+def demo_graph(args) -> list[NodeSpec]:
+    lengths = [float(x) for x in args.pole_lengths]
+    return [
+        NodeSpec("env", "rsrl_env_node", "env_node", "rsrl_env", {
+            "env": "CartPole", "seed": args.seed, "max_episode_steps": 200, "mode": "lockstep"}),
+        NodeSpec("agent", "rsrl_agent_node", "agent_node", "rsrl_agent", {
+            "env": "CartPole", "algorithm": args.algorithm, "beta": float(args.beta),
+            "lr_actor": float(args.lr_actor), "seed": args.seed, "mode": "train",
+            "max_episodes": args.train_episodes, "after_training": "eval",
+            "log_every": max(1, args.train_episodes // 12)}),
+        NodeSpec("eval", "rsrl_eval_node", "eval_node", "rsrl_eval", {
+            "bag_dir": str(Path(args.bag_dir).resolve()), "sweep_pole_lengths": lengths,
+            "sweep_episodes": args.eval_episodes, "exit_when_done": True}),
+    ]
+
+
+class Watcher:
+    """The demo's own rclpy node: follows episode summaries and starts the sweep when training ends."""
+
+    def __init__(self, launcher: Launcher, train_episodes: int, eval_total: int):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
+        from rsrl_msgs.msg import EpisodeSummary
+        from std_srvs.srv import Trigger
+
+        self.launcher, self.train_episodes, self.eval_total = launcher, train_episodes, eval_total
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("rsrl_demo", context=self.context)
+        self.node.create_subscription(EpisodeSummary, EPISODE_SUMMARY, self.on_summary, STREAM_QOS)
+        self.start_sweep = self.node.create_client(Trigger, "eval/start_sweep")
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.sweep_requested = False
+        self.eval_seen = 0
+        self.train_returns: list[float] = []
+        self.started = time.monotonic()
+
+    def on_summary(self, msg) -> None:
+        if msg.mode == "train":
+            self.train_returns.append(msg.episode_return)
+            return
+        self.eval_seen += 1
+        if not self.sweep_requested:
+            self.request_sweep()
+        elif self.eval_seen % 100 == 0:
+            self.launcher.say(f"[rsrl] evaluation: {self.eval_seen} episodes recorded, latest at "
+                              f"pole length {msg.pole_length:g} m, {self._elapsed()}")
+
+    def request_sweep(self) -> None:
+        from std_srvs.srv import Trigger
+
+        self.sweep_requested = True
+        recent = self.train_returns[-20:]
+        mean = sum(recent) / max(1, len(recent))
+        self.launcher.say(f"[rsrl] training done: {len(self.train_returns)} episodes, mean return of "
+                          f"the last 20: {mean:.1f}, {self._elapsed()}; starting the pole-length sweep")
+        if not self.start_sweep.wait_for_service(timeout_sec=10.0):
+            self.launcher.say("[rsrl] the evaluator's eval/start_sweep service is not there")
+            return
+        future = self.start_sweep.call_async(Trigger.Request())
+        future.add_done_callback(lambda f: self.launcher.say(
+            f"[rsrl] sweep: {f.result().message}" if f.result() is not None else "[rsrl] sweep call failed"))
+
+    def _elapsed(self) -> str:
+        return f"{time.monotonic() - self.started:.0f} s elapsed"
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def print_report(bag_dir: Path, started_at: float, out) -> int:
+    """Find the report the evaluator wrote for this run and print its table."""
+    reports = sorted((p for p in bag_dir.glob("*.json") if p.stat().st_mtime >= started_at),
+                     key=lambda p: p.stat().st_mtime)
+    if not reports:
+        out(f"[rsrl] no report was written in {bag_dir}")
+        return 1
+    report_path = reports[-1]
+    report = json.loads(report_path.read_text())
+    rows = report["rows"]
+    out("")
+    out(f"Risk of the return per pole length ({report.get('algorithm', '?')}, "
+        f"beta {report.get('beta', '?')}; trained at 0.5 m, evaluated with the frozen policy)")
+    out(f"{'pole length [m]':>15} {'episodes':>9} {'mean':>8} {'CVaR_0.1':>9} {'CVaR_0.9':>9}")
+    for row in rows:
+        cvar = dict(zip(report["alphas"], row["cvar"]))
+        out(f"{row['pole_length']:>15.2f} {row['num_episodes']:>9d} {row['mean']:>8.1f} "
+            f"{cvar.get(0.1, float('nan')):>9.1f} {cvar.get(0.9, float('nan')):>9.1f}")
+    bag = report_path.with_suffix(".mcap")
+    out("")
+    out(f"bag:    {bag}")
+    out(f"report: {report_path} (also {report_path.with_suffix('.csv').name}, "
+        f"{report_path.with_suffix('.md').name})")
+    out(f"replay: rsrl replay {bag} -o {bag.with_suffix('.rrd')}   (or: rerun {bag})")
+    return 0
+
+
+def _worth_showing(key: str, line: str) -> bool:
+    """On the terminal: the agent's progress, where the bag goes, and anything that went wrong."""
+    return ("train episode" in line or "recording to" in line or "sweep: setting" in line or "[WARN]" in line
+            or "[ERROR]" in line or "Traceback" in line or "rror" in line)
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--train-episodes", type=int, default=300, help="training episodes at 0.5 m")
+    parser.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes per pole length")
+    parser.add_argument("--pole-lengths", type=float, nargs="+", default=DEFAULT_LENGTHS, metavar="L",
+                        help="evaluation pole lengths in metres (CartPole half-length)")
+    parser.add_argument("--algorithm", default="r_reinforce", help="r_reinforce | reinforce_baseline | r_ac")
+    parser.add_argument("--beta", type=float, default=-0.1, help="risk parameter (< 0 risk-averse)")
+    parser.add_argument("--lr-actor", type=float, default=0.01, help="actor learning rate alpha")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--bag-dir", default="bags", help="where the evaluator writes the bag and report")
+    parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",
+                        help="set a parameter of one node (env, agent, eval)")
+
+
+def main(args) -> int:
+    bag_dir = Path(args.bag_dir).resolve()
+    bag_dir.mkdir(parents=True, exist_ok=True)
+    graph = demo_graph(args)
+    apply_overrides(graph, args.overrides)
+    started_at = time.time()
+    log_path = bag_dir / f"demo_{time.strftime('%Y%m%d-%H%M%S')}.log"
+    launcher = Launcher(graph, episodes=args.train_episodes, echo=_worth_showing, log_path=log_path)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    watcher = None
+    code = 130
+    try:
+        launcher.say(f"[rsrl] every node's full log: {log_path}")
+        launcher.say(f"[rsrl] demo: train {args.algorithm} (beta {args.beta:g}) for {args.train_episodes} "
+                     f"episodes over ROS topics, then evaluate {args.eval_episodes} episodes at each of "
+                     f"{len(args.pole_lengths)} pole lengths")
+        launcher.start()
+        watcher = Watcher(launcher, args.train_episodes, args.eval_episodes * len(args.pole_lengths))
+        watcher.thread.start()
+        code = launcher.wait("eval")
+    except KeyboardInterrupt:
+        launcher.say("[rsrl] interrupted: stopping every node")
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        launcher.stop()
+        if watcher is not None:
+            watcher.close()
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if code != 0:
+        launcher.say(f"[rsrl] demo failed (exit code {code})")
+        return code
+    return print_report(bag_dir, started_at, launcher.say)
