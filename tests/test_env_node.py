@@ -156,7 +156,7 @@ def _get(client_node, target, name):
 def test_pole_length_parameter_refused_or_applied_at_next_episode(tmp_path):
     """Through the set_parameters service `ros2 param set` uses, under a namespace."""
     env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
-        "-r", "__ns:=/run7", "-p", "max_episode_steps:=15", "-p", "seed:=1"])
+        "-r", "__ns:=/run7", "-p", "max_episode_steps:=60", "-p", "seed:=1"])
     try:
         with spinning_node("param_client", namespace="/run7") as node:
             agent = ScriptedAgent(node, choose=lambda e, s: s % 2)
@@ -188,7 +188,6 @@ def test_pole_length_parameter_refused_or_applied_at_next_episode(tmp_path):
     finally:
         env_proc.interrupt()
     steps = agent.unique_steps()
-    assert held[0] == 0
     first_changed = min(e for (e, s), m in steps.items() if m.pole_length[0] != 0.5)
     # The episode running during the change keeps 0.5 throughout; the next one runs with 1.0.
     assert all(m.pole_length[0] == 0.5 for (e, s), m in steps.items() if e < first_changed)

@@ -1,0 +1,154 @@
+"""`rsrl sweep`: the paper's protocol in-process, batched over agents (seeds x betas x lrs).
+
+    rsrl sweep --preset paper --env CartPole --algorithm r_reinforce      # one group, full protocol
+    rsrl sweep --quick                                                    # same pipeline, ~2 min
+    rsrl sweep --preset paper --max-episode-steps 500 --length-convention consistent
+    rsrl sweep --config my_sweep.json --out runs/mine                     # JSON merged over the preset
+
+Each (env, algorithm) group is one batch of the algorithm core (see sweep_runner). Output in
+--out (default runs/sweep-<preset>-<timestamp>): per group a folder with its checkpoints and raw
+returns, and at the top table.csv (one row per agent x test length), curves.npz (training returns
+per agent per episode), figures/*.png (tt, ll, bb per group) and report.md (per-claim findings).
+Interrupt with Ctrl-C: the state is checkpointed; the same command with the same --out resumes.
+"""
+from __future__ import annotations
+
+import json
+import shlex
+import signal
+import sys
+import time
+from pathlib import Path
+
+
+def add_arguments(parser) -> None:
+    from .sweep_presets import PRESETS
+
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="protocol preset (default paper)")
+    parser.add_argument("--quick", action="store_true", help="shorthand for --preset quick (about 2 minutes)")
+    parser.add_argument("--config", help="JSON file merged over the preset (same keys as sweep_presets.PRESETS)")
+    parser.add_argument("--env", nargs="+", choices=["CartPole", "Acrobot"], help="environments (default: the preset's)")
+    parser.add_argument("--algorithm", nargs="+", help="algorithms (default: every group of the preset)")
+    parser.add_argument("--seeds", type=int, help="number of seeds")
+    parser.add_argument("--base-seed", type=int, help="agent seed = base seed + seed index")
+    parser.add_argument("--train-episodes", type=int)
+    parser.add_argument("--test-episodes", type=int, help="test episodes per agent per pole length")
+    parser.add_argument("--betas", type=float, nargs="+", help="override the betas of every selected group")
+    parser.add_argument("--lrs", type=float, nargs="+", help="override the learning rates of every selected group")
+    parser.add_argument("--max-episode-steps", type=int, help="episode cap (paper 200; gymnasium v1 500)")
+    parser.add_argument("--length-convention", choices=["paper", "consistent"])
+    parser.add_argument("--test-policy", choices=["sample", "greedy"])
+    parser.add_argument("--threshold", type=float, help="claim 3 return threshold (default per env in the preset)")
+    parser.add_argument("--checkpoint-every", type=int, help="training checkpoint period in episodes per agent")
+    parser.add_argument("--out", help="output directory (default runs/sweep-<preset>-<timestamp>); reuse it to resume")
+    parser.add_argument("--progress-period", type=float, default=10.0, help="seconds between progress lines")
+    parser.add_argument("--report-only", action="store_true", help="only rebuild table/figures/report of a finished --out")
+
+
+def build_preset(args):
+    from .sweep_presets import load_preset
+
+    name = "quick" if args.quick else args.preset
+    preset = load_preset(name, args.config)
+    for key in ("seeds", "base_seed", "train_episodes", "test_episodes", "max_episode_steps",
+                "length_convention", "test_policy", "checkpoint_every"):
+        value = getattr(args, key)
+        if value is not None:
+            preset[key] = value
+    for env in preset["envs"].values():
+        if args.threshold is not None:
+            env["threshold"] = args.threshold
+        for g in env["groups"].values():
+            if args.betas is not None:
+                g["betas"] = list(args.betas)
+            if args.lrs is not None:
+                g["lrs"] = list(args.lrs)
+    return name, preset
+
+
+def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> Path:
+    """table.csv, curves.npz, figures/*.png, report.md for finished groups."""
+    from . import claims_report, figures
+
+    rows = [r for g in groups for r in claims_report.tidy_rows(g)]
+    claims_report.write_table(rows, out / "table.csv")
+    claims_report.write_curves(groups, out / "curves.npz")
+    figs = {}
+    for g in groups:
+        figs[g["spec"].name] = [str(p.relative_to(out)) for p in figures.plot_group(g, out / "figures")]
+    text = claims_report.report_markdown(groups, command, wall_seconds, figs, preset_name)
+    (out / "report.md").write_text(text)
+    return out / "report.md"
+
+
+def main(args) -> int:
+    import torch
+
+    from . import claims_report
+    from .sweep_runner import Interrupted, Progress, atomic_write_json, group_specs, run_group
+
+    torch.set_num_threads(1)  # 2 shared cores: one thread per process is the fastest here anyway
+    try:
+        name, preset = build_preset(args)
+        specs = group_specs(preset, args.env, args.algorithm)
+    except ValueError as e:
+        print(f"rsrl sweep: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out or f"runs/sweep-{name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    out.mkdir(parents=True, exist_ok=True)
+    command = "rsrl sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["sweep"] \
+        else "rsrl sweep " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    timing_path = out / "timing.json"
+    timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {"wall_seconds": 0.0, "invocations": 0}
+
+    if args.report_only:
+        groups = [claims_report.load_group(out / s.name) for s in specs]
+        print(analyse(groups, out, timing.get("command", command), timing.get("wall_seconds"), name))
+        return 0
+
+    total = sum(s.K for s in specs)
+    print(f"rsrl sweep: preset {name}, {len(specs)} group(s), {total} agents -> {out}", file=sys.stderr)
+    for s in specs:
+        print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds; "
+              f"{s.train_episodes} train episodes, {s.test_episodes} test episodes x {len(s.test_lengths)} "
+              f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}", file=sys.stderr)
+
+    stop = {"requested": False}
+
+    def on_sigint(signum, frame):
+        if stop["requested"]:  # second Ctrl-C: give up at once
+            raise KeyboardInterrupt
+        stop["requested"] = True
+        print("\nrsrl sweep: stopping after the current step and saving a checkpoint "
+              "(Ctrl-C again to abort without saving)", file=sys.stderr, flush=True)
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    t0 = time.monotonic()
+    progress = Progress(period=args.progress_period)
+    groups = []
+
+    def save_timing():
+        timing["wall_seconds"] = timing.get("wall_seconds", 0.0) + time.monotonic() - t0
+        timing["invocations"] = timing.get("invocations", 0) + 1
+        timing.setdefault("command", command)
+        timing["groups"] = {g["spec"].name: {"train_seconds": g["train_seconds"], "test_seconds": g["test_seconds"],
+                                             "train_agent_steps": g["train_agent_steps"], "agents": g["spec"].K}
+                            for g in groups}
+        atomic_write_json(timing_path, timing)
+
+    try:
+        for s in specs:
+            groups.append(run_group(s, out / s.name, progress, stop=lambda: stop["requested"]))
+    except Interrupted as e:
+        save_timing()
+        print(f"rsrl sweep: {e}; state saved. Resume with the same command and --out {out}", file=sys.stderr)
+        return 130
+    except ValueError as e:
+        print(f"rsrl sweep: {e}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    save_timing()
+    report = analyse(groups, out, timing["command"], timing["wall_seconds"], name)
+    print(f"rsrl sweep: done in {timing['wall_seconds'] / 60:.1f} min; report {report}", file=sys.stderr)
+    return 0

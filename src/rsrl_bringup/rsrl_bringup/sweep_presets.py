@@ -1,0 +1,122 @@
+"""Sweep protocols as plain data: which agents to train, how long, and how to test them.
+
+A preset maps environment -> its settings and the algorithm groups to run on it. Each group
+(one environment x one algorithm) becomes ONE BatchedAgents batch of
+len(lrs) x len(betas) x seeds agents, trained together in one VectorEnv (one env per agent),
+then tested together (every agent x every test episode at once, one pole length at a time).
+
+`paper` is the authors' protocol (github MavridisChristos/RiskSensitiveRL, the paper's
+Section "Experimental results"): 200-step cap, 2000 training episodes at the nominal length,
+1000 test episodes at each perturbed length, 10 seeds, gamma 0.99, Adam, hidden 16 (CartPole) /
+64 (Acrobot), the "paper" length convention (only env.length / LINK_LENGTH_1 changes), the
+paper's learning-rate sets and the betas of the paper's figures. Where the project's own
+defaults differ (500-step v1 limit, physically consistent length) use
+--max-episode-steps 500 / --length-convention consistent.
+
+The paper picked "the best-performing learning rate ... across all algorithms" by visual
+inspection of the learning curves. Here the choice is a stated rule (SELECTION): per
+(algorithm, beta), the lr whose mean over seeds of the average training return over the last
+`selection_window` training episodes is highest; ties go to the smaller lr. The report prints
+the lr each (algorithm, beta) got.
+"""
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any, Dict
+
+REINFORCE_LRS = [0.001, 0.003, 0.005, 0.007, 0.01]
+AC_LRS = [0.0003, 0.0005, 0.0007, 0.001]
+
+SELECTION = ("per (algorithm, beta): the learning rate with the highest mean over seeds of the "
+             "last-{window}-training-episode average return at the nominal length "
+             "(ties -> smaller lr)")
+
+_COMMON: Dict[str, Any] = {
+    "seeds": 10,
+    "base_seed": 0,
+    "train_episodes": 2000,
+    "test_episodes": 1000,
+    "max_episode_steps": 200,
+    "length_convention": "paper",
+    "gamma": 0.99,
+    "critic_lr_ratio": 1.0,        # lr_critic = ratio * lr_actor (the authors use one lr)
+    "selection_window": 100,
+    "moving_average": 100,         # window of the training-curve moving average in the figures
+    "test_policy": "sample",       # "sample" (stochastic frozen policy) or "greedy"
+    "checkpoint_every": 100,       # episodes (mean per agent) between training checkpoints
+}
+
+PRESETS: Dict[str, Dict[str, Any]] = {
+    "paper": {
+        **_COMMON,
+        "envs": {
+            "CartPole": {
+                "hidden": 16,
+                "nominal_length": 0.5,
+                "test_lengths": [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8],
+                "bb_lengths": [0.3, 0.5, 0.7],
+                "extreme_lengths": [0.2, 0.8],
+                "threshold": 150.0,  # claim 3: episodes until the moving average reaches it
+                "groups": {
+                    "r_reinforce": {"betas": [0.0, -0.1, 0.1], "lrs": REINFORCE_LRS},
+                    "r_ac": {"betas": [0.0, -0.001, 0.001, -0.005, 0.005, -0.01, 0.01],
+                             "lrs": AC_LRS},
+                },
+            },
+            "Acrobot": {
+                "hidden": 64,
+                "nominal_length": 1.0,
+                "test_lengths": [0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3],
+                "bb_lengths": [0.7, 1.0, 1.3],
+                "extreme_lengths": [0.7, 1.3],
+                "threshold": -100.0,
+                "groups": {
+                    "r_reinforce": {"betas": [0.0, -0.1, 0.1], "lrs": REINFORCE_LRS},
+                    "reinforce_baseline": {"betas": [0.0], "lrs": REINFORCE_LRS},
+                    "r_ac": {"betas": [0.0, -0.001, -0.01, 0.005, 0.1], "lrs": AC_LRS},
+                },
+            },
+        },
+    },
+}
+
+# The same pipeline, small: 2 seeds, 2 lrs, 3 betas, 400 training episodes, 100 test episodes per length.
+_quick = copy.deepcopy(PRESETS["paper"])
+_quick.update({"seeds": 2, "train_episodes": 400, "test_episodes": 100, "selection_window": 50,
+               "moving_average": 50, "checkpoint_every": 100})
+_quick["envs"]["CartPole"]["threshold"] = 50.0
+_quick["envs"]["Acrobot"]["threshold"] = -150.0
+for _env in _quick["envs"].values():
+    for _alg, _g in _env["groups"].items():
+        _g["lrs"] = [0.01, 0.005] if _alg != "r_ac" else [0.001, 0.0007]
+        _g["betas"] = _g["betas"][:3]
+_quick["default_envs"] = ["CartPole"]
+PRESETS["quick"] = _quick
+PRESETS["paper"]["default_envs"] = ["CartPole", "Acrobot"]
+
+
+def load_preset(name: str, config_path: str | None = None) -> Dict[str, Any]:
+    """A deep copy of preset `name`, with a JSON config file merged over it (dicts recursively)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    preset = copy.deepcopy(PRESETS[name])
+    if config_path:
+        path = Path(config_path)
+        try:
+            override = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ValueError(f"cannot read sweep config {path}: {e}") from e
+        if not isinstance(override, dict):
+            raise ValueError(f"sweep config {path} must hold a JSON object")
+        _merge(preset, override)
+    return preset
+
+
+def _merge(dst: Dict[str, Any], src: Dict[str, Any]) -> None:
+    for key, value in src.items():
+        if isinstance(value, dict) and isinstance(dst.get(key), dict):
+            _merge(dst[key], value)
+        else:
+            dst[key] = copy.deepcopy(value)
