@@ -117,8 +117,8 @@ def test_batched_adam_units_equal_literal_gradients():
 
 
 # ----------------------------------------------------------------------------- Alg. 1 literal
-def literal_alg1_ascent(net, obs, acts, rew, beta, gamma):
-    """Alg. 1 summed over t, minus the stated constant-baseline term (1/beta) sum_t gamma^t grad log pi."""
+def literal_alg1_ascent(net, obs, acts, rew, beta, gamma, centred=False):
+    """Alg. 1 summed over t; centred: minus the constant-baseline term (1/beta) sum_t gamma^t grad log pi."""
     T = len(rew)
     logp = torch.log_softmax(net(obs[:T]), -1)[torch.arange(T), torch.tensor(acts)]
     total = 0.0
@@ -128,20 +128,45 @@ def literal_alg1_ascent(net, obs, acts, rew, beta, gamma):
             total = total + gamma ** t * R * logp[t]                                  # plain REINFORCE
         else:
             total = total + gamma ** t * (1 / beta) * math.exp(beta * R) * logp[t]    # Alg. 1
-            total = total - (1 / beta) * gamma ** t * logp[t]                        # removed constant
+            if centred:
+                total = total - (1 / beta) * gamma ** t * logp[t]                    # removed constant
     return net.grads_like_agent(total)
 
 
+@pytest.mark.parametrize("weight_form", ["alg1", "centred"])
 @pytest.mark.parametrize("beta", [0.7, -0.7, 0.0])
-def test_r_reinforce_gradient_matches_alg1(beta):
-    ag = make_agents("r_reinforce", D, A, H, beta=beta, gamma=0.9, lr_actor=0.0, seed=3)
+def test_r_reinforce_gradient_matches_alg1(beta, weight_form):
+    ag = make_agents("r_reinforce", D, A, H, beta=beta, gamma=0.9, lr_actor=0.0, seed=3,
+                     weight_form=weight_form)
     net = Net(ag.actor.params, 0)
     acts = play_episode(ag)
     assert ag.updates_done.tolist() == [1]
     ours = agent_ascent(ag, "actor")
-    ref = literal_alg1_ascent(net, EP_OBS, acts, EP_REW, beta, 0.9)
+    ref = literal_alg1_ascent(net, EP_OBS, acts, EP_REW, beta, 0.9, centred=weight_form == "centred")
     for o, r in zip(ours, ref):
         assert torch.allclose(o, r, rtol=1e-9, atol=1e-12)
+
+
+def test_alg1_and_centred_differ_by_the_constant_baseline_only():
+    """Same episode, same weights: the two forms' gradients differ by exactly
+    (1/beta) sum_t gamma^t grad log pi, whose expectation over the actions is zero."""
+    grads = {}
+    for form in ("alg1", "centred"):
+        ag = make_agents("r_reinforce", D, A, H, beta=-0.7, gamma=0.9, lr_actor=0.0, seed=3, weight_form=form)
+        net = Net(ag.actor.params, 0)
+        acts = play_episode(ag)
+        grads[form] = agent_ascent(ag, "actor")
+    T = len(EP_REW)
+    logp = torch.log_softmax(net(EP_OBS[:T]), -1)[torch.arange(T), torch.tensor(acts)]
+    constant = net.grads_like_agent(sum((1 / -0.7) * 0.9 ** t * logp[t] for t in range(T)))
+    for a, c, k in zip(grads["alg1"], grads["centred"], constant):
+        assert torch.allclose(a - c, k, rtol=1e-9, atol=1e-12)
+    assert flat(constant).abs().max() > 1e-3  # a real difference on one sample
+    # ... but zero in expectation: sum_a pi(a|s) grad log pi(a|s) = 0 for any s.
+    s = EP_OBS[:1]
+    p = torch.softmax(net(s), -1)[0]
+    expected = sum(p[a].item() * flat(net.grads_like_agent(torch.log_softmax(net(s), -1)[0, a])) for a in range(A))
+    assert expected.abs().max() < 1e-12
 
 
 def test_reinforce_baseline_matches_written_out_update():
@@ -209,14 +234,28 @@ def _cos(a, b):
 
 @pytest.mark.parametrize("algorithm", ["r_reinforce", "r_ac"])
 def test_tiny_beta_matches_beta_zero_direction(algorithm):
+    """The centred R-REINFORCE form and R-AC are continuous at beta = 0 (Alg. 1's literal form
+    is not: its constant 1/beta dominates, see test_alg1_form_is_not_continuous_at_zero)."""
     grads = {}
+    extra = {"weight_form": "centred"} if algorithm == "r_reinforce" else {}
     for beta in (0.0, 1e-6, -1e-6):
-        ag = make_agents(algorithm, D, A, H, beta=beta, gamma=0.9, lr_actor=0.0, lr_critic=0.0, seed=6)
+        ag = make_agents(algorithm, D, A, H, beta=beta, gamma=0.9, lr_actor=0.0, lr_critic=0.0, seed=6, **extra)
         got = []
         play_episode(ag, after_step=lambda t: got.append(agent_ascent(ag, "actor")) if ag.last_grads else None)
         grads[beta] = got[-1] if algorithm == "r_reinforce" else [sum(g) for g in zip(*got)]
     for beta in (1e-6, -1e-6):
         assert _cos(grads[beta], grads[0.0]) > 0.999
+
+
+def test_alg1_form_is_not_continuous_at_zero():
+    """Why "centred" exists: with the literal weight (1/beta) e^{beta R}, beta = 1e-6 gives a
+    gradient dominated by the 1e6 sum_t gamma^t grad log pi term, not REINFORCE's direction."""
+    grads = {}
+    for beta in (0.0, 1e-6):
+        ag = make_agents("r_reinforce", D, A, H, beta=beta, gamma=0.9, lr_actor=0.0, seed=6, weight_form="alg1")
+        play_episode(ag)
+        grads[beta] = agent_ascent(ag, "actor")
+    assert _cos(grads[1e-6], grads[0.0]) < 0.99
 
 
 # ----------------------------------------------------------------------------- closed form vs autograd
@@ -237,7 +276,9 @@ def test_closed_form_gradients_equal_autograd(algorithm):
     from rsrl_agent_node.algorithms.weights import (r_reinforce_unit, r_reinforce_weights, reward_to_go,
                                                     td_error)
     betas = [0.0, 0.0, 0.0] if algorithm == "reinforce_baseline" else [-0.6, 0.0, 0.6]
-    ag = make_agents(algorithm, D, A, H, beta=betas, gamma=0.9, lr_actor=0.05, lr_critic=0.05, seed=[41, 42, 43])
+    extra = {"weight_form": "centred"} if algorithm == "r_reinforce" else {}  # alg1: see the Alg. 1 tests
+    ag = make_agents(algorithm, D, A, H, beta=betas, gamma=0.9, lr_actor=0.05, lr_critic=0.05, seed=[41, 42, 43],
+                     **extra)
     K, gamma = ag.K, 0.9
     beta = torch.tensor(betas, dtype=torch.float64)
     torch.manual_seed(3)

@@ -38,7 +38,7 @@ MODES = ("train", "eval")
 AFTER_TRAINING = ("exit", "eval")
 # environment kind -> (observation size, number of actions) of the env node's models
 ENV_SPACES = {"CartPole": (4, 2), "Acrobot": (6, 3)}
-HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "hidden", "seed", "env")
+HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "seed", "env")
 FIXED_REASON = ("is a training hyperparameter, fixed while the agent runs (the network, its Adam "
                 "state and its checkpoints belong to the current value); restart the node with "
                 "-p {name}:=VALUE (and a new checkpoint_dir) to train with another value")
@@ -91,6 +91,10 @@ class AgentNode(Node):
             "Actor (policy) Adam learning rate alpha." + fixed, float_range=(0.0, 10.0)))
         self.lr_critic = declare(self, "lr_critic", 0.002, describe(
             "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline)." + fixed, float_range=(0.0, 10.0)))
+        self.weight_form = declare(self, "weight_form", "alg1", describe(
+            "r_reinforce's weight: 'alg1' = (1/beta) e^{beta R_t}, the paper's Alg. 1 (its constant "
+            "1/beta acts as a natural baseline for beta < 0); 'centred' = (e^{beta R_t} - 1)/beta, "
+            "continuous at beta = 0 (use it for |beta| << 1/R)." + fixed, choices=("alg1", "centred")))
         self.hidden = declare(self, "hidden", 16, describe(
             "Hidden units of the one-hidden-layer actor/critic networks (paper: 16 CartPole, 64 Acrobot)."
             + fixed, int_range=(1, 4096)))
@@ -159,9 +163,10 @@ class AgentNode(Node):
         alg = self.algorithms
         obs_size, num_actions = ENV_SPACES[self.env_kind]
         try:
+            form = {"weight_form": self.weight_form} if self.algorithm == "r_reinforce" else {}
             wanted = alg.make_agents(self.algorithm, obs_size, num_actions, self.hidden, beta=self.beta,
                                      gamma=self.gamma, lr_actor=self.lr_actor, lr_critic=self.lr_critic,
-                                     seed=self.seed)
+                                     seed=self.seed, **form)
         except ValueError as e:
             raise SystemExit(f"invalid hyperparameters: {e}")
         directory = self.get_parameter("checkpoint_dir").value

@@ -264,8 +264,11 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         lines.append(f"| {s.name} | {s.K} ({len(s.lrs)} x {len(s.betas)} x {s.seeds}) | {s.train_episodes} | "
                      f"{s.test_episodes} x {len(s.test_lengths)} | {s.max_episode_steps} | {s.length_convention} | "
                      f"{g['train_seconds']:.0f} | {rate:,.0f} | {g['test_seconds']:.0f} |")
+    forms = sorted({g["spec"].weight_form for g in groups if g["spec"].algorithm == "r_reinforce"})
+    form_note = (f" R-REINFORCE weight form: {', '.join(forms)} (alg1 = (1/beta) e^{{beta R}} as in Alg. 1; "
+                 "centred = (e^{beta R} - 1)/beta).") if forms else ""
     lines += ["", f"Preset `{preset_name}`. gamma {groups[0]['spec'].gamma}, Adam, test policy: "
-              f"{groups[0]['spec'].test_policy} (frozen).", ""]
+              f"{groups[0]['spec'].test_policy} (frozen).{form_note}", ""]
     lines += ["## Learning-rate selection", "",
               "Rule: " + SELECTION.format(window=groups[0]["spec"].selection_window) + ". "
               "(The paper chose by visual inspection.)", "",

@@ -141,7 +141,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--algorithm", default="r_reinforce", help="r_reinforce | reinforce_baseline | r_ac")
     parser.add_argument("--beta", type=float, default=-0.1, help="risk parameter (< 0 risk-averse)")
     parser.add_argument("--lr-actor", type=float, default=0.01, help="actor learning rate alpha")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=1, help="seed of the env and the agent")
     parser.add_argument("--bag-dir", default="bags", help="where the evaluator writes the bag and report")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",
                         help="set a parameter of one node (env, agent, eval)")

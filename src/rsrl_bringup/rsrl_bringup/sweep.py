@@ -37,6 +37,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--lrs", type=float, nargs="+", help="override the learning rates of every selected group")
     parser.add_argument("--max-episode-steps", type=int, help="episode cap (paper 200; gymnasium v1 500)")
     parser.add_argument("--length-convention", choices=["paper", "consistent"])
+    parser.add_argument("--weight-form", choices=["alg1", "centred"],
+                        help="r_reinforce's weight: alg1 = (1/beta) e^{beta R} (the paper's, default), "
+                             "centred = (e^{beta R} - 1)/beta")
     parser.add_argument("--test-policy", choices=["sample", "greedy"])
     parser.add_argument("--threshold", type=float, help="claim 3 return threshold (default per env in the preset)")
     parser.add_argument("--checkpoint-every", type=int, help="training checkpoint period in episodes per agent")
@@ -51,7 +54,7 @@ def build_preset(args):
     name = "quick" if args.quick else args.preset
     preset = load_preset(name, args.config)
     for key in ("seeds", "base_seed", "train_episodes", "test_episodes", "max_episode_steps",
-                "length_convention", "test_policy", "checkpoint_every"):
+                "length_convention", "weight_form", "test_policy", "checkpoint_every"):
         value = getattr(args, key)
         if value is not None:
             preset[key] = value

@@ -42,6 +42,7 @@ _COMMON: Dict[str, Any] = {
     "length_convention": "paper",
     "gamma": 0.99,
     "critic_lr_ratio": 1.0,        # lr_critic = ratio * lr_actor (the authors use one lr)
+    "weight_form": "alg1",         # r_reinforce: "alg1" (1/beta) e^{beta R}, or "centred" (see weights.py)
     "selection_window": 100,
     "moving_average": 100,         # window of the training-curve moving average in the figures
     "test_policy": "sample",       # "sample" (stochastic frozen policy) or "greedy"

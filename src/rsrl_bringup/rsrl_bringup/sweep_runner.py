@@ -72,6 +72,7 @@ class GroupSpec:
     length_convention: str
     gamma: float = 0.99
     critic_lr_ratio: float = 1.0
+    weight_form: str = "alg1"
     selection_window: int = 100
     moving_average: int = 100
     test_policy: str = "sample"
@@ -127,6 +128,7 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 max_episode_steps=int(preset["max_episode_steps"]),
                 length_convention=str(preset["length_convention"]), gamma=float(preset["gamma"]),
                 critic_lr_ratio=float(preset["critic_lr_ratio"]),
+                weight_form=str(preset.get("weight_form", "alg1")),
                 selection_window=int(preset["selection_window"]), moving_average=int(preset["moving_average"]),
                 test_policy=str(preset["test_policy"]), checkpoint_every=int(preset["checkpoint_every"]),
                 bb_lengths=[float(x) for x in e.get("bb_lengths", [])],
@@ -174,7 +176,8 @@ def make_agents_for(spec: GroupSpec):
     lr = [r["lr"] for r in rows]
     return make_agents(spec.algorithm, probe.observation_size, probe.num_actions, spec.hidden,
                        beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr,
-                       lr_critic=[spec.critic_lr_ratio * x for x in lr], seed=[r["seed"] for r in rows])
+                       lr_critic=[spec.critic_lr_ratio * x for x in lr], seed=[r["seed"] for r in rows],
+                       **({"weight_form": spec.weight_form} if spec.algorithm == "r_reinforce" else {}))
 
 
 def make_train_env(spec: GroupSpec, seeds: Sequence[int]):

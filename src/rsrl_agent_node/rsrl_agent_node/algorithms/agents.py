@@ -31,7 +31,8 @@ import torch
 from .batched_adam import BatchedAdam
 from .policy import DTYPE, BatchedMLP
 from .rng import mixed_seeds, sample_categorical_np, uniform_block
-from .weights import gamma_powers, r_reinforce_weights_np, reward_to_go_prefix
+from .weights import (WEIGHT_FORMS, alg1_constant_np, gamma_powers, r_reinforce_weights_np,
+                      reward_to_go_prefix)
 
 ALGORITHMS = ("r_reinforce", "reinforce_baseline", "r_ac")
 _ALIASES = {
@@ -369,18 +370,26 @@ class RReinforce(BatchedAgents):
 
     Alg. 1 loops over t applying theta += alpha gamma^t (1/beta) e^{beta R_t} grad log pi(a_t|s_t)
     with the episode's fixed trajectory; we apply the sum of those T terms as one Adam step at the
-    end of the episode (the usual implementation), with the constant 1/beta removed:
-        weight_t = gamma^t phi_beta(R_t)           (see weights.py for why this is unbiased)
-    carried in the unit c = max(0, max_t beta R_t) so e^{beta R} never overflows.
+    end of the episode (the usual implementation), with
+        weight_t = gamma^t (1/beta) e^{beta R_t}     weight_form "alg1" (default, the paper's), or
+        weight_t = gamma^t phi_beta(R_t)             weight_form "centred" (1/beta removed)
+    (see weights.py for the difference), carried in the unit c = max(0, max_t beta R_t) so
+    e^{beta R} never overflows.
     Agents whose episodes end together are updated in one batched pass over their padded
     episodes; the other agents are not touched.
     """
 
     algorithm = "r_reinforce"
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args, weight_form: str = "alg1", **kwargs):
+        if weight_form not in WEIGHT_FORMS:
+            raise ValueError(f"weight_form must be one of {WEIGHT_FORMS}, got {weight_form!r}")
+        self.weight_form = weight_form
         super().__init__(*args, **kwargs)
         self.buffer = _EpisodeBuffer(self.K, self.obs_size)
+
+    def hyperparameters(self) -> Dict[str, object]:
+        return {**super().hyperparameters(), "weight_form": self.weight_form}
 
     def state_dict(self) -> Dict[str, object]:
         sd = super().state_dict()
@@ -424,6 +433,8 @@ class RReinforce(BatchedAgents):
         beta = self._beta_np[idx]
         c = np.maximum(np.where(valid, beta[:, None] * R, -np.inf).max(axis=1), 0.0)   # unit e^{c} of this episode
         w = r_reinforce_weights_np(R, valid, beta, self.gamma, c)       # gamma^t phi_beta(R_t) e^{-c}
+        if self.weight_form == "alg1":
+            w = w + alg1_constant_np(valid, beta, self.gamma, c)        # gamma^t (1/beta) e^{beta R_t - c}
         rows = None if idx.shape[0] == self.K else idx
         x = torch.from_numpy(obs)
         params = self.actor.detached_params(None if rows is None else torch.from_numpy(idx))
@@ -539,8 +550,17 @@ def canonical_algorithm(name: str) -> str:
 def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 16, *,
                 beta: ArrayLike = 0.0, gamma: float = 0.99, lr_actor: ArrayLike = 1e-3,
                 lr_critic: ArrayLike = 1e-3, seed: ArrayLike = 0,
-                num_agents: Optional[int] = None) -> BatchedAgents:
-    """K batched agents of one algorithm; per-agent arguments are scalars (broadcast) or length-K."""
+                num_agents: Optional[int] = None, weight_form: str = "alg1") -> BatchedAgents:
+    """K batched agents of one algorithm; per-agent arguments are scalars (broadcast) or length-K.
+
+    weight_form ("alg1" | "centred") is R-REINFORCE's weight (see weights.py); the other
+    algorithms have no such choice and refuse a non-default value.
+    """
     cls = _CLASSES[canonical_algorithm(algorithm)]
+    extra = {}
+    if issubclass(cls, RReinforce):
+        extra["weight_form"] = weight_form
+    elif weight_form != "alg1":
+        raise ValueError(f"weight_form applies to r_reinforce only, not {algorithm!r}")
     return cls(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
-               lr_critic=lr_critic, seed=seed, num_agents=num_agents)
+               lr_critic=lr_critic, seed=seed, num_agents=num_agents, **extra)

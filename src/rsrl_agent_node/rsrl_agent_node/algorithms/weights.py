@@ -4,20 +4,28 @@ Notation
 --------
     phi_beta(x) = expm1(beta x) / beta   (beta != 0),     phi_0(x) = x.
 phi is continuous in beta (expm1(beta x)/beta -> x as beta -> 0), has the sign of x, and is
-what is left of the paper's (1/beta) e^{beta x} once the constant 1/beta is removed. The
+the paper's (1/beta) e^{beta x} minus the constant 1/beta. The
 beta == 0 branch is selected *exactly* with torch.where on a per-agent beta tensor -- never by
 substituting a tiny beta -- so a batch can mix risk-neutral and risk-sensitive agents.
 
-R-REINFORCE (Alg. 1)
---------------------
-With R_t = sum_{t'>=t} gamma^{t'-t} r_{t'}, the literal Alg. 1 ascent direction is
-    g  = sum_t gamma^t (1/beta) e^{beta R_t} grad log pi(a_t|s_t).
-We use
-    g' = sum_t gamma^t phi_beta(R_t) grad log pi(a_t|s_t) = g - (1/beta) sum_t gamma^t grad log pi.
-The removed term is a constant baseline (1/beta): unbiased because E[grad log pi(a_t|s_t) | s_t] = 0.
-It matters numerically: with the raw (1/beta) e^{beta R}, beta = 1e-6 is dominated by the
-1e6 * sum grad log pi term (pure noise); with phi, beta -> 0 is *exactly* REINFORCE with weight
-R_t, and beta = 0 is plain REINFORCE.
+R-REINFORCE (Alg. 1): two forms of the weight, `weight_form`
+-----------------------------------------------------------
+With R_t = sum_{t'>=t} gamma^{t'-t} r_{t'}, Alg. 1's ascent direction is
+    g  = sum_t gamma^t (1/beta) e^{beta R_t} grad log pi(a_t|s_t)             ("alg1", default)
+and the centred form subtracts the constant 1/beta:
+    g' = sum_t gamma^t phi_beta(R_t) grad log pi = g - (1/beta) sum_t gamma^t grad log pi   ("centred").
+Both have the same expectation (E[grad log pi(a_t|s_t) | s_t] = 0: 1/beta is a constant
+baseline) but not the same variance:
+  * "alg1" is the paper's algorithm. For beta < 0 its weights (1/beta) e^{beta R} lie in
+    [1/beta, 0): the exponential centres them by itself -- the paper's "natural baseline"
+    (Remark after eq. (product)), and it learns better. Measured here (CartPole, 200-step cap,
+    beta = -0.1, 30 seeds, 600 episodes, batched): episodes until the 50-episode average first
+    reaches 150, median, "alg1" vs "centred": 312 vs 417 (lr 0.005), 202 vs 339 (lr 0.01); mean
+    return of the last 100 episodes 190 vs 153-158. (Risk-neutral REINFORCE, lr 0.01: 214, 174.)
+  * "centred" is continuous in beta: beta -> 0 is exactly REINFORCE with weight R_t, whereas
+    "alg1"'s constant 1/beta grows without bound as beta -> 0 (zero mean, unbounded variance:
+    at beta = 1e-6 the sample gradient is 1e6 sum grad log pi, noise). Use it for |beta| << 1/R.
+beta = 0 is plain REINFORCE (weight R_t) in both forms, chosen exactly.
 
 R-AC (Alg. 2)
 -------------
@@ -48,7 +56,8 @@ is ever materialised, and BatchedAdam re-expresses its moments when c changes (s
 batched_adam.py). Adam is scale-invariant up to eps, so this is the same algorithm in other units
 and keeps its trajectory and optimum. Units used:
     R-REINFORCE actor: c = max(0, max_t beta R_t)  (per episode; 0 when every beta R_t <= 0,
-                       e.g. beta <= 0 with non-negative rewards, where |phi| <= 1/|beta| or <= R)
+                       e.g. beta <= 0 with non-negative rewards, where |phi| <= 1/|beta| or <= R,
+                       and the "alg1" weight |e^{beta R}/beta| <= 1/|beta|)
     R-AC actor:        c = beta v(s_t) + t log gamma   -> normalised weight phi_beta(delta_t)
     R-AC critic:       c = 2 beta v(s_t) + t log gamma -> normalised weight phi_beta(delta_t)
 """
@@ -182,6 +191,16 @@ def r_reinforce_weights_np(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, g
         if zero.any():
             phi_c = np.where(zero[:, None], R * emc, phi_c)
     return np.where(valid, gamma_powers(gamma, R.shape[1]) * phi_c, 0.0)
+
+
+WEIGHT_FORMS = ("alg1", "centred")
+
+
+def alg1_constant_np(valid: np.ndarray, beta: np.ndarray, gamma: float, c: np.ndarray) -> np.ndarray:
+    """gamma^t (1/beta) e^{-c_k}: what "alg1" adds to the centred weights (0 where beta == 0
+    or on padding), so that gamma^t phi_beta(R_t) e^{-c} + this = gamma^t (1/beta) e^{beta R_t - c}."""
+    per_agent = np.where(beta != 0, np.exp(-c) / np.where(beta == 0, 1.0, beta), 0.0)
+    return np.where(valid, gamma_powers(gamma, valid.shape[1]) * per_agent[:, None], 0.0)
 
 
 def td_error(r: torch.Tensor, v_s: torch.Tensor, v_next: torch.Tensor, terminated: torch.Tensor,
