@@ -55,7 +55,7 @@ src_hash="$(cd "$REPO" && find msgs src -type f -not -path '*/__pycache__/*' -pr
 if ! stamp_ok build "$src_hash" || [ ! -f "$REPO/ros_ws/install/setup.bash" ]; then
     say "colcon build in ros_ws/ (msgs/ and src/)"
     (
-        cd "$REPO/ros_ws"
+        mkdir -p "$REPO/ros_ws" && cd "$REPO/ros_ws"
         export PATH="$VENV/bin:$PATH" VIRTUAL_ENV="$VENV"
         export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
         export LD_LIBRARY_PATH="$VENV/lib:${LD_LIBRARY_PATH:-}" _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
