@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src" / "rsrl_agent_node"))
+sys.path[:0] = [str(REPO / "src" / "rsrl_agent_node"), str(REPO / "src" / "rsrl_common")]
 from rsrl_agent_node.algorithms import make_agents  # noqa: E402
 
 

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-for pkg in ("rsrl_agent_node", "rsrl_env_node"):
+for pkg in ("rsrl_common", "rsrl_agent_node", "rsrl_env_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 
 from rsrl_agent_node.algorithms import make_agents  # noqa: E402

@@ -15,7 +15,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # the pid spreads concurrent test sessions on one machine over different domains.
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_TEST_DOMAIN_ID", str(60 + os.getpid() % 40))
 
-for pkg in ("rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"):
+for pkg in ("rsrl_common", "rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"):
     path = str(REPO / "src" / pkg)
     if path not in sys.path:
         sys.path.insert(0, path)

@@ -21,10 +21,11 @@ import io
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Union
+
+from rsrl_common.atomic_file import atomic_write_bytes
 
 from .risk_metrics import RiskSummary, risk_summary
 
@@ -186,22 +187,7 @@ def atomic_write_text(path: PathLike, text: str) -> Path:
     Writes a temporary file in the same directory, fsyncs it, then os.replace()s it over
     ``path``. On any error the temporary file is removed and ``path`` is left as it was.
     """
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return target
+    return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def report_paths(stem: PathLike) -> Dict[str, Path]:

@@ -9,11 +9,11 @@ the in-progress episode (buffers, pending observation), counters.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Optional, Union
 
 import torch
+from rsrl_common.atomic_file import atomic_write
 
 from .agents import FORMAT, make_agents
 
@@ -44,30 +44,7 @@ def agents_from_state(sd: dict):
 
 def save(agents, path: PathLike) -> Path:
     """Atomically write the agents' full state to path (tmp + flush + fsync + os.replace)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(state_of(agents), f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    try:  # make the rename itself durable
-        dfd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
-    except OSError:
-        pass
-    return path
+    return atomic_write(path, lambda f: torch.save(state_of(agents), f))
 
 
 def load(path: PathLike):
