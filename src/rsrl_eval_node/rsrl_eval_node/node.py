@@ -132,6 +132,8 @@ class EvalNode(Node):
         self.algorithm, self.beta = "", 0.0
         self.episodes_seen = {mode: 0 for mode in MODES}
         self.step_keys, self.action_keys = LastKeys(), LastKeys()
+        # summaries held back until their episode's last step is recorded (see on_episode)
+        self.pending_summaries: dict[tuple[int, int], EpisodeSummary] = {}
         self.malformed = 0
         self.report_dirty = False
         self._set_client = None
@@ -211,16 +213,29 @@ class EvalNode(Node):
             "alphas": check_alphas,
             "report_period": lambda v: check_finite_in_range(v, 0.05, 3600.0, "s"),
             "sweep_pole_lengths": check_sweep_lengths,
-            "env_node": check_node_name,
+            "env_node": self._check_env_node,
             "env_timeout": lambda v: check_finite_in_range(v, 0.1, 3600.0, "s"),
         }, frozen={})
         self.add_post_set_parameters_callback(self.on_parameters_set)
         for name, check in (("alphas", check_alphas), ("sweep_pole_lengths", check_sweep_lengths),
-                            ("env_node", check_node_name)):
+                            ("env_node", self._check_env_node)):
             reason = check(self.get_parameter(name).value)
             if reason is not None:
                 raise SystemExit(f"parameter {name} {reason}")
         self.alphas = tuple(self.get_parameter("alphas").value)
+
+    def _check_env_node(self, value) -> str | None:
+        """check_node_name, and the sweep's service name must resolve to a valid ROS name here
+        (ASCII, no token starting with a digit, length limit): else start_sweep would raise."""
+        from rclpy.validate_full_topic_name import validate_full_topic_name
+        reason = check_node_name(value)
+        if reason is None:
+            try:
+                validate_full_topic_name(self.resolve_service_name(
+                    str(value).rstrip("/") + "/set_parameters"), is_service=True)
+            except Exception as error:  # RCLError / InvalidServiceNameException
+                reason = f"must be a valid ROS node name, got {value!r} ({error})"
+        return reason
 
     def _declare_double_array(self, name, default, descriptor):
         """A double array parameter; an integer array override (`-p x:=[1,2]`) is converted."""
@@ -292,6 +307,8 @@ class EvalNode(Node):
             self.bag.write_env_step(msg, topic=self.step_sub.topic_name)
         except ValueError as error:  # inconsistent arrays: nothing sensible to record
             self._malformed("EnvStep", error)
+        for key in [k for k, m in self.pending_summaries.items() if self._steps_recorded(m)]:
+            self.bag.write_episode_summary(self.pending_summaries.pop(key), topic=self.episode_sub.topic_name)
 
     def on_action(self, msg: Action):
         self.messages_received += 1
@@ -310,9 +327,21 @@ class EvalNode(Node):
         self.get_logger().warning(f"not recorded: malformed {what} ({error}); "
                                   f"{self.malformed} so far", throttle_duration_sec=2.0)
 
+    def _steps_recorded(self, msg: EpisodeSummary) -> bool:
+        """The episode's last step (or a later episode of that env) has been recorded."""
+        last = self.step_keys.last.get(int(msg.env_id))
+        return last is not None and (last[0] > msg.episode or
+                                     (last[0] == msg.episode and last[1] >= msg.length))
+
     def on_episode(self, msg: EpisodeSummary):
         self.messages_received += 1
-        self.bag.write_episode_summary(msg, topic=self.episode_sub.topic_name)
+        # A lagging recorder can take a summary before the last steps of its episode (one
+        # queue per topic); writing it only after them keeps a cut bag free of summaries of
+        # episodes whose steps are not in it (the write also flushes the episode to disk).
+        if self._steps_recorded(msg):
+            self.bag.write_episode_summary(msg, topic=self.episode_sub.topic_name)
+        else:
+            self.pending_summaries[(int(msg.env_id), int(msg.episode))] = msg
         if msg.mode not in MODES:
             self.get_logger().warning(
                 f"episode {msg.env_id}/{msg.episode} has mode {msg.mode!r}, not one of {MODES}: "
@@ -536,6 +565,9 @@ class EvalNode(Node):
         except Exception as error:  # the context may already be gone (e.g. ExternalShutdown)
             self.get_logger().warning(f"could not record the queued messages: {error}")
         try:
+            for held in self.pending_summaries.values():  # their steps never came: record anyway
+                self.bag.write_episode_summary(held, topic=self.episode_sub.topic_name)
+            self.pending_summaries.clear()
             report = self.publish_report()
             paths = self.write_files(report)
         finally:
