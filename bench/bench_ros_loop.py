@@ -1,15 +1,18 @@
-"""Steps/s of the training loop over ROS topics next to a bare rclpy ping-pong, same run.
+"""Steps/s of the env <-> agent loop over ROS topics next to a bare rclpy ping-pong, same run.
 
 Measures, on this machine and at this moment (2 shared cores: compare the ratios, not the figures):
-  1. ping-pong: one process publishes an EnvStep (1 env, CartPole-sized), another answers each
-     with an Action; round trips per second -- the ceiling of any lockstep loop over DDS;
-  2. the real graph, env_node + agent_node in separate processes (lockstep, CartPole, 200-step
-     cap) training R-REINFORCE and R-AC: environment steps per second (actions applied), timed
-     from the first to the last EpisodeSummary; a step is one round trip plus the agent's
-     act/observe (and R-AC's per-step update);
-  3. the same agents in-process (local_loop), for the cost of going over topics.
-Usage: source env.sh; python bench/bench_ros_loop.py [--episodes 60] [--json bench/out/ros_loop.json]
-DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID (default 91).
+  1. ping-pong, per message size N (num_envs 1, 8, 64): one process publishes an EnvStep of N
+     CartPole entries, another answers each with an Action of N entries (both as thin as rclpy
+     allows, spun by a plain SingleThreadedExecutor); round trips per second -- the ceiling of any
+     lockstep loop over DDS with that message;
+  2. inference only: env_node + agent_node (mode eval, frozen fresh weights) in separate processes,
+     lockstep, 200-step cap, num_envs N: round trips/s (messages answered) and env-steps/s
+     (N entries answered per round trip), timed between EpisodeSummary messages;
+     targets: round trips >= 0.8 x ping-pong (N = 1), env-steps >= 0.8 N x ping-pong (N = 8, 64);
+  3. training over topics (R-REINFORCE, R-AC; num_envs 1): steps/s (actions applied) next to the
+     same agents in-process (rsrl_agent_node.local_loop); target topics / in-process >= 0.5.
+Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 40] [--json bench/out/ros_loop.json]
+DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID (default 62).
 """
 from __future__ import annotations
 
@@ -23,27 +26,40 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_BENCH_DOMAIN_ID", "91")
+os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_BENCH_DOMAIN_ID", "62")
 REPO = Path(__file__).resolve().parents[1]
 for pkg in ("rsrl_agent_node", "rsrl_env_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 
+SIZES = (1, 8, 64)
+CONFIGS = {"r_reinforce": dict(beta=-0.1, lr_actor=0.01),
+           "r_ac": dict(beta=-0.001, lr_actor=0.002, lr_critic=0.002)}
 
-def _step_message():
+
+def _step_message(n: int):
+    import numpy as np
     from rsrl_common import arrays
     from rsrl_msgs.msg import EnvStep
     msg = EnvStep()
     msg.header.frame_id = "CartPole"
-    msg.env_id, msg.episode, msg.step = arrays.uint32s([0]), arrays.uint32s([0]), arrays.uint32s([0])
+    msg.env_id = arrays.uint32s(np.arange(n))
+    msg.episode, msg.step = arrays.uint32s(np.zeros(n)), arrays.uint32s(np.zeros(n))
     msg.observation_size = 4
-    msg.observation = arrays.float64s([0.01, 0.02, 0.03, 0.04])
-    msg.reward, msg.pole_length = arrays.float64s([1.0]), arrays.float64s([0.5])
-    msg.terminated, msg.truncated = [False], [False]
+    msg.observation = arrays.float64s(np.full(4 * n, 0.01))
+    msg.reward, msg.pole_length = arrays.float64s(np.ones(n)), arrays.float64s(np.full(n, 0.5))
+    msg.terminated, msg.truncated = [False] * n, [False] * n
     return msg
 
 
-def pong() -> None:
-    """Child: answer every EnvStep with an Action (as thin as an agent can be)."""
+def _executor(kind: str, context=None):
+    # only rclpy's plain SingleThreadedExecutor: rclpy 7.1's experimental EventsExecutor spun a
+    # core at 100 % without delivering here (tried for issue 9)
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
+def pong(kind: str) -> None:
+    """Child: answer every EnvStep with an Action of as many entries (as thin as an agent can be)."""
     import rclpy
     from rsrl_common import arrays
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
@@ -56,28 +72,28 @@ def pong() -> None:
     def answer(msg):
         out = Action()
         out.env_id, out.episode, out.step = msg.env_id, msg.episode, msg.step
-        out.action = arrays.int32s([1])
+        out.action = arrays.int32s([1] * len(msg.env_id))
         publisher.publish(out)
 
     node.create_subscription(EnvStep, "bench/" + ENV_STEP, answer, STREAM_QOS)
     try:
-        rclpy.spin(node)
+        rclpy.spin(node, executor=_executor(kind))
     except (KeyboardInterrupt, ExternalShutdownException):  # SIGTERM from the parent
         pass
 
 
-def ping_pong(round_trips: int) -> float:
+def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rsrl_common import arrays
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
     from rsrl_msgs.msg import Action, EnvStep
-    child = subprocess.Popen([sys.executable, __file__, "--pong"], env=os.environ.copy())
+    child = subprocess.Popen([sys.executable, __file__, "--pong", kind], env=os.environ.copy())
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("bench_ping", context=context)
     publisher = node.create_publisher(EnvStep, "bench/" + ENV_STEP, STREAM_QOS)
-    msg = _step_message()
+    msg = _step_message(n)
     state = {"n": 0, "t0": None, "t1": None}
     done = threading.Event()
 
@@ -89,11 +105,11 @@ def ping_pong(round_trips: int) -> float:
             state["t1"] = time.perf_counter()
             done.set()
             return
-        msg.step = arrays.uint32s([state["n"]])
+        msg.step = arrays.uint32s([state["n"]] * n)
         publisher.publish(msg)
 
     node.create_subscription(Action, "bench/" + ACTION, on_answer, STREAM_QOS)
-    executor = SingleThreadedExecutor(context=context)
+    executor = _executor(kind, context)
     executor.add_node(node)
     try:
         deadline = time.monotonic() + 30
@@ -103,63 +119,104 @@ def ping_pong(round_trips: int) -> float:
                 raise RuntimeError("the pong process did not appear")
         time.sleep(0.5)
         publisher.publish(msg)
+        deadline = time.monotonic() + 120
         while not done.is_set():
             executor.spin_once(timeout_sec=0.5)
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"ping-pong of {n} entries did not finish in 120 s")
         return round_trips / (state["t1"] - state["t0"])
     finally:
-        child.terminate()
-        child.wait(10)
+        _stop(child)
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
 
 
-def ros_training(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
+def _stop(process) -> None:
+    if process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(10)
+
+
+def _exe(pkg, name):
+    from ament_index_python.packages import get_package_prefix
+    return str(Path(get_package_prefix(pkg)) / "lib" / pkg / name)
+
+
+def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
+    """Start env + agent under ns, collect (time, EpisodeSummary) until until(summaries) is true."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from ament_index_python.packages import get_package_prefix
     from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
     from rsrl_msgs.msg import EpisodeSummary
 
-    def exe(pkg, name):
-        return str(Path(get_package_prefix(pkg)) / "lib" / pkg / name)
+    def args(params):
+        out = ["--ros-args", "-r", f"__ns:={ns}"]
+        for k, v in params.items():
+            out += ["-p", f"{k}:={v}"]
+        return out
 
-    ns = f"/bench_{algorithm}"
-    env = subprocess.Popen([exe("rsrl_env_node", "env_node"), "--ros-args", "-p", "max_episode_steps:=200",
-                            "-p", f"seed:={seed}", "-r", f"__ns:={ns}"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    agent_args = [exe("rsrl_agent_node", "agent_node"), "--ros-args", "-p", f"algorithm:={algorithm}",
-                  "-p", f"seed:={seed}", "-p", f"max_episodes:={episodes}", "-p", "log_every:=1000000",
-                  "-r", f"__ns:={ns}"]
-    for k, v in params.items():
-        agent_args += ["-p", f"{k}:={v}"]
+    env = subprocess.Popen([_exe("rsrl_env_node", "env_node")] + args(env_params),
+                           stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("bench_listener", context=context)
-    stamps, lengths = [], []
+    summaries = []
     node.create_subscription(EpisodeSummary, f"{ns}/{EPISODE_SUMMARY}",
-                             lambda m: (stamps.append(time.perf_counter()), lengths.append(m.length)), STREAM_QOS)
+                             lambda m: summaries.append((time.perf_counter(), m)), STREAM_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    agent = subprocess.Popen(agent_args, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    agent = subprocess.Popen([_exe("rsrl_agent_node", "agent_node")] + args(agent_params),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 600
-        while len(stamps) < episodes and time.monotonic() < deadline and agent.poll() is None:
-            executor.spin_once(timeout_sec=0.2)
-        end = time.monotonic() + 5
-        while len(stamps) < episodes and time.monotonic() < end:
+        while not until(summaries) and time.monotonic() < deadline and agent.poll() is None:
+            executor.spin_once(timeout_sec=0.1)
+        end = time.monotonic() + 3
+        while not until(summaries) and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
     finally:
         for p in (agent, env):
-            if p.poll() is None:
-                p.terminate()
-            p.wait(15)
+            _stop(p)
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
-    if len(stamps) < 3:
-        raise RuntimeError(f"{algorithm}: only {len(stamps)} episode summaries arrived")
+    return summaries
+
+
+def ros_inference(n: int, seconds: float) -> dict:
+    """Eval-mode loop with num_envs n, timed over `seconds` after the first summaries."""
+    state = {}
+
+    def until(summaries):
+        if summaries and "t0" not in state:
+            state["t0"] = summaries[0][0]
+        return bool(summaries) and summaries[-1][0] - state["t0"] >= seconds
+
+    summaries = _graph(f"/bench_eval_{n}", {"max_episode_steps": 200, "num_envs": n, "seed": 0},
+                       {"mode": "eval", "seed": 0, "log_every": 1000000}, until)
+    if len(summaries) < 3:
+        raise RuntimeError(f"num_envs {n}: only {len(summaries)} episode summaries arrived")
+    t0, t1 = summaries[0][0], summaries[-1][0]
+    # every entry of every episode finished inside the window was answered: its actions + the final entry
+    entries = sum(m.length + 1 for _, m in summaries[1:])
+    return {"num_envs": n, "episodes": len(summaries) - 1, "seconds": t1 - t0,
+            "env_steps_per_s": entries / (t1 - t0), "round_trips_per_s": entries / n / (t1 - t0)}
+
+
+def ros_training(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
+    agent_params = {"algorithm": algorithm, "seed": seed, "max_episodes": episodes, "log_every": 1000000, **params}
+    summaries = _graph(f"/bench_{algorithm}", {"max_episode_steps": 200, "seed": seed}, agent_params,
+                       lambda s: len(s) >= episodes)
+    if len(summaries) < 3:
+        raise RuntimeError(f"{algorithm}: only {len(summaries)} episode summaries arrived")
+    lengths = [m.length for _, m in summaries]
     steps = sum(lengths[1:])                       # the episodes after the first summary
-    seconds = stamps[-1] - stamps[0]
+    seconds = summaries[-1][0] - summaries[0][0]
     round_trips = steps + len(lengths) - 1         # + the answered final entry of each episode
     return {"episodes": len(lengths), "steps": steps, "seconds": seconds, "steps_per_s": steps / seconds,
             "round_trips_per_s": round_trips / seconds}
@@ -180,29 +237,47 @@ def in_process(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
     return {"episodes": episodes, "steps": steps, "seconds": seconds, "steps_per_s": steps / seconds}
 
 
+def target(name, ratio, goal):
+    return {"name": name, "ratio": ratio, "target": goal, "met": bool(ratio >= goal)}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--episodes", type=int, default=60, help="training episodes per algorithm over topics")
+    parser.add_argument("--episodes", type=int, default=40, help="training episodes per algorithm over topics")
+    parser.add_argument("--seconds", type=float, default=6.0, help="timed window of each inference loop")
     parser.add_argument("--round-trips", type=int, default=3000)
+    parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
+    parser.add_argument("--no-training", action="store_true")
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
-    parser.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--pong", choices=("single",), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
-        pong()
+        pong(args.pong)
         return 0
-    configs = {"r_reinforce": dict(beta=-0.1, lr_actor=0.01), "r_ac": dict(beta=-0.001, lr_actor=0.002, lr_critic=0.002)}
     result = {"machine_note": "2 shared cores; figures vary with load, ratios are the point",
-              "ping_pong_round_trips_per_s": ping_pong(args.round_trips)}
-    print(f"bare rclpy ping-pong (EnvStep -> Action, 2 processes): {result['ping_pong_round_trips_per_s']:.0f} round trips/s")
-    for algorithm, params in configs.items():
-        over_topics = ros_training(algorithm, args.episodes, params, seed=0)
-        local = in_process(algorithm, args.episodes, params, seed=0)
-        over_topics["ratio_to_ping_pong"] = over_topics["round_trips_per_s"] / result["ping_pong_round_trips_per_s"]
-        over_topics["ratio_to_in_process"] = over_topics["steps_per_s"] / local["steps_per_s"]
-        result[algorithm] = {"over_topics": over_topics, "in_process": local}
-        print(f"{algorithm:12s} over topics: {over_topics['steps_per_s']:.0f} steps/s "
-              f"({over_topics['round_trips_per_s']:.0f} round trips/s = {over_topics['ratio_to_ping_pong']:.2f} x ping-pong); "
-              f"in-process: {local['steps_per_s']:.0f} steps/s (topics / in-process = {over_topics['ratio_to_in_process']:.3f})")
+              "ping_pong": {}, "inference": {}, "targets": []}
+    for n in args.sizes:
+        pp = ping_pong(n, args.round_trips if n < 64 else args.round_trips // 2)
+        inf = ros_inference(n, args.seconds)
+        inf["ratio_to_ping_pong"] = inf["env_steps_per_s"] / pp
+        result["ping_pong"][str(n)] = {"round_trips_per_s": pp}
+        result["inference"][str(n)] = inf
+        goal = 0.8 * n
+        label = "round trips" if n == 1 else "env-steps"
+        result["targets"].append(target(f"ros_loop: eval num_envs {n} {label}/s vs ping-pong", inf["env_steps_per_s"] / pp, goal))
+        print(f"num_envs {n:3d}: ping-pong {pp:6.0f} round trips/s; env+agent (eval) {inf['round_trips_per_s']:6.0f} "
+              f"round trips/s = {inf['env_steps_per_s']:7.0f} env-steps/s = {inf['ratio_to_ping_pong']:.2f} x ping-pong "
+              f"(target {goal:g})", flush=True)
+    if not args.no_training:
+        for algorithm, params in CONFIGS.items():
+            over_topics = ros_training(algorithm, args.episodes, params, seed=0)
+            local = in_process(algorithm, args.episodes, params, seed=0)
+            ratio = over_topics["steps_per_s"] / local["steps_per_s"]
+            over_topics["ratio_to_in_process"] = ratio
+            result[algorithm] = {"over_topics": over_topics, "in_process": local}
+            result["targets"].append(target(f"ros_loop: {algorithm} training topics vs in-process", ratio, 0.5))
+            print(f"{algorithm:12s} training over topics: {over_topics['steps_per_s']:.0f} steps/s; in-process: "
+                  f"{local['steps_per_s']:.0f} steps/s (topics / in-process = {ratio:.3f}, target 0.5)", flush=True)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.json}")

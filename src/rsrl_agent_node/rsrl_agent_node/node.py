@@ -229,7 +229,7 @@ class AgentNode(Node):
                 throttle_duration_sec=5.0)
             return
         mode = self.online.mode
-        answers = [self.online.answer(entry) for entry in entries]
+        answers = self.online.answer_all(entries)   # eval: one batched forward pass for all envs
         self.publish_actions(entries, [a for a, _ in answers])
         self.progress.add_steps(len(entries))
         for record in (r for _, r in answers if r is not None):

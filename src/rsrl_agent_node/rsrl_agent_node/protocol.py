@@ -26,11 +26,13 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+import torch
 
-from .algorithms import agents_from_state
+from .algorithms.policy import BatchedMLP
+from .algorithms.rng import mixed_seeds, sample_categorical_np, uniform_block
 from .episode_stats import EpisodeAccumulator, EpisodeRecord
 
 # EnvStep reasons counted per entry
@@ -135,35 +137,73 @@ class EnvSync:
 
 
 class FrozenPolicy:
-    """Frozen K = 1 copies of the agent (one per environment), refreshed when the agent learnt."""
+    """Frozen copies of the agent, one per environment, refreshed when the agent learnt.
+
+    Environment i acts exactly as a K = 1 copy of the agent whose seed is seed + i would (the
+    core's act() with train off): the copy's weights are the agent's at the time, its sampling
+    stream starts at the agent's draw counter then and advances by one per action (greedy too).
+    A copy is only its draw counter here, and the forward pass runs once for all environments of
+    a message (act_many) with the core's kernels -- the same per-row bmm/softmax/sampling as
+    K = 1 copies, so the same actions, at the cost of one call instead of N.
+    Whoever makes the agent learn calls invalidate() afterwards (OnlineAgent does, after every
+    observe() that updated or ended an episode); the copies are then rebuilt if the agent's
+    update or episode count changed.
+    """
 
     def __init__(self, agents, greedy: bool = False):
         self.agents = agents
         self.greedy = bool(greedy)
-        self.copies: Dict[int, object] = {}
+        self.copies: Dict[int, int] = {}     # env_id -> draw counter of its copy
+        self._version = None                 # None: check whether the agent learnt (invalidate)
+        self._checked = None                 # the (updates, episodes) the copies belong to
+        self._params = None                  # the agent's actor weights [1, ...] of this version
+        self._expanded: Dict[int, list] = {}  # n -> those weights broadcast to n rows
+        self._mixed: Dict[int, np.ndarray] = {}
+
+    def invalidate(self) -> None:
+        """The agent may have learnt (an update or an episode end): check at the next action."""
         self._version = None
 
-    def _copy(self, env_id: int):
+    def _refresh(self) -> None:
+        if self._version is not None:   # nothing learnt since the last check (see invalidate)
+            return
         version = (int(self.agents.updates_done.sum()), int(self.agents.episodes_completed.sum()))
-        if version != self._version:
-            self.copies, self._version = {}, version
+        if version != self._checked:
+            self.copies, self._checked = {}, version
+            self._params = self.agents.actor.detached_params(torch.zeros(1, dtype=torch.int64))
+            self._expanded = {}
+        self._version = version
+
+    def _counter(self, env_id: int) -> int:
         if env_id not in self.copies:
-            state = self.agents.state_dict()
-            # environment i samples from its own counter-based stream (seed + i), weights unchanged
-            state["hyper"] = dict(state["hyper"], seed=[int(s) + env_id for s in state["hyper"]["seed"]])
-            copy = agents_from_state(state)
-            copy.train = False
-            copy.greedy = self.greedy
-            self.copies[env_id] = copy
+            self.copies[env_id] = int(self.agents.rng_counter[0])
+            if env_id not in self._mixed:
+                # environment i samples from its own counter-based stream (seed + i), weights unchanged
+                self._mixed[env_id] = mixed_seeds(self.agents.seed[:1] + env_id)
         return self.copies[env_id]
 
     def set_greedy(self, greedy: bool) -> None:
         self.greedy = bool(greedy)
-        for copy in self.copies.values():
-            copy.greedy = self.greedy
 
     def act(self, env_id: int, observation: np.ndarray) -> int:
-        return int(self._copy(env_id).act(observation[None])[0])
+        return int(self.act_many([env_id], np.asarray(observation)[None])[0])
+
+    def act_many(self, env_ids: Sequence[int], observations: np.ndarray) -> np.ndarray:
+        """Actions (int64 [n]) for distinct environments env_ids at observations [n, D]."""
+        self._refresh()
+        n = len(env_ids)
+        counters = np.array([self._counter(i) for i in env_ids], dtype=np.int64)
+        mixed = np.concatenate([self._mixed[i] for i in env_ids])
+        x = torch.from_numpy(np.array(observations, dtype=np.float64).reshape(n, 1, -1))
+        params = self._expanded.get(n)
+        if params is None:
+            params = self._expanded[n] = [p.expand(n, *p.shape[1:]) for p in self._params]
+        p = torch.softmax(BatchedMLP.forward_detached(x, params)[1], dim=-1).numpy().reshape(n, -1)
+        u = uniform_block(mixed, counters, 1)[:, 0]
+        actions = p.argmax(axis=-1) if self.greedy else sample_categorical_np(p, u)
+        for i, c in zip(env_ids, counters):
+            self.copies[i] = int(c) + 1
+        return actions
 
 
 class OnlineAgent:
@@ -208,6 +248,30 @@ class OnlineAgent:
             return self._answer_training(entry)
         return self._answer_eval(entry)
 
+    def answer_all(self, entries: Sequence[Entry]) -> List[Tuple[int, Optional[EpisodeRecord]]]:
+        """answer() for every entry of one message (distinct environments), in order.
+
+        The same answers as calling answer() entry by entry; in eval mode the frozen policy
+        acts for all the message's environments in one batched call."""
+        if self.mode == "train" or len(entries) == 1:
+            return [self.answer(entry) for entry in entries]
+        answers: List[Tuple[int, Optional[EpisodeRecord]]] = []
+        acting = []                        # (position, entry, synced) of entries needing an action
+        for x in entries:
+            answer, synced = self._eval_bookkeeping(x)
+            if answer is None:
+                acting.append((len(answers), x, synced))
+            answers.append(answer)
+        if acting:
+            actions = self.frozen.act_many([x.env_id for _, x, _ in acting],
+                                           np.stack([x.observation for _, x, _ in acting]))
+            for (i, x, synced), action in zip(acting, actions):
+                action = int(action)
+                self.steps += 1
+                self.eval_syncs[x.env_id].answered(x.episode, x.step, action, done=False, synced=synced)
+                answers[i] = (action, None)
+        return answers
+
     # --- training: the core learns ------------------------------------------------------------
     def _answer_training(self, x: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
         sync = self.train_sync
@@ -225,8 +289,10 @@ class OnlineAgent:
             sync.answered(x.episode, x.step, action, done=False, synced=True)
             return action, None
         if kind == "next":
-            self.agents.observe(np.array([x.reward], dtype=np.float64), x.observation[None],
-                                np.array([x.terminated]), np.array([x.truncated]))
+            updated = self.agents.observe(np.array([x.reward], dtype=np.float64), x.observation[None],
+                                          np.array([x.terminated]), np.array([x.truncated]))
+            if x.done or bool(updated[0]):
+                self.frozen.invalidate()   # new weights or a new episode count: fresh copies
             self.train_episode.add(x.reward)
             if x.done:
                 record = self.train_episode.finish(x.env_id, x.episode, x.terminated, self.training_episodes)
@@ -244,25 +310,35 @@ class OnlineAgent:
 
     # --- evaluation: frozen policy, every environment -----------------------------------------
     def _answer_eval(self, x: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
-        sync = self.eval_syncs.setdefault(x.env_id, EnvSync())
-        episode = self.eval_episodes.setdefault(x.env_id, EpisodeAccumulator(self.gamma))
+        answer, synced = self._eval_bookkeeping(x)
+        if answer is not None:
+            return answer
+        action = self.frozen.act(x.env_id, x.observation)
+        self.steps += 1
+        self.eval_syncs[x.env_id].answered(x.episode, x.step, action, done=False, synced=synced)
+        return action, None
+
+    def _eval_bookkeeping(self, x: Entry) -> Tuple[Optional[Tuple[int, Optional[EpisodeRecord]]], bool]:
+        """(answer, synced) of an eval entry; answer None: the frozen policy must act (then the
+        caller records the action with eval_syncs[env_id].answered(..., synced))."""
+        sync = self.eval_syncs.get(x.env_id)
+        if sync is None:
+            sync = self.eval_syncs[x.env_id] = EnvSync()
+        episode = self.eval_episodes.get(x.env_id)
+        if episode is None:
+            episode = self.eval_episodes[x.env_id] = EpisodeAccumulator(self.gamma)
         kind, reason = sync.classify(x.episode, x.step)
         if reason is not None:
             self.counts[reason] += 1
         if kind == "duplicate":
-            return sync.last[2], None
+            return (sync.last[2], None), False
         if kind == "start":
             episode.start(x.pole_length)
         elif kind == "next":
             episode.add(x.reward)
-        record = None
         synced = kind in ("start", "next")
-        if x.done:
-            action = 0
-            if synced:
-                record = episode.finish(x.env_id, x.episode, x.terminated, self.training_episodes)
-        else:
-            action = self.frozen.act(x.env_id, x.observation)
-            self.steps += 1
-        sync.answered(x.episode, x.step, action, done=x.done, synced=synced)
-        return action, record
+        if not x.done:
+            return None, synced
+        record = episode.finish(x.env_id, x.episode, x.terminated, self.training_episodes) if synced else None
+        sync.answered(x.episode, x.step, 0, done=True, synced=synced)
+        return (0, record), synced

@@ -62,6 +62,7 @@ class EnvNode(Node):
         self.steps_taken = 0
         self.last_publish = time.monotonic()
 
+        self._env_ids = arrays.uint32s(np.arange(n))   # the same in every message
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_QOS)
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS)
         self.create_service(Reset, RESET_SERVICE, self.on_reset_request)
@@ -189,7 +190,7 @@ class EnvNode(Node):
         msg = EnvStep()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.kind
-        msg.env_id = arrays.uint32s(np.arange(self.num_envs))
+        msg.env_id = self._env_ids
         msg.episode = arrays.uint32s(self.episode)
         msg.step = arrays.uint32s(self.env.episode_steps)
         msg.observation_size = self.env.observation_size
@@ -213,6 +214,10 @@ class EnvNode(Node):
             self._drop("malformed", n or 1, "arrays of different lengths "
                        f"(env_id {n}, episode {len(msg.episode)}, step {len(msg.step)}, action {len(msg.action)})")
             return
+        if self._apply_if_all_valid(msg):
+            if self.mode == "lockstep" and self.answered.all():
+                self.advance()
+            return
         for env_id, episode, step, action in zip(msg.env_id, msg.episode, msg.step, msg.action):
             reason = self._check_action(env_id, episode, step, action)
             if reason is not None:
@@ -222,6 +227,30 @@ class EnvNode(Node):
             self.answered[env_id] = True
         if self.mode == "lockstep" and self.answered.all():
             self.advance()
+
+    def _apply_if_all_valid(self, msg: Action) -> bool:
+        """Fast path (the usual answer): if every entry passes _check_action, apply them all at
+        once with numpy and return True; otherwise apply nothing (the per-entry loop then drops
+        and counts the bad entries exactly as it always did)."""
+        env_id = arrays.to_numpy(msg.env_id, np.int64)
+        if len(env_id) == 0 or env_id.max() >= self.num_envs or env_id.min() < 0:
+            return False
+        if len(env_id) > 1 and np.unique(env_id).size != len(env_id):
+            return False                      # one env twice: the loop decides which one counts
+        episode = arrays.to_numpy(msg.episode, np.int64)
+        step = arrays.to_numpy(msg.step, np.int64)
+        action = arrays.to_numpy(msg.action, np.int64)
+        if not (np.array_equal(episode, self.episode[env_id])
+                and np.array_equal(step, self.env.episode_steps[env_id])):
+            return False
+        if self.mode == "lockstep" and self.answered[env_id].any():
+            return False
+        ending = self.terminated[env_id] | self.truncated[env_id]
+        if not (ending | ((action >= 0) & (action < self.env.num_actions))).all():
+            return False
+        self.action[env_id] = action
+        self.answered[env_id] = True
+        return True
 
     def _check_action(self, env_id, episode, step, action):
         """None if the action entry may be applied, else why it is dropped."""
