@@ -96,6 +96,14 @@ def main() -> int:
                                         "PYTHONPATH": ":".join(str(REPO / "src" / p) for p in
                                                                ("rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"))})
         print(f"batched run took {time.monotonic() - t0:.0f} s", file=sys.stderr)
+    if not (run_dir / "timing.json").exists():
+        # make bench on a fresh machine: no finished run to time, and the full preset is long
+        note = (f"no finished run in {run_dir}: pass --from-run DIR of an `rsrl sweep --preset paper "
+                f"--env {args.env} --algorithm {args.algorithm}` run, or --run to do it here (~10-25 min)")
+        print(f"bench_sweep: skipped: {note}")
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"benchmark": "sweep", "skipped": note, "targets": []}, indent=2))
+        return 0
     timing = json.loads((run_dir / "timing.json").read_text())
     g = timing["groups"][spec.name]
     test_timing = json.loads((run_dir / spec.name / "test_timing.json").read_text())
