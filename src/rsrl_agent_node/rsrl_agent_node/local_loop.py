@@ -23,6 +23,24 @@ import numpy as np
 from .episode_stats import EpisodeAccumulator, EpisodeRecord
 
 
+def step(agents, env, obs):
+    """One step of the loop, for every agent at once: a_t = act(s_t), the env steps, observe(r_t, s_{t+1}),
+    and the environments whose episode ended are reset.
+
+    This is the one training/evaluation step of the project: run_episodes below and the sweep
+    engine (rsrl_research.engine.train_group) both call it, and the agent node makes the same core
+    calls over topics. Returns (obs for the next act(), reward, terminated, truncated).
+    """
+    actions = agents.act(obs).numpy()
+    next_obs, reward, terminated, truncated = env.step(actions)
+    reward = np.asarray(reward, dtype=np.float64)
+    agents.observe(reward, next_obs, terminated, truncated)
+    done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
+    if done.any():
+        next_obs = env.reset(mask=done)
+    return next_obs, reward, terminated, truncated
+
+
 def run_episodes(agents, env, num_episodes: int, *, gamma: Optional[float] = None,
                  on_episode: Optional[Callable[[int, EpisodeRecord], None]] = None,
                  max_steps: Optional[int] = None) -> List[List[EpisodeRecord]]:
@@ -50,10 +68,7 @@ def run_episodes(agents, env, num_episodes: int, *, gamma: Optional[float] = Non
     while min(len(r) for r in records) < num_episodes:
         if max_steps is not None and steps >= max_steps:
             raise RuntimeError(f"max_steps {max_steps} reached before {num_episodes} episodes per agent")
-        actions = agents.act(obs).numpy()
-        next_obs, reward, terminated, truncated = env.step(actions)
-        reward = np.asarray(reward, dtype=np.float64)
-        agents.observe(reward, next_obs, terminated, truncated)
+        obs, reward, terminated, truncated = step(agents, env, obs)
         steps += 1
         done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
         counts = agents.episodes_completed if agents.train else frozen_count
@@ -66,10 +81,8 @@ def run_episodes(agents, env, num_episodes: int, *, gamma: Optional[float] = Non
                 if on_episode is not None:
                     on_episode(k, record)
         if done.any():
-            next_obs = env.reset(mask=done)
             episode_ids[done] += 1
             lengths = env.pole_length
             for k in np.flatnonzero(done):
                 accumulators[k].start(lengths[k])
-        obs = next_obs
     return records

@@ -32,6 +32,8 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
+from rsrl_agent_node.local_loop import step as loop_step
+from rsrl_agent_node.stop_rule import StopLearningRule
 from rsrl_common.atomic_file import atomic_write_bytes
 
 TRAIN_ENV_OFFSET = 1 << 32
@@ -71,6 +73,10 @@ class GroupSpec:
     length_convention: str
     gamma: float = 0.99
     critic_lr_ratio: float = 1.0
+    variant: str = "paper"          # r_ac: "paper" (Alg. 2) or "authors" (their released update)
+    cut_lr: int = -1                # the authors' stop-learning rule (stop_rule.py); -1 = never stop
+    goal: float = 200.0             # ... its goal (cut_lr = 1) and the return range it measures plateaus in
+    return_range: float = 200.0
     weight_form: str = "alg1"
     selection_window: int = 100
     moving_average: int = 100
@@ -126,7 +132,10 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 test_lengths=[float(x) for x in e["test_lengths"]], nominal_length=float(e["nominal_length"]),
                 max_episode_steps=int(preset["max_episode_steps"]),
                 length_convention=str(preset["length_convention"]), gamma=float(preset["gamma"]),
-                critic_lr_ratio=float(preset["critic_lr_ratio"]),
+                critic_lr_ratio=float(g.get("critic_lr_ratio", preset["critic_lr_ratio"])),
+                variant=str(g.get("variant", preset.get("variant", "paper"))),
+                cut_lr=int(e.get("cut_lr", -1) if preset.get("stop_learning_rule") else -1),
+                goal=float(e.get("goal", 0.0)), return_range=float(preset["max_episode_steps"]),
                 weight_form=str(preset.get("weight_form", "alg1")),
                 selection_window=int(preset["selection_window"]), moving_average=int(preset["moving_average"]),
                 test_policy=str(preset["test_policy"]), checkpoint_every=int(preset["checkpoint_every"]),
@@ -152,6 +161,10 @@ def validate(spec: GroupSpec) -> None:
         problems.append(f"learning rates must be positive, got {spec.lrs}")
     if spec.length_convention not in LENGTH_CONVENTIONS:
         problems.append(f"length_convention must be one of {LENGTH_CONVENTIONS}")
+    if spec.variant not in ("paper", "authors") or (spec.variant == "authors" and spec.algorithm != "r_ac"):
+        problems.append(f"variant must be 'paper', or 'authors' for r_ac, got {spec.variant!r}")
+    if spec.cut_lr not in (-1, 0, 1):
+        problems.append(f"cut_lr must be -1, 0 or 1, got {spec.cut_lr}")
     if spec.test_policy not in ("sample", "greedy"):
         problems.append("test_policy must be 'sample' or 'greedy'")
     if spec.max_episode_steps < 1:
@@ -176,6 +189,7 @@ def make_agents_for(spec: GroupSpec):
     return make_agents(spec.algorithm, probe.observation_size, probe.num_actions, spec.hidden,
                        beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr,
                        lr_critic=[spec.critic_lr_ratio * x for x in lr], seed=[r["seed"] for r in rows],
+                       variant=spec.variant, reward_sign=1.0 if spec.env == "CartPole" else -1.0,
                        **({"weight_form": spec.weight_form} if spec.algorithm == "r_reinforce" else {}))
 
 
@@ -371,27 +385,33 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[Progress
                     "elapsed": elapsed0 + time.monotonic() - t0, "episodes_done": int(count.sum())},
                    agents=agents, arrays=arrays, env=env)
 
+    # the authors' stop-learning rule, replayed from the recorded returns on a resume
+    rule = StopLearningRule(K, spec.cut_lr, spec.return_range, spec.goal)
+    for k in range(K):
+        for i in range(int(count[k])):
+            if rule.add(k, float(returns[k, i])):
+                agents.stop_learning(np.arange(K) == k)
     t0 = time.monotonic()
     next_ckpt = (int(count.mean()) // spec.checkpoint_every + 1) * spec.checkpoint_every
     label = f"{spec.name} train"
     while not bool((count >= N).all()):
-        a = agents.act(obs)
-        obs, reward, terminated, truncated = env.step(a.numpy())
-        agents.observe(reward, obs, terminated, truncated)
+        obs, reward, terminated, truncated = loop_step(agents, env, obs)
         steps += int((count < N).sum())
         done = terminated | truncated
         if done.any():
             ids = np.flatnonzero(done & (count < N))
             if len(ids):
                 returns[ids, count[ids]] = agents.last_episode_return.numpy()[ids]
-                lengths[ids, count[ids]] = env.episode_steps[ids]
+                lengths[ids, count[ids]] = agents.last_episode_length.numpy()[ids]
                 count[ids] += 1
+                for k in ids:
+                    if rule.add(int(k), float(returns[k, count[k] - 1])):
+                        agents.stop_learning(np.arange(K) == k)
                 fin = ids[count[ids] == N]
                 if len(fin):  # this agent's training is over: keep its parameters as they are now
                     final_actor[fin] = agents.actor.flat.detach()[fin]
                     if final_critic is not None:
                         final_critic[fin] = agents.critic.flat.detach()[fin]
-            obs = env.reset(mask=done)
             if progress:
                 progress(label, count.sum(), K * N, steps, elapsed0 + time.monotonic() - t0)
             if count.mean() >= next_ckpt:
@@ -416,7 +436,8 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[Progress
     from rsrl_agent_node.algorithms import save
 
     save(agents, ckpt.dir / "trained.pt")
-    atomic_savez(ckpt.dir / "train_returns.npz", returns=returns, lengths=lengths)
+    atomic_savez(ckpt.dir / "train_returns.npz", returns=returns, lengths=lengths,
+                 stopped_at_episode=rule.stopped_at_episode)
     result = {"train_seconds": elapsed, "train_agent_steps": steps}
     atomic_write_json(ckpt.dir / "train_timing.json", result)
     ckpt.write({"phase": "test", "group": spec.name, "spec": spec.to_dict(), "lengths_done": 0,
@@ -426,7 +447,9 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[Progress
 
 def _load_train_result(ckpt: Checkpointer) -> Dict[str, Any]:
     with np.load(ckpt.dir / "train_returns.npz") as z:
-        out = {"returns": z["returns"], "lengths": z["lengths"]}
+        out = {"returns": z["returns"], "lengths": z["lengths"],
+               "stopped_at_episode": z["stopped_at_episode"] if "stopped_at_episode" in z.files
+               else np.full(z["returns"].shape[0], -1)}
     out.update(json.loads((ckpt.dir / "train_timing.json").read_text()))
     return out
 

@@ -86,7 +86,7 @@ def _snapshot(name: str, doc: str):
 
 
 _STATE = ("rng_counter", "t", "pending", "last_obs", "last_action", "episode_return",
-          "episodes_completed", "updates_done", "steps_done", "last_episode_return")
+          "episodes_completed", "updates_done", "steps_done", "last_episode_return", "last_episode_length")
 _UNIFORM_BLOCK = 64
 
 
@@ -94,6 +94,7 @@ class BatchedAgents:
     """Common part: the actor pi(a|s; theta), sampling, episode bookkeeping, counters."""
 
     algorithm = "base"
+    variant = "paper"
     has_critic = False
 
     rng_counter = _snapshot("rng_counter", "int64 [K]: uniforms drawn so far (sampling state)")
@@ -106,6 +107,7 @@ class BatchedAgents:
     updates_done = _snapshot("updates_done", "int64 [K]")
     steps_done = _snapshot("steps_done", "int64 [K]")
     last_episode_return = _snapshot("last_episode_return", "float64 [K]: NaN before the first episode end")
+    last_episode_length = _snapshot("last_episode_length", "int64 [K]: steps of the last finished episode")
 
     def __init__(self, obs_size: int, num_actions: int, hidden: int = 16, beta: ArrayLike = 0.0,
                  gamma: float = 0.99, lr_actor: ArrayLike = 1e-3, lr_critic: ArrayLike = 1e-3,
@@ -151,6 +153,7 @@ class BatchedAgents:
         self._updates_done = np.zeros(K, dtype=np.int64)
         self._steps_done = np.zeros(K, dtype=np.int64)
         self._last_episode_return = np.full(K, np.nan)
+        self._last_episode_length = np.zeros(K, dtype=np.int64)
         self._train = True
         self.greedy = False                                       # only used when train is False
         # the last update's loss gradients (descent direction) and their units e^{c}, see last_grads
@@ -185,7 +188,17 @@ class BatchedAgents:
         return {"algorithm": self.algorithm, "obs_size": self.obs_size, "num_actions": self.num_actions,
                 "hidden": self.hidden, "gamma": self.gamma, "beta": self.beta.tolist(),
                 "lr_actor": self.lr_actor.tolist(), "lr_critic": self.lr_critic.tolist(),
-                "seed": self.seed.tolist(), "num_agents": self.K}
+                "seed": self.seed.tolist(), "num_agents": self.K, "variant": self.variant}
+
+    def stop_learning(self, mask) -> None:
+        """Freeze the agents in mask [K] for good: their step sizes become 0, so their parameters
+        never change again (the authors' stop-learning rule; see stop_rule.py). They keep acting."""
+        mask = np.asarray(_np(mask), dtype=bool).reshape(self.K)
+        for opt in (self.actor_opt, getattr(self, "critic_opt", None)):
+            if opt is not None:
+                lr = opt.lr.numpy()
+                lr[mask] = 0.0
+                opt.lr = lr
 
     # ------------------------------------------------------------------ the last update
     @property
@@ -275,6 +288,7 @@ class BatchedAgents:
         if any_done:
             self._episodes_completed += done
             self._last_episode_return[done] = self._episode_return[done]
+            self._last_episode_length[done] = self._t[done]
             self._episode_return[done] = 0.0
             self._t[done] = 0
         if updated is None:
@@ -328,8 +342,9 @@ class BatchedAgents:
         if self.has_critic:
             self.critic_opt.load_state_dict(sd["critic_opt"])
         for name in _STATE:
-            value = sd[name]
-            value = _np(value)
+            if name not in sd:        # a checkpoint from before the field existed
+                continue
+            value = _np(sd[name])
             old = getattr(self, "_" + name)
             setattr(self, "_" + name, np.array(value, dtype=old.dtype).reshape(old.shape))
         self._train = bool(sd["train"])
@@ -537,6 +552,56 @@ class RActorCritic(BatchedAgents):
         return torch.from_numpy(self._last_delta.copy())
 
 
+class AuthorsActorCritic(RActorCritic):
+    """The R-AC update of the authors' released code (reference.AuthorsActorCritic, batched).
+
+    The critic outputs Vbar(s) itself (linear, unconstrained); at every step t
+        target_t = exp(beta r_t + gamma log(relu(Vbar(s_{t+1})) + 1e-15))   (Vbar := 0 at a terminal)
+        actor:  loss  -gamma^t  sign |beta| (target_t - Vbar(s_t)) log pi(a_t|s_t)
+        critic: loss   gamma^t (target_t - Vbar(s_t))^2
+    (sign = -1 for beta < 0 on a task with negative rewards, else +1); at beta = 0 the usual TD
+    actor-critic. The gradients are literal (unit 0): nothing here can overflow for the betas used.
+    """
+
+    variant = "authors"
+
+    def __init__(self, *args, reward_sign: float = 1.0, **kwargs):
+        self.reward_sign = float(reward_sign)
+        super().__init__(*args, **kwargs)
+
+    def hyperparameters(self) -> Dict[str, object]:
+        return {**super().hyperparameters(), "reward_sign": self.reward_sign}
+
+    def _learn(self, r, s1, term, done, any_done):
+        K, gamma, beta = self.K, self.gamma, self._beta_np
+        x = self._last_obs_t                                          # s_t [K, 1, D]
+        actor_params, critic_params = self.actor.detached_params(), self.critic.detached_params()
+        h_a, logits = self.actor.forward_detached(x, actor_params)
+        h_c, value = self.critic.forward_detached(x, critic_params)
+        _, new_value = self.critic.forward_detached(s1, critic_params)
+        value = value.reshape(K).numpy()
+        new_value = np.where(term, 0.0, new_value.reshape(K).numpy())
+        with np.errstate(divide="ignore"):
+            risk_target = np.exp(beta * r + gamma * np.log(AUTHORS_TERMINAL_FLOOR + np.maximum(new_value, 0.0)))
+        advantage = np.where(beta != 0, risk_target, r + gamma * new_value) - value
+        sign = np.where((self.reward_sign < 0) & (beta < 0), -1.0, 1.0)
+        advantage_actor = np.where(beta != 0, sign * np.abs(beta) * advantage, advantage)
+        discount = gamma ** self._t.astype(np.float64)                 # gamma^t
+        ga = self._log_pi_grad(x, h_a, logits.squeeze(1), torch.from_numpy(self._last_action),
+                               discount * advantage_actor, actor_params)
+        gc = self.critic.backward(x, h_c, torch.from_numpy(-2.0 * discount * advantage).reshape(K, 1, 1),
+                                  critic_params)
+        zero = np.zeros(K)
+        self.actor_opt.step_rows([ga], None, zero)
+        self.critic_opt.step_rows([gc], None, zero)
+        self._last_update = {"actor": (None, ga), "critic": (None, gc), "units": {"actor": zero, "critic": zero}}
+        self._last_delta = advantage
+        return np.ones(K, dtype=bool)
+
+
+AUTHORS_TERMINAL_FLOOR = 1e-15   # their log(1e-15 + relu(Vbar)): log Vbar(terminal) = -34.5
+VARIANTS = ("paper", "authors")  # r_ac: "paper" = Alg. 2 as derived here, "authors" = their released update
+
 _CLASSES = {"r_reinforce": RReinforce, "reinforce_baseline": ReinforceBaseline, "r_ac": RActorCritic}
 
 
@@ -550,17 +615,26 @@ def canonical_algorithm(name: str) -> str:
 def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 16, *,
                 beta: ArrayLike = 0.0, gamma: float = 0.99, lr_actor: ArrayLike = 1e-3,
                 lr_critic: ArrayLike = 1e-3, seed: ArrayLike = 0,
-                num_agents: Optional[int] = None, weight_form: str = "alg1") -> BatchedAgents:
+                num_agents: Optional[int] = None, weight_form: str = "alg1",
+                variant: str = "paper", reward_sign: float = 1.0) -> BatchedAgents:
     """K batched agents of one algorithm; per-agent arguments are scalars (broadcast) or length-K.
 
     weight_form ("alg1" | "centred") is R-REINFORCE's weight (see weights.py); the other
     algorithms have no such choice and refuse a non-default value.
+    variant ("paper" | "authors") is R-AC's update: Alg. 2 (default) or the authors' released
+    code; reward_sign (+1 CartPole, -1 Acrobot) is needed by the latter only.
     """
     cls = _CLASSES[canonical_algorithm(algorithm)]
-    extra = {}
+    extra: Dict[str, object] = {}
     if issubclass(cls, RReinforce):
         extra["weight_form"] = weight_form
     elif weight_form != "alg1":
         raise ValueError(f"weight_form applies to r_reinforce only, not {algorithm!r}")
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    if variant == "authors":
+        if cls is not RActorCritic:
+            raise ValueError(f"variant 'authors' applies to r_ac only, not {algorithm!r}")
+        cls, extra["reward_sign"] = AuthorsActorCritic, reward_sign
     return cls(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
                lr_critic=lr_critic, seed=seed, num_agents=num_agents, **extra)
