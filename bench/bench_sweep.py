@@ -27,10 +27,10 @@ import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-for pkg in ("rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"):
+for pkg in ("rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_research", "rsrl_bringup"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 from rsrl_agent_node.algorithms import make_agents  # noqa: E402
-from rsrl_bringup import sweep_presets, sweep_runner  # noqa: E402
+from rsrl_research import engine as sweep_runner, presets as sweep_presets  # noqa: E402
 from rsrl_env_node.vector_env import make_vector_env  # noqa: E402
 
 
@@ -94,7 +94,7 @@ def main() -> int:
                         "--algorithm", args.algorithm, "--out", str(run_dir), "--progress-period", "60"],
                        check=True, env={**__import__("os").environ,
                                         "PYTHONPATH": ":".join(str(REPO / "src" / p) for p in
-                                                               ("rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"))})
+                                                               ("rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_research", "rsrl_bringup"))})
         print(f"batched run took {time.monotonic() - t0:.0f} s", file=sys.stderr)
     if not (run_dir / "timing.json").exists():
         # make bench on a fresh machine: no finished run to time, and the full preset is long

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from rsrl_agent_node.algorithms import make_agents
-from rsrl_bringup import claims_report, figures, sweep, sweep_presets, sweep_runner
+from rsrl_research import claims as claims_report, engine as sweep_runner, figures, presets as sweep_presets, sweep
 from rsrl_env_node.vector_env import make_vector_env
 
 torch.set_num_threads(1)

@@ -10,6 +10,7 @@
   <exec_depend>rsrl_env_node</exec_depend>
   <exec_depend>rsrl_agent_node</exec_depend>
   <exec_depend>rsrl_eval_node</exec_depend>
+  <exec_depend>rsrl_research</exec_depend>
   <exec_depend>rsrl_common</exec_depend>
   <exec_depend>rsrl_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -16,7 +16,7 @@ COMMANDS = {
                "start the node graph (env, agent, evaluator) as `ros2 run` would, stop it on Ctrl-C"),
     "demo": ("rsrl_bringup.demo",
              "train over ROS topics, evaluate at pole lengths 0.2..0.8, print the risk table"),
-    "sweep": ("rsrl_bringup.sweep",
+    "sweep": ("rsrl_research.sweep",
               "reproduce the paper in-process: seeds x betas x learning rates x pole lengths"),
     "replay": ("rsrl_bringup.replay", "replay an MCAP bag in Rerun"),
 }

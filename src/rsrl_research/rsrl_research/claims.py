@@ -1,6 +1,6 @@
 """Results of a sweep: learning-rate selection, the tidy table, the per-claim Markdown report.
 
-Input is what sweep_runner.run_group returns (or load_group reads back from a run directory):
+Input is what engine.run_group returns (or load_group reads back from a run directory):
 the group's spec, agent rows, train returns [K, N] and test returns [K, L, E].
 Confidence intervals are percentile bootstraps across SEEDS (rsrl_eval_node.risk_metrics.
 bootstrap_ci): each seed contributes one number (its statistic over its own test episodes), so
@@ -22,9 +22,21 @@ TABLE_COLUMNS = ["env", "algorithm", "beta", "lr", "seed_index", "seed", "agent"
                  "cvar_cond_mean_0.1", "cvar_cond_mean_0.9", "entropic_risk_beta", "train_last_avg"]
 
 
+
+def moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over the last `window` entries of the last axis (fewer at the start)."""
+    x = np.asarray(x, dtype=float)
+    c = np.cumsum(x, axis=-1)
+    out = c.copy()
+    w = int(window)
+    if x.shape[-1] > w:
+        out[..., w:] = c[..., w:] - c[..., :-w]
+    n = np.minimum(np.arange(1, x.shape[-1] + 1), w)
+    return out / n
+
 def load_group(group_dir: Path) -> Dict[str, Any]:
     """The finished group in group_dir (spec.json, train_returns.npz, test_returns.npz, timings)."""
-    from .sweep_runner import GroupSpec
+    from .engine import GroupSpec
 
     group_dir = Path(group_dir)
     spec = GroupSpec(**json.loads((group_dir / "spec.json").read_text()))
@@ -180,7 +192,6 @@ def claim_robustness(group: Dict[str, Any]) -> Dict[str, Any]:
 
 def episodes_to_threshold(train: np.ndarray, threshold: float, window: int) -> np.ndarray:
     """[K] first episode (1-based) whose trailing moving average reaches threshold; N+1 if never."""
-    from .figures import moving_average
 
     ma = moving_average(train, window)
     hit = ma >= threshold
@@ -250,7 +261,7 @@ def verdict_robustness(c: Dict[str, Any]) -> str:
 # ------------------------------------------------------------------ report
 def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds: Optional[float],
                     figures: Dict[str, List[str]], preset_name: str) -> str:
-    from .sweep_presets import SELECTION
+    from .presets import SELECTION
 
     lines = ["# rsrl sweep: reproduction of *Risk-Sensitive RL with Exponential Criteria*", ""]
     lines += [f"Command: `{command}`", ""]

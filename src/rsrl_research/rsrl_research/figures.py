@@ -7,7 +7,7 @@ shape and labels) and a *plot* function that only draws them.
       nominal length.
   ll: per beta, mean / CVaR_0.1 / CVaR_0.9 of the test returns POOLED over seeds vs pole length.
   bb: per chosen length, the same pooled metrics vs beta.
-Only the selected lr of each beta enters (claims_report.select_lrs).
+Only the selected lr of each beta enters (claims.select_lrs).
 """
 from __future__ import annotations
 
@@ -16,21 +16,11 @@ from typing import Any, Dict, List
 
 import numpy as np
 
+from .claims import moving_average, selected_agents
+
 DPI = 90
 COLORS = {"mean": "tab:blue", "cvar_0.1": "tab:red", "cvar_0.9": "tab:green"}
 LABELS = {"mean": "mean", "cvar_0.1": "CVaR$_{0.1}$", "cvar_0.9": "CVaR$_{0.9}$"}
-
-
-def moving_average(x: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over the last `window` entries of the last axis (fewer at the start)."""
-    x = np.asarray(x, dtype=float)
-    c = np.cumsum(x, axis=-1)
-    out = c.copy()
-    w = int(window)
-    if x.shape[-1] > w:
-        out[..., w:] = c[..., w:] - c[..., :-w]
-    n = np.minimum(np.arange(1, x.shape[-1] + 1), w)
-    return out / n
 
 
 def _across(values: np.ndarray) -> Dict[str, np.ndarray]:
@@ -43,7 +33,6 @@ def _across(values: np.ndarray) -> Dict[str, np.ndarray]:
 
 def tt_data(group: Dict[str, Any]) -> Dict[float, Dict[str, np.ndarray]]:
     """beta -> {"episode" [N+E], "mean"/"cvar_0.1"/"cvar_0.9" [N+E], "n_train" N}."""
-    from .claims_report import selected_agents
 
     spec = group["spec"]
     li = spec.test_lengths.index(spec.nominal_length)
@@ -62,7 +51,6 @@ def tt_data(group: Dict[str, Any]) -> Dict[float, Dict[str, np.ndarray]]:
 
 def ll_data(group: Dict[str, Any]) -> Dict[float, Dict[str, np.ndarray]]:
     """beta -> {"pole_length" [L], "mean"/"cvar_0.1"/"cvar_0.9" [L]} of the pooled test returns."""
-    from .claims_report import selected_agents
 
     spec = group["spec"]
     out = {}

@@ -5,7 +5,7 @@
     rsrl sweep --preset paper --max-episode-steps 500 --length-convention consistent
     rsrl sweep --config my_sweep.json --out runs/mine                     # JSON merged over the preset
 
-Each (env, algorithm) group is one batch of the algorithm core (see sweep_runner). Output in
+Each (env, algorithm) group is one batch of the algorithm core (see engine.py). Output in
 --out (default runs/sweep-<preset>-<timestamp>): per group a folder with its checkpoints and raw
 returns, and at the top table.csv (one row per agent x test length), curves.npz (training returns
 per agent per episode), figures/*.png (tt, ll, bb per group) and report.md (per-claim findings).
@@ -22,11 +22,11 @@ from pathlib import Path
 
 
 def add_arguments(parser) -> None:
-    from .sweep_presets import PRESETS
+    from .presets import PRESETS
 
     parser.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="protocol preset (default paper)")
     parser.add_argument("--quick", action="store_true", help="shorthand for --preset quick (about 2 minutes)")
-    parser.add_argument("--config", help="JSON file merged over the preset (same keys as sweep_presets.PRESETS)")
+    parser.add_argument("--config", help="JSON file merged over the preset (same keys as presets.PRESETS)")
     parser.add_argument("--env", nargs="+", choices=["CartPole", "Acrobot"], help="environments (default: the preset's)")
     parser.add_argument("--algorithm", nargs="+", help="algorithms (default: every group of the preset)")
     parser.add_argument("--seeds", type=int, help="number of seeds")
@@ -49,7 +49,7 @@ def add_arguments(parser) -> None:
 
 
 def build_preset(args):
-    from .sweep_presets import load_preset
+    from .presets import load_preset
 
     name = "quick" if args.quick else args.preset
     preset = load_preset(name, args.config)
@@ -71,15 +71,15 @@ def build_preset(args):
 
 def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> Path:
     """table.csv, curves.npz, figures/*.png, report.md for finished groups."""
-    from . import claims_report, figures
+    from . import claims, figures
 
-    rows = [r for g in groups for r in claims_report.tidy_rows(g)]
-    claims_report.write_table(rows, out / "table.csv")
-    claims_report.write_curves(groups, out / "curves.npz")
+    rows = [r for g in groups for r in claims.tidy_rows(g)]
+    claims.write_table(rows, out / "table.csv")
+    claims.write_curves(groups, out / "curves.npz")
     figs = {}
     for g in groups:
         figs[g["spec"].name] = [str(p.relative_to(out)) for p in figures.plot_group(g, out / "figures")]
-    text = claims_report.report_markdown(groups, command, wall_seconds, figs, preset_name)
+    text = claims.report_markdown(groups, command, wall_seconds, figs, preset_name)
     (out / "report.md").write_text(text)
     return out / "report.md"
 
@@ -87,8 +87,8 @@ def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> 
 def main(args) -> int:
     import torch
 
-    from . import claims_report
-    from .sweep_runner import Interrupted, Progress, atomic_write_json, group_specs, run_group
+    from . import claims
+    from .engine import Interrupted, Progress, atomic_write_json, group_specs, run_group
 
     torch.set_num_threads(1)  # 2 shared cores: one thread per process is the fastest here anyway
     try:
@@ -105,7 +105,7 @@ def main(args) -> int:
     timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {"wall_seconds": 0.0, "invocations": 0}
 
     if args.report_only:
-        groups = [claims_report.load_group(out / s.name) for s in specs]
+        groups = [claims.load_group(out / s.name) for s in specs]
         print(analyse(groups, out, timing.get("command", command), timing.get("wall_seconds"), name))
         return 0
 
