@@ -120,7 +120,7 @@ def test_pipeline_produces_table_curves_figures_and_report(tmp_path):
         assert z["cartpole_r_ac/train_returns"].shape == (12, 12)
     for s in specs:
         for kind in ("tt", "ll", "bb"):
-            data = (out / "figures" / f"{s.name}_{kind}.png").read_bytes()
+            data = (out / "figures" / f"run_{s.name}_{kind}.png").read_bytes()   # run label = the --out folder
             assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000
     report = (out / "report.md").read_text()
     for heading in ("Claim 1", "Claim 2", "Claim 3", "Learning-rate selection"):
@@ -130,7 +130,7 @@ def test_pipeline_produces_table_curves_figures_and_report(tmp_path):
     # the data behind each figure
     g = claims_report.load_group(out / "cartpole_r_reinforce")
     tt = figures.tt_data(g)
-    assert list(tt) == g["spec"].betas
+    assert list(tt) == sorted(g["spec"].betas)
     for d in tt.values():
         assert d["episode"].shape == d["mean"].shape == d["cvar_0.1"].shape == (12 + 6,)
         assert d["n_train"] == 12 and np.all(d["cvar_0.1"] <= d["cvar_0.9"] + 1e-9)
@@ -145,6 +145,10 @@ def test_pipeline_produces_table_curves_figures_and_report(tmp_path):
     # ll pooled mean = mean over the selected agents' test returns
     ks = claims_report.selected_agents(g, 0.0)
     assert ll[0.0]["mean"][3] == pytest.approx(g["test_returns"][ks, 3].mean())
+    # the per-seed statistics the claims test, with their seed-bootstrap bands around them
+    assert ll[0.0]["seed_mean"][3] == pytest.approx(g["test_returns"][ks, 3].mean(axis=1).mean())
+    for d in ll.values():
+        assert np.all(d["seed_mean_low"] <= d["seed_mean"] + 1e-9) and np.all(d["seed_mean"] <= d["seed_mean_high"] + 1e-9)
 
 
 def test_resume_after_interruption_gives_the_same_result(tmp_path):

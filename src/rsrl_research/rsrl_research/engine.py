@@ -74,6 +74,7 @@ class GroupSpec:
     gamma: float = 0.99
     critic_lr_ratio: float = 1.0
     variant: str = "paper"          # r_ac: "paper" (Alg. 2) or "authors" (their released update)
+    critic_hidden: int = 0          # critic width (0: the same as hidden)
     cut_lr: int = -1                # the authors' stop-learning rule (stop_rule.py); -1 = never stop
     goal: float = 200.0             # ... its goal (cut_lr = 1) and the return range it measures plateaus in
     return_range: float = 200.0
@@ -133,7 +134,8 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 max_episode_steps=int(preset["max_episode_steps"]),
                 length_convention=str(preset["length_convention"]), gamma=float(preset["gamma"]),
                 critic_lr_ratio=float(g.get("critic_lr_ratio", preset["critic_lr_ratio"])),
-                variant=str(g.get("variant", preset.get("variant", "paper"))),
+                variant=str(g.get("variant", preset.get("variant", "paper"))) if alg == "r_ac" else "paper",
+                critic_hidden=int(g.get("critic_hidden", 0)),
                 cut_lr=int(e.get("cut_lr", -1) if preset.get("stop_learning_rule") else -1),
                 goal=float(e.get("goal", 0.0)), return_range=float(preset["max_episode_steps"]),
                 weight_form=str(preset.get("weight_form", "alg1")),
@@ -190,6 +192,7 @@ def make_agents_for(spec: GroupSpec):
                        beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr,
                        lr_critic=[spec.critic_lr_ratio * x for x in lr], seed=[r["seed"] for r in rows],
                        variant=spec.variant, reward_sign=1.0 if spec.env == "CartPole" else -1.0,
+                       critic_hidden=spec.critic_hidden or None,
                        **({"weight_form": spec.weight_form} if spec.algorithm == "r_reinforce" else {}))
 
 

@@ -49,9 +49,15 @@ _COMMON: Dict[str, Any] = {
     "checkpoint_every": 100,       # episodes (mean per agent) between training checkpoints
 }
 
+# R-AC as derived here (Alg. 2, variant "paper") learns only with a critic faster than the actor:
+# see the diagnosis in README "R-AC: why it collapsed". The authors use one lr for both.
+AC_CRITIC_LR_RATIO = 4.0
+
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {
         **_COMMON,
+        "variant": "paper",            # r_ac: Alg. 2 as derived (1/beta, Vbar = e^{beta v}, Vbar(terminal) = 1)
+        "stop_learning_rule": False,   # the authors' stop-learning rule (stop_rule.py): off in our protocol
         "envs": {
             "CartPole": {
                 "hidden": 16,
@@ -60,10 +66,12 @@ PRESETS: Dict[str, Dict[str, Any]] = {
                 "bb_lengths": [0.3, 0.5, 0.7],
                 "extreme_lengths": [0.2, 0.8],
                 "threshold": 150.0,  # claim 3: episodes until the moving average reaches it
+                "cut_lr": 0,         # the authors' stop rule on CartPole: plateau only
+                "goal": 200.0,
                 "groups": {
                     "r_reinforce": {"betas": [0.0, -0.1, 0.1], "lrs": REINFORCE_LRS},
                     "r_ac": {"betas": [0.0, -0.001, 0.001, -0.005, 0.005, -0.01, 0.01],
-                             "lrs": AC_LRS},
+                             "lrs": AC_LRS, "critic_lr_ratio": AC_CRITIC_LR_RATIO},
                 },
             },
             "Acrobot": {
@@ -73,15 +81,27 @@ PRESETS: Dict[str, Dict[str, Any]] = {
                 "bb_lengths": [0.7, 1.0, 1.3],
                 "extreme_lengths": [0.7, 1.3],
                 "threshold": -100.0,
+                "cut_lr": 1,         # the authors' stop rule on Acrobot: plateau, or 10 loops at the goal
+                "goal": -100.0,
                 "groups": {
                     "r_reinforce": {"betas": [0.0, -0.1, 0.1], "lrs": REINFORCE_LRS},
                     "reinforce_baseline": {"betas": [0.0], "lrs": REINFORCE_LRS},
-                    "r_ac": {"betas": [0.0, -0.001, -0.01, 0.005, 0.1], "lrs": AC_LRS},
+                    "r_ac": {"betas": [0.0, -0.001, -0.01, 0.005, 0.1], "lrs": AC_LRS,
+                             "critic_lr_ratio": AC_CRITIC_LR_RATIO},
                 },
             },
         },
     },
 }
+
+# The authors' released code (github MavridisChristos/RiskSensitiveRL): the same protocol with their
+# R-AC update (variant "authors": Vbar(terminal) = 1e-15, |beta| actor scaling, linear critic),
+# one lr for actor and critic, and their stop-learning rule on.
+_authors = copy.deepcopy(PRESETS["paper"])
+_authors.update({"variant": "authors", "stop_learning_rule": True})
+for _env in _authors["envs"].values():
+    _env["groups"]["r_ac"]["critic_lr_ratio"] = 1.0
+PRESETS["authors"] = _authors
 
 # The same pipeline, small: 2 seeds, 2 lrs, 3 betas, 400 training episodes, 100 test episodes per length.
 _quick = copy.deepcopy(PRESETS["paper"])

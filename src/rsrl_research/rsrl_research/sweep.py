@@ -40,6 +40,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--weight-form", choices=["alg1", "centred"],
                         help="r_reinforce's weight: alg1 = (1/beta) e^{beta R} (the paper's, default), "
                              "centred = (e^{beta R} - 1)/beta")
+    parser.add_argument("--variant", choices=["paper", "authors"],
+                        help="r_ac's update: paper = Alg. 2 as derived here, authors = their released code")
+    parser.add_argument("--stop-rule", choices=["on", "off"],
+                        help="the authors' stop-learning rule (default: on in preset authors, off otherwise)")
+    parser.add_argument("--critic-lr-ratio", type=float, help="lr_critic = ratio x lr_actor for every group")
     parser.add_argument("--test-policy", choices=["sample", "greedy"])
     parser.add_argument("--threshold", type=float, help="claim 3 return threshold (default per env in the preset)")
     parser.add_argument("--checkpoint-every", type=int, help="training checkpoint period in episodes per agent")
@@ -58,7 +63,14 @@ def build_preset(args):
         value = getattr(args, key)
         if value is not None:
             preset[key] = value
+    if getattr(args, "variant", None):
+        preset["variant"] = args.variant
+    if getattr(args, "stop_rule", None):
+        preset["stop_learning_rule"] = args.stop_rule == "on"
     for env in preset["envs"].values():
+        if getattr(args, "critic_lr_ratio", None) is not None:
+            for g in env["groups"].values():
+                g["critic_lr_ratio"] = args.critic_lr_ratio
         if args.threshold is not None:
             env["threshold"] = args.threshold
         for g in env["groups"].values():
@@ -78,7 +90,7 @@ def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> 
     claims.write_curves(groups, out / "curves.npz")
     figs = {}
     for g in groups:
-        figs[g["spec"].name] = [str(p.relative_to(out)) for p in figures.plot_group(g, out / "figures")]
+        figs[g["spec"].name] = [str(p.relative_to(out)) for p in figures.plot_group(g, out / "figures", out.name)]
     text = claims.report_markdown(groups, command, wall_seconds, figs, preset_name)
     (out / "report.md").write_text(text)
     return out / "report.md"

@@ -111,11 +111,12 @@ class BatchedAgents:
 
     def __init__(self, obs_size: int, num_actions: int, hidden: int = 16, beta: ArrayLike = 0.0,
                  gamma: float = 0.99, lr_actor: ArrayLike = 1e-3, lr_critic: ArrayLike = 1e-3,
-                 seed: ArrayLike = 0, num_agents: Optional[int] = None):
+                 seed: ArrayLike = 0, num_agents: Optional[int] = None, critic_hidden: Optional[int] = None):
         K = num_agents or max(_length(beta), _length(lr_actor), _length(lr_critic), _length(seed))
         if not 0.0 < float(gamma) <= 1.0:
             raise ValueError(f"gamma must be in (0, 1], got {gamma} (the units use t log gamma)")
         self.K, self.obs_size, self.num_actions, self.hidden = int(K), int(obs_size), int(num_actions), int(hidden)
+        self.critic_hidden = int(hidden if critic_hidden is None else critic_hidden)
         self.gamma = float(gamma)
         self.beta = _per_agent(beta, K, torch.float64, "beta")
         self.lr_actor = _per_agent(lr_actor, K, torch.float64, "lr_actor")        # alpha
@@ -137,7 +138,7 @@ class BatchedAgents:
         self.actor = BatchedMLP(obs_size, hidden, num_actions, gens)
         self.actor_opt = BatchedAdam([self.actor.flat], self.lr_actor)
         if self.has_critic:
-            self.critic = BatchedMLP(obs_size, hidden, 1, gens)
+            self.critic = BatchedMLP(obs_size, self.critic_hidden, 1, gens)
             self.critic_opt = BatchedAdam([self.critic.flat], self.lr_critic)
         # sampling: counter-based, so agent k's draws do not depend on K
         self._mixed_seed = mixed_seeds(self.seed)
@@ -186,7 +187,7 @@ class BatchedAgents:
 
     def hyperparameters(self) -> Dict[str, object]:
         return {"algorithm": self.algorithm, "obs_size": self.obs_size, "num_actions": self.num_actions,
-                "hidden": self.hidden, "gamma": self.gamma, "beta": self.beta.tolist(),
+                "hidden": self.hidden, "critic_hidden": self.critic_hidden, "gamma": self.gamma, "beta": self.beta.tolist(),
                 "lr_actor": self.lr_actor.tolist(), "lr_critic": self.lr_critic.tolist(),
                 "seed": self.seed.tolist(), "num_agents": self.K, "variant": self.variant}
 
@@ -616,7 +617,8 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
                 beta: ArrayLike = 0.0, gamma: float = 0.99, lr_actor: ArrayLike = 1e-3,
                 lr_critic: ArrayLike = 1e-3, seed: ArrayLike = 0,
                 num_agents: Optional[int] = None, weight_form: str = "alg1",
-                variant: str = "paper", reward_sign: float = 1.0) -> BatchedAgents:
+                variant: str = "paper", reward_sign: float = 1.0,
+                critic_hidden: Optional[int] = None) -> BatchedAgents:
     """K batched agents of one algorithm; per-agent arguments are scalars (broadcast) or length-K.
 
     weight_form ("alg1" | "centred") is R-REINFORCE's weight (see weights.py); the other
@@ -637,4 +639,4 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
             raise ValueError(f"variant 'authors' applies to r_ac only, not {algorithm!r}")
         cls, extra["reward_sign"] = AuthorsActorCritic, reward_sign
     return cls(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
-               lr_critic=lr_critic, seed=seed, num_agents=num_agents, **extra)
+               lr_critic=lr_critic, seed=seed, num_agents=num_agents, critic_hidden=critic_hidden, **extra)

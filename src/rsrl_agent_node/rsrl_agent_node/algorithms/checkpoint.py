@@ -38,7 +38,8 @@ def agents_from_state(sd: dict):
                          gamma=h["gamma"], lr_actor=h["lr_actor"], lr_critic=h["lr_critic"], seed=h["seed"],
                          num_agents=h["num_agents"],
                          **({"weight_form": h["weight_form"]} if "weight_form" in h else {}),
-                         variant=h.get("variant", "paper"), reward_sign=h.get("reward_sign", 1.0))
+                         variant=h.get("variant", "paper"), reward_sign=h.get("reward_sign", 1.0),
+                         critic_hidden=h.get("critic_hidden"))
     agents.load_state_dict(sd)
     return agents
 
