@@ -24,7 +24,10 @@ from pathlib import Path
 def add_arguments(parser) -> None:
     from .presets import PRESETS
 
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="protocol preset (default paper)")
+    parser.add_argument("--preset", choices=sorted(PRESETS),
+                        help="protocol preset (default paper; without --preset, --quick, --config or --yes the "
+                             "sweep only prints its plan and an estimate of its time)")
+    parser.add_argument("--yes", action="store_true", help="start the sweep without naming a preset")
     parser.add_argument("--quick", action="store_true", help="shorthand for --preset quick (about 2 minutes)")
     parser.add_argument("--config", help="JSON file merged over the preset (same keys as presets.PRESETS)")
     parser.add_argument("--env", nargs="+", choices=["CartPole", "Acrobot"], help="environments (default: the preset's)")
@@ -51,12 +54,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", help="output directory (default runs/sweep-<preset>-<timestamp>); reuse it to resume")
     parser.add_argument("--progress-period", type=float, default=10.0, help="seconds between progress lines")
     parser.add_argument("--report-only", action="store_true", help="only rebuild table/figures/report of a finished --out")
+    parser.add_argument("--compare", metavar="DIR",
+                        help="with --report-only: compare the verdicts with another finished run of the same "
+                             "groups (e.g. another --base-seed) and write <out>/verdict_check.md")
 
 
 def build_preset(args):
     from .presets import load_preset
 
-    name = "quick" if args.quick else args.preset
+    name = "quick" if args.quick else (args.preset or "paper")
     preset = load_preset(name, args.config)
     for key in ("seeds", "base_seed", "train_episodes", "test_episodes", "max_episode_steps",
                 "length_convention", "weight_form", "test_policy", "checkpoint_every"):
@@ -79,6 +85,28 @@ def build_preset(args):
             if args.lrs is not None:
                 g["lrs"] = list(args.lrs)
     return name, preset
+
+
+# Measured on the 2-core machines (paper preset, CartPole, 150-280 agents per batch): training runs
+# ~130,000 agent-steps/s for R-REINFORCE and ~75,000 for R-AC (an update every step), testing
+# ~1,500,000; training episodes fill ~75 % of the cap for R-REINFORCE, ~50 % for R-AC, test episodes
+# ~80 %. An Acrobot step costs about 3x a CartPole one.
+TRAIN_AGENT_STEPS_PER_S = {"r_reinforce": 130_000, "reinforce_baseline": 110_000, "r_ac": 75_000}
+TRAIN_FILL = {"r_reinforce": 0.75, "reinforce_baseline": 0.75, "r_ac": 0.5}
+TEST_AGENT_STEPS_PER_S, TEST_FILL = 1_500_000, 0.8
+
+
+def estimate_seconds(spec) -> float:
+    """A rough wall-time estimate of one group from the measured throughputs above."""
+    cost = 1.0 if spec.env == "CartPole" else 3.0
+    steps = spec.max_episode_steps * cost
+    train = spec.K * spec.train_episodes * steps * TRAIN_FILL[spec.algorithm] / TRAIN_AGENT_STEPS_PER_S[spec.algorithm]
+    test = spec.K * len(spec.test_lengths) * spec.test_episodes * steps * TEST_FILL / TEST_AGENT_STEPS_PER_S
+    return train + test
+
+
+def _fmt_minutes(seconds: float) -> str:
+    return f"{seconds / 60:.0f} min" if seconds >= 90 else f"{seconds:.0f} s"
 
 
 def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> Path:
@@ -119,6 +147,13 @@ def main(args) -> int:
     if args.report_only:
         groups = [claims.load_group(out / s.name) for s in specs]
         print(analyse(groups, out, timing.get("command", command), timing.get("wall_seconds"), name))
+        if args.compare:
+            from .compare import check_markdown
+
+            other = Path(args.compare)
+            check = [claims.load_group(other / s.name) for s in specs]
+            (out / "verdict_check.md").write_text(check_markdown(groups, check, out.name, other.name))
+            print(out / "verdict_check.md")
         return 0
 
     total = sum(s.K for s in specs)
@@ -126,7 +161,15 @@ def main(args) -> int:
     for s in specs:
         print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds; "
               f"{s.train_episodes} train episodes, {s.test_episodes} test episodes x {len(s.test_lengths)} "
-              f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}", file=sys.stderr)
+              f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}, "
+              f"roughly {_fmt_minutes(estimate_seconds(s))}", file=sys.stderr)
+    if not (args.yes or args.preset or args.quick or args.config):
+        print(f"rsrl sweep: this plan takes roughly {_fmt_minutes(sum(estimate_seconds(s) for s in specs))} "
+              "on 2 cores; start it with --yes, or name a preset (--preset paper, --quick for a small one)",
+              file=sys.stderr)
+        if not any(out.iterdir()):
+            out.rmdir()
+        return 2
 
     stop = {"requested": False}
 

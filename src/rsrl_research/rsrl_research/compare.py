@@ -1,0 +1,53 @@
+"""Do two runs of a preset reach the same verdicts? (e.g. the same preset with another --base-seed)
+
+Every claim of the report is broken into its items -- claim 1: one (group, length, beta) pair;
+claim 2: one method; claim 3: one (group, beta) -- and each item gets a verdict in each run:
+"supported", "contradicted" or "n.s." (no significant difference). An item *held* when both runs
+give it the same verdict.
+
+    rsrl sweep --report-only --out results/cartpole_r_ac --compare runs/cartpole_r_ac-seed100
+writes results/cartpole_r_ac/verdict_check.md.
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, List, Sequence, Tuple
+
+from .claims import claim_acrobot_reinforce, claim_convergence, claim_robustness
+
+Item = Tuple[str, str, str]   # (claim, group, what)
+
+
+def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
+    out: Dict[Item, str] = {}
+    for g in groups:
+        name = g["spec"].name
+        c1 = claim_robustness(g)
+        for r in c1.get("rows", []) if c1["measured"] else []:
+            out[("1 robustness", name, f"l={r['pole_length']:g}, beta={r['beta']:g}")] = (
+                "supported" if r["supported"] else "contradicted" if r["contradicted"] else "n.s.")
+        for r in claim_convergence(g)["rows"]:
+            if r["beta"] != 0.0 and "diff" in r:
+                out[("3 convergence", name, f"beta={r['beta']:g}")] = (
+                    "supported" if r["faster"] else "contradicted" if r["slower"] else "n.s.")
+    c2 = claim_acrobot_reinforce(groups)
+    if c2["measured"]:
+        for r in c2["rows"]:
+            out[("2 acrobot", "acrobot", r["method"])] = f"{r['failed_seeds']}/{r['seeds']} seeds failed"
+    return out
+
+
+def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any]],
+                   main_label: str, check_label: str) -> str:
+    a, b = item_verdicts(main), item_verdicts(check)
+    items = sorted(set(a) | set(b))
+    held = [i for i in items if a.get(i) == b.get(i)]
+    lines: List[str] = [
+        f"# Verdict check: {main_label} vs {check_label}", "",
+        f"{len(held)} of {len(items)} claim items reach the same verdict in both runs "
+        "(claim 1: per (length, beta) pair; claim 3: per beta; claim 2: failed seeds per method, "
+        "which must match exactly).", "",
+        f"| claim | group | item | {main_label} | {check_label} | held |", "|---|---|---|---|---|---|"]
+    for i in items:
+        lines.append(f"| {i[0]} | {i[1]} | {i[2]} | {a.get(i, '-')} | {b.get(i, '-')} | "
+                     f"{'yes' if a.get(i) == b.get(i) else '**no**'} |")
+    return "\n".join(lines) + "\n"
