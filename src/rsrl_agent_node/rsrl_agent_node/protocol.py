@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from .algorithms.policy import BatchedMLP
-from .algorithms.rng import mixed_seeds, sample_categorical_np, uniform_block
+from .algorithms.rng import choose_actions, mixed_seeds, uniform_block
 from .episode_stats import EpisodeAccumulator, EpisodeRecord
 
 # EnvStep reasons counted per entry
@@ -200,7 +200,7 @@ class FrozenPolicy:
             params = self._expanded[n] = [p.expand(n, *p.shape[1:]) for p in self._params]
         p = torch.softmax(BatchedMLP.forward_detached(x, params)[1], dim=-1).numpy().reshape(n, -1)
         u = uniform_block(mixed, counters, 1)[:, 0]
-        actions = p.argmax(axis=-1) if self.greedy else sample_categorical_np(p, u)
+        actions = choose_actions(p, u, greedy=self.greedy)
         for i, c in zip(env_ids, counters):
             self.copies[i] = int(c) + 1
         return actions

@@ -468,7 +468,7 @@ def test_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_index: in
     """
     import torch
 
-    from rsrl_agent_node.algorithms.rng import sample_categorical, uniforms
+    from rsrl_agent_node.algorithms.rng import choose_actions, mixed_seeds, uniform_block
     from rsrl_env_node.vector_env import make_vector_env
 
     K, E = len(seeds), spec.test_episodes
@@ -484,8 +484,8 @@ def test_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_index: in
             mask[j * E:(j + 1) * E] = True
             env.reset(seed=test_seed(seeds[k], length_index, 0) - j * E, mask=mask)
         obs = env.reset(mask=np.zeros(n, dtype=bool))  # current observations of all
-        row_seed = torch.tensor([test_seed(seeds[k], length_index, e) ^ _SAMPLING_TAG
-                                 for k in ks for e in range(E)], dtype=torch.int64)
+        row_seed = mixed_seeds(np.array([test_seed(seeds[k], length_index, e) ^ _SAMPLING_TAG
+                                         for k in ks for e in range(E)], dtype=np.int64))
         alive = np.ones(n, dtype=bool)
         total = np.zeros(n)
         idx = torch.as_tensor(ks, dtype=torch.int64)
@@ -494,12 +494,10 @@ def test_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_index: in
             while alive.any():
                 x = torch.from_numpy(np.where(alive[:, None], obs, 0.0).astype(np.float64))
                 logits = agents.actor(x.reshape(len(ks), E, -1), idx).reshape(n, -1)
-                p = torch.softmax(logits, dim=-1)
-                if spec.test_policy == "greedy":
-                    a = p.argmax(dim=-1)
-                else:
-                    a = sample_categorical(p, uniforms(row_seed, torch.full((n,), t, dtype=torch.int64)))
-                obs, reward, terminated, truncated = env.step(a.numpy())
+                p = torch.softmax(logits, dim=-1).numpy()
+                u = uniform_block(row_seed, np.full(n, t, dtype=np.int64), 1)[:, 0]
+                a = choose_actions(p, u, greedy=spec.test_policy == "greedy")
+                obs, reward, terminated, truncated = env.step(a)
                 total += np.where(alive, reward, 0.0)
                 if counter is not None:
                     counter["agent_steps"] = counter.get("agent_steps", 0) + int(alive.sum())

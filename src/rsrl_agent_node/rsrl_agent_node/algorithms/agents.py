@@ -30,7 +30,7 @@ import torch
 
 from .batched_adam import BatchedAdam
 from .policy import DTYPE, BatchedMLP
-from .rng import mixed_seeds, sample_categorical_np, uniform_block
+from .rng import choose_actions, mixed_seeds, uniform_block
 from .weights import (WEIGHT_FORMS, alg1_constant_np, gamma_powers, r_reinforce_weights_np,
                       reward_to_go_prefix)
 
@@ -255,10 +255,7 @@ class BatchedAgents:
         w1, b1, w2, b2 = self.actor._views                    # actor.forward_detached, inlined
         p = torch.softmax(torch.bmm(torch.relu(torch.bmm(x, w1) + b1), w2) + b2, dim=-1)
         u = self._next_uniforms()   # drawn in greedy mode too, so the stream position is mode-independent
-        if self.greedy and not self._train:
-            a = p.argmax(dim=-1).reshape(self.K).numpy()
-        else:
-            a = sample_categorical_np(p.numpy().reshape(self.K, self.num_actions), u)
+        a = choose_actions(p.numpy().reshape(self.K, self.num_actions), u, greedy=self.greedy and not self._train)
         self._last_obs, self._last_obs_t = x_np, x
         self._last_action = a
         self._pending[:] = True

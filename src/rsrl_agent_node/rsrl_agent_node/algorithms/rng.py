@@ -8,7 +8,6 @@ depends on the batch. The only state is one int64 counter per agent, trivially c
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -24,33 +23,14 @@ def splitmix64(x: np.ndarray) -> np.ndarray:
         return z ^ (z >> np.uint64(31))
 
 
-def uniforms(seeds: torch.Tensor, counters: torch.Tensor) -> torch.Tensor:
-    """float64 uniforms in [0, 1), one per agent, for draw number counters[k] of agent seeds[k]."""
-    s = seeds.numpy().astype(np.int64).view(np.uint64)
-    c = counters.numpy().astype(np.int64).view(np.uint64)
-    z = splitmix64(splitmix64(s) ^ c)
-    return torch.from_numpy((z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0))
-
-
-def sample_categorical(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-    """Inverse-CDF sample per row of probs [K, A] with uniforms u [K] -> int64 [K].
-
-    a = #{j : cdf_j <= u}, clamped to A - 1 so a cdf that rounds to slightly below 1 cannot
-    produce an out-of-range action.
-    """
-    cdf = torch.cumsum(probs, dim=-1)
-    a = (cdf <= u.unsqueeze(-1)).sum(dim=-1)
-    return a.clamp_(max=probs.shape[-1] - 1).to(torch.int64)
-
-
-# ---------------------------------------------------------------------- hot-path helpers (numpy)
-def mixed_seeds(seeds: torch.Tensor) -> np.ndarray:
-    """splitmix64(seed_k) as uint64 [K]: the per-agent half of uniforms() that never changes."""
-    return splitmix64(seeds.numpy().astype(np.int64).view(np.uint64))
+def mixed_seeds(seeds) -> np.ndarray:
+    """splitmix64(seed_k) as uint64 [K] (seeds: int64 array or tensor): the half of each draw that never changes."""
+    seeds = seeds.numpy() if hasattr(seeds, "numpy") else np.asarray(seeds)
+    return splitmix64(seeds.astype(np.int64).view(np.uint64))
 
 
 def uniform_block(mixed: np.ndarray, counters: np.ndarray, block: int) -> np.ndarray:
-    """float64 [K, block]: column j is uniforms(seeds, counters + j), bit for bit.
+    """float64 [K, block]: column j is draw number counters + j of agent k's stream.
 
     Drawing `block` numbers per agent at once costs about what one draw did, and since draw i of
     agent k is a pure function of (seed_k, i), pre-drawing changes nothing about the stream.
@@ -60,10 +40,14 @@ def uniform_block(mixed: np.ndarray, counters: np.ndarray, block: int) -> np.nda
     return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
 
 
-def sample_categorical_np(probs: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """sample_categorical() on numpy arrays: the same cdf (the same sequential sum), the same result.
+def choose_actions(probs: np.ndarray, u: np.ndarray, greedy: bool = False) -> np.ndarray:
+    """The one action-selection rule of the project: probs [n, A], uniforms u [n] -> int64 [n].
 
-    The clamp is folded in: the cdf is non-decreasing, so #{j : cdf_j <= u} clamped to A - 1
-    equals #{j < A - 1 : cdf_j <= u}.
+    Sampling is the inverse CDF, a = #{j < A - 1 : cdf_j <= u} (so a cdf that rounds to slightly
+    below 1 cannot give an out-of-range action); greedy takes the most probable action (the
+    uniform is drawn anyway by the caller, so the stream position does not depend on the mode).
+    Used by the agents' act() (node, local loop, sweep training) and the sweep's batched tests.
     """
-    return (np.cumsum(probs, axis=-1)[:, :-1] <= u[:, None]).sum(axis=-1)
+    if greedy:
+        return probs.argmax(axis=-1).astype(np.int64)
+    return (np.cumsum(probs, axis=-1)[:, :-1] <= u[:, None]).sum(axis=-1).astype(np.int64)
