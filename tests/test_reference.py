@@ -147,3 +147,18 @@ def test_stop_learning_freezes_only_the_chosen_agents():
     assert torch.equal(agents.actor.flat.detach()[0], before[0][0])
     assert torch.equal(agents.critic.flat.detach()[0], before[1][0])
     assert not torch.equal(agents.actor.flat.detach()[1], before[0][1])
+
+
+def test_step_sizes_decay_with_episodes_and_stay_zero_when_frozen():
+    agents = make_agents("r_ac", OBS, ACTIONS, HIDDEN, beta=0.0, lr_actor=[0.01, 0.01], lr_critic=[0.04, 0.04],
+                         seed=[0, 1], lr_decay_episodes=4)
+    obs = np.zeros((2, OBS))
+    for episode in range(1, 9):
+        agents.act(obs)
+        agents.observe(np.ones(2), obs, np.ones(2, bool), np.zeros(2, bool))    # a 1-step episode
+        if episode == 4:
+            agents.stop_learning(np.array([False, True]))
+        expected = 0.01 / (1 + episode / 4)
+        assert agents.actor_opt.lr[0].item() == pytest.approx(expected)
+        assert agents.critic_opt.lr[0].item() == pytest.approx(4 * expected)
+        assert agents.actor_opt.lr[1].item() == (0.0 if episode >= 4 else pytest.approx(expected))

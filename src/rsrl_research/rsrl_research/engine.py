@@ -75,6 +75,7 @@ class GroupSpec:
     critic_lr_ratio: float = 1.0
     variant: str = "paper"          # r_ac: "paper" (Alg. 2) or "authors" (their released update)
     critic_hidden: int = 0          # critic width (0: the same as hidden)
+    lr_decay_episodes: float = 0.0  # step sizes alpha / (1 + n / tau) after n episodes (0: constant)
     cut_lr: int = -1                # the authors' stop-learning rule (stop_rule.py); -1 = never stop
     goal: float = 200.0             # ... its goal (cut_lr = 1) and the return range it measures plateaus in
     return_range: float = 200.0
@@ -136,6 +137,7 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 critic_lr_ratio=float(g.get("critic_lr_ratio", preset["critic_lr_ratio"])),
                 variant=str(g.get("variant", preset.get("variant", "paper"))) if alg == "r_ac" else "paper",
                 critic_hidden=int(g.get("critic_hidden", 0)),
+                lr_decay_episodes=float(g.get("lr_decay_episodes", preset.get("lr_decay_episodes", 0.0))),
                 cut_lr=int(e.get("cut_lr", -1) if preset.get("stop_learning_rule") else -1),
                 goal=float(e.get("goal", 0.0)), return_range=float(preset["max_episode_steps"]),
                 weight_form=str(preset.get("weight_form", "alg1")),
@@ -192,7 +194,7 @@ def make_agents_for(spec: GroupSpec):
                        beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr,
                        lr_critic=[spec.critic_lr_ratio * x for x in lr], seed=[r["seed"] for r in rows],
                        variant=spec.variant, reward_sign=1.0 if spec.env == "CartPole" else -1.0,
-                       critic_hidden=spec.critic_hidden or None,
+                       critic_hidden=spec.critic_hidden or None, lr_decay_episodes=spec.lr_decay_episodes,
                        **({"weight_form": spec.weight_form} if spec.algorithm == "r_reinforce" else {}))
 
 

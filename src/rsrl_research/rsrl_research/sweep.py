@@ -48,6 +48,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--stop-rule", choices=["on", "off"],
                         help="the authors' stop-learning rule (default: on in preset authors, off otherwise)")
     parser.add_argument("--critic-lr-ratio", type=float, help="lr_critic = ratio x lr_actor for every group")
+    parser.add_argument("--lr-decay-episodes", type=float,
+                        help="step sizes alpha / (1 + n / TAU) after n training episodes, every group (0: constant)")
     parser.add_argument("--test-policy", choices=["sample", "greedy"])
     parser.add_argument("--threshold", type=float, help="claim 3 return threshold (default per env in the preset)")
     parser.add_argument("--checkpoint-every", type=int, help="training checkpoint period in episodes per agent")
@@ -74,9 +76,11 @@ def build_preset(args):
     if getattr(args, "stop_rule", None):
         preset["stop_learning_rule"] = args.stop_rule == "on"
     for env in preset["envs"].values():
-        if getattr(args, "critic_lr_ratio", None) is not None:
-            for g in env["groups"].values():
+        for g in env["groups"].values():
+            if getattr(args, "critic_lr_ratio", None) is not None:
                 g["critic_lr_ratio"] = args.critic_lr_ratio
+            if getattr(args, "lr_decay_episodes", None) is not None:
+                g["lr_decay_episodes"] = args.lr_decay_episodes
         if args.threshold is not None:
             env["threshold"] = args.threshold
         for g in env["groups"].values():

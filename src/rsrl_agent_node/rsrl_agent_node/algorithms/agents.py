@@ -86,7 +86,8 @@ def _snapshot(name: str, doc: str):
 
 
 _STATE = ("rng_counter", "t", "pending", "last_obs", "last_action", "episode_return",
-          "episodes_completed", "updates_done", "steps_done", "last_episode_return", "last_episode_length")
+          "episodes_completed", "updates_done", "steps_done", "last_episode_return", "last_episode_length",
+          "frozen")
 _UNIFORM_BLOCK = 64
 
 
@@ -108,15 +109,22 @@ class BatchedAgents:
     steps_done = _snapshot("steps_done", "int64 [K]")
     last_episode_return = _snapshot("last_episode_return", "float64 [K]: NaN before the first episode end")
     last_episode_length = _snapshot("last_episode_length", "int64 [K]: steps of the last finished episode")
+    frozen = _snapshot("frozen", "bool [K]: stop_learning() froze this agent")
 
     def __init__(self, obs_size: int, num_actions: int, hidden: int = 16, beta: ArrayLike = 0.0,
                  gamma: float = 0.99, lr_actor: ArrayLike = 1e-3, lr_critic: ArrayLike = 1e-3,
-                 seed: ArrayLike = 0, num_agents: Optional[int] = None, critic_hidden: Optional[int] = None):
+                 seed: ArrayLike = 0, num_agents: Optional[int] = None, critic_hidden: Optional[int] = None,
+                 lr_decay_episodes: float = 0.0):
         K = num_agents or max(_length(beta), _length(lr_actor), _length(lr_critic), _length(seed))
         if not 0.0 < float(gamma) <= 1.0:
             raise ValueError(f"gamma must be in (0, 1], got {gamma} (the units use t log gamma)")
         self.K, self.obs_size, self.num_actions, self.hidden = int(K), int(obs_size), int(num_actions), int(hidden)
         self.critic_hidden = int(hidden if critic_hidden is None else critic_hidden)
+        # step sizes alpha_n = alpha / (1 + n / tau) after n training episodes (0: constant): the
+        # decreasing steps of stochastic approximation, which Alg. 2's convergence argument assumes
+        self.lr_decay_episodes = float(lr_decay_episodes)
+        if not (math.isfinite(self.lr_decay_episodes) and self.lr_decay_episodes >= 0):
+            raise ValueError(f"lr_decay_episodes must be >= 0 (0 = constant step sizes), got {lr_decay_episodes}")
         self.gamma = float(gamma)
         self.beta = _per_agent(beta, K, torch.float64, "beta")
         self.lr_actor = _per_agent(lr_actor, K, torch.float64, "lr_actor")        # alpha
@@ -155,6 +163,7 @@ class BatchedAgents:
         self._steps_done = np.zeros(K, dtype=np.int64)
         self._last_episode_return = np.full(K, np.nan)
         self._last_episode_length = np.zeros(K, dtype=np.int64)
+        self._frozen = np.zeros(K, dtype=bool)                   # stop_learning() was called
         self._train = True
         self.greedy = False                                       # only used when train is False
         # the last update's loss gradients (descent direction) and their units e^{c}, see last_grads
@@ -189,17 +198,23 @@ class BatchedAgents:
         return {"algorithm": self.algorithm, "obs_size": self.obs_size, "num_actions": self.num_actions,
                 "hidden": self.hidden, "critic_hidden": self.critic_hidden, "gamma": self.gamma, "beta": self.beta.tolist(),
                 "lr_actor": self.lr_actor.tolist(), "lr_critic": self.lr_critic.tolist(),
-                "seed": self.seed.tolist(), "num_agents": self.K, "variant": self.variant}
+                "seed": self.seed.tolist(), "num_agents": self.K, "variant": self.variant,
+                "lr_decay_episodes": self.lr_decay_episodes}
 
     def stop_learning(self, mask) -> None:
         """Freeze the agents in mask [K] for good: their step sizes become 0, so their parameters
         never change again (the authors' stop-learning rule; see stop_rule.py). They keep acting."""
-        mask = np.asarray(_np(mask), dtype=bool).reshape(self.K)
-        for opt in (self.actor_opt, getattr(self, "critic_opt", None)):
-            if opt is not None:
-                lr = opt.lr.numpy()
-                lr[mask] = 0.0
-                opt.lr = lr
+        self._frozen |= np.asarray(_np(mask), dtype=bool).reshape(self.K)
+        self._apply_step_sizes()
+
+    def _apply_step_sizes(self) -> None:
+        """The optimisers' step sizes from alpha, alpha_bar, the decay schedule and the frozen mask."""
+        factor = np.where(self._frozen, 0.0, 1.0)
+        if self.lr_decay_episodes > 0:
+            factor = factor / (1.0 + self._episodes_completed / self.lr_decay_episodes)
+        self.actor_opt.lr = self.lr_actor.numpy() * factor
+        if self.has_critic:
+            self.critic_opt.lr = self.lr_critic.numpy() * factor
 
     # ------------------------------------------------------------------ the last update
     @property
@@ -289,6 +304,8 @@ class BatchedAgents:
             self._last_episode_length[done] = self._t[done]
             self._episode_return[done] = 0.0
             self._t[done] = 0
+            if self.lr_decay_episodes > 0 and self._train:
+                self._apply_step_sizes()
         if updated is None:
             return torch.zeros(K, dtype=torch.bool)
         self._updates_done += updated
@@ -562,6 +579,9 @@ class AuthorsActorCritic(RActorCritic):
     """
 
     variant = "authors"
+    # Vbar stored for a terminal s_{t+1}: their code multiplies by 0, so log Vbar(terminal) = log 1e-15.
+    # Set it to 1.0 (log Vbar = 0, the value of a return of 0) to ablate exactly that choice.
+    terminal_value = 0.0
 
     def __init__(self, *args, reward_sign: float = 1.0, **kwargs):
         self.reward_sign = float(reward_sign)
@@ -578,7 +598,7 @@ class AuthorsActorCritic(RActorCritic):
         h_c, value = self.critic.forward_detached(x, critic_params)
         _, new_value = self.critic.forward_detached(s1, critic_params)
         value = value.reshape(K).numpy()
-        new_value = np.where(term, 0.0, new_value.reshape(K).numpy())
+        new_value = np.where(term, self.terminal_value, new_value.reshape(K).numpy())
         with np.errstate(divide="ignore"):
             risk_target = np.exp(beta * r + gamma * np.log(AUTHORS_TERMINAL_FLOOR + np.maximum(new_value, 0.0)))
         advantage = np.where(beta != 0, risk_target, r + gamma * new_value) - value
@@ -615,7 +635,7 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
                 lr_critic: ArrayLike = 1e-3, seed: ArrayLike = 0,
                 num_agents: Optional[int] = None, weight_form: str = "alg1",
                 variant: str = "paper", reward_sign: float = 1.0,
-                critic_hidden: Optional[int] = None) -> BatchedAgents:
+                critic_hidden: Optional[int] = None, lr_decay_episodes: float = 0.0) -> BatchedAgents:
     """K batched agents of one algorithm; per-agent arguments are scalars (broadcast) or length-K.
 
     weight_form ("alg1" | "centred") is R-REINFORCE's weight (see weights.py); the other
@@ -636,4 +656,5 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
             raise ValueError(f"variant 'authors' applies to r_ac only, not {algorithm!r}")
         cls, extra["reward_sign"] = AuthorsActorCritic, reward_sign
     return cls(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
-               lr_critic=lr_critic, seed=seed, num_agents=num_agents, critic_hidden=critic_hidden, **extra)
+               lr_critic=lr_critic, seed=seed, num_agents=num_agents, critic_hidden=critic_hidden,
+               lr_decay_episodes=lr_decay_episodes, **extra)

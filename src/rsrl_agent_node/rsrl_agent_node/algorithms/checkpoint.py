@@ -39,7 +39,7 @@ def agents_from_state(sd: dict):
                          num_agents=h["num_agents"],
                          **({"weight_form": h["weight_form"]} if "weight_form" in h else {}),
                          variant=h.get("variant", "paper"), reward_sign=h.get("reward_sign", 1.0),
-                         critic_hidden=h.get("critic_hidden"))
+                         critic_hidden=h.get("critic_hidden"), lr_decay_episodes=h.get("lr_decay_episodes", 0.0))
     agents.load_state_dict(sd)
     return agents
 
