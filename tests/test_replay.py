@@ -226,17 +226,183 @@ def test_layout_entities_and_blueprint(cartpole):
     _, rrd_path, out = cartpole
     rrd = Rrd(rrd_path)
     for path in ("/system/env_0/cart", "/system/env_0/pole", "/system/env_0/axle",
-                 "/plots/env_0/reward", "/plots/env_0/return", "/plots/env_0/action",
-                 "/risk/bars/mean", "/risk/bars/cvar_0.1", "/risk/bars/cvar_0.9",
-                 "/risk/curves/mean", "/risk/curves/cvar_0.1", "/risk/curves/cvar_0.9",
-                 "/returns/train/l_0.500", "/returns/eval/l_0.300", "/returns/eval/l_0.800"):
-        assert path in rrd.temporal or path in rrd.static, path
-    assert {"/system/env_0/track", "/risk/table", "/info"} <= set(rrd.static)
+                 "/system/env_0/caption", "/plots/env_0/pole_angle", "/plots/env_0/return",
+                 "/plots/env_0/action", "/returns/train/l_0.500", "/returns/eval/l_0.300",
+                 "/returns/eval/l_0.800"):
+        assert path in rrd.temporal, path
+    assert {"/system/env_0/track", "/risk/table", "/risk/chart", "/risk/distribution",
+            "/info"} <= set(rrd.static)
+    # CartPole's reward is 1 at every step: no flat reward plot
+    assert "/plots/env_0/reward" not in rrd.entities()
     origins = set(rrd.blueprint_values("ViewBlueprint:space_origin"))
-    assert {"/system/env_0", "/plots", "/returns", "/risk/bars", "/risk/curves", "/risk/table",
-            "/info"} <= origins
+    assert {"/system/env_0", "/plots", "/returns", "/risk/chart", "/risk/distribution",
+            "/risk/table", "/info"} <= origins
     assert rrd.blueprint_values("TimePanelBlueprint:timeline") == ["frame"]
     assert "wrote" in out and "rerun " in out
+
+
+def rerun_query_matches(query_lines, origin, entity):
+    """Rerun's entity-path filter (blueprint ViewContents): lines '+ expr' / '- expr' / 'expr',
+    ``$origin`` substituted; an expression matches its path exactly or, ending in '/**', the
+    path and everything under it. A '*' anywhere else is not supported and matches nothing
+    ("other uses of * are not yet supported"). The most specific matching rule decides."""
+    best = None
+    for line in query_lines:
+        line = line.strip()
+        include = not line.startswith("-")
+        expr = line.lstrip("+-").strip().replace("$origin", origin.rstrip("/"))
+        if expr.endswith("/**"):
+            base = expr[:-3]
+            if "*" in base:
+                continue
+            hit = base == "" or entity == base or entity.startswith(base + "/")
+            specificity = (len(base), 0)
+        else:
+            if "*" in expr:
+                continue
+            hit = entity == expr
+            specificity = (len(expr), 1)
+        if hit and (best is None or specificity >= best[0]):
+            best = (specificity, include)
+    return best is not None and best[1]
+
+
+def view_queries(rrd):
+    """{view display name: (origin, query lines)} read back from the recording's blueprint."""
+    views = {}
+    for path, cols in rrd.blueprint.items():
+        if path.startswith("/view/") and path.count("/") == 2:
+            query = rrd.blueprint.get(path + "/ViewContents", {}).get("ViewContents:query",
+                                                                       [["$origin/**"]])
+            views[cols["ViewBlueprint:display_name"][0][0]] = (
+                cols["ViewBlueprint:space_origin"][0][0], query[0])
+    return views
+
+
+def test_every_view_shows_a_logged_entity(cartpole, acrobot, tmp_path):
+    """Defect 1: `/plots/*/reward` matched nothing and the plots stayed empty."""
+    assert not rerun_query_matches(["/plots/*/reward"], "/plots", "/plots/env_0/reward")
+    assert rerun_query_matches(["$origin/**"], "/system/env_0", "/system/env_0/pole")
+    assert not rerun_query_matches(["$origin/**", "- /a/b"], "/a", "/a/b")
+    code, _, err = run_replay(acrobot, "-o", tmp_path / "a.rrd")
+    assert code == 0, err
+    for rrd in (Rrd(cartpole[1]), Rrd(tmp_path / "a.rrd")):
+        views = view_queries(rrd)
+        assert len(views) >= 8, views
+        logged = rrd.entities()
+        for name, (origin, query) in views.items():
+            shown = [e for e in logged if rerun_query_matches(query, origin, e)]
+            assert shown, f"view {name!r} (origin {origin}, query {query}) shows no logged entity"
+
+
+def test_the_system_is_drawn_right_way_up(cartpole, acrobot, tmp_path):
+    """Defect 2: Rerun's 2D y axis points down; an upright pole must have its tip above the
+    axle in the view's coordinates (smaller y), inside the view's visual bounds."""
+    bag, rrd_path, _ = cartpole
+    rrd = Rrd(rrd_path)
+    (y_top, y_bottom), = [tuple(b["y_range"]) for b in rrd.blueprint_values("VisualBounds2D:range")]
+    ep = next(iter(read_bag(bag).episodes.values()))
+    rows = rrd.rows("/system/env_0/pole", episode=ep.episode)
+    upright = [i for i, o in enumerate(ep.observations) if abs(o[2]) < 0.05]
+    assert upright
+    for i in upright:
+        (pivot, tip), = rows[i]["LineStrips2D:strips"]
+        assert tip[1] < pivot[1] - 0.9 * 2 * ep.pole_length  # the tip well above the axle
+        assert y_top <= tip[1] and pivot[1] <= y_bottom
+    cart = rrd.rows("/system/env_0/cart", episode=ep.episode)[0]["LineStrips2D:strips"][0]
+    assert cart[0][1] == cart[1][1] == 0.0 and pivot[1] < 0.0  # the axle above the cart's centre
+    caption = rrd.rows("/system/env_0/caption", episode=ep.episode)[0]["Points2D:positions"][0]
+    assert 0.3 < caption[1] < y_bottom  # below the track, over nothing that moves
+
+    code, _, err = run_replay(acrobot, "-o", tmp_path / "a.rrd")
+    assert code == 0, err
+    arrd = Rrd(tmp_path / "a.rrd")
+    goal_start, goal_end = arrd.static_value("/system/env_0/goal", "LineStrips2D:strips")
+    assert goal_start[1] == goal_end[1] == -1.0  # the goal line 1 m ABOVE the fixed joint
+    first = read_bag(acrobot).episodes[(0, 0)]
+    base, elbow, tip = arrd.rows("/system/env_0/links", episode=0)[0]["LineStrips2D:strips"][0]
+    assert abs(math.atan2(first.observations[0][1], first.observations[0][0])) < 0.2  # hangs down
+    assert base == [0.0, 0.0] and elbow[1] > 0.5 and tip[1] > elbow[1]  # ... so below the joint
+
+
+def table_rows(markdown):
+    """The data rows of the first markdown table, as lists of cells."""
+    lines = [line for line in markdown.splitlines() if line.startswith("| ")]
+    return [[c.strip() for c in line.strip("|").split("|")] for line in lines[1:]]
+
+
+def test_risk_table_is_the_evaluators_report(tmp_path):
+    """Defect 6: the table shown is the evaluator's RiskReport over the episodes it names
+    (RiskRow.counted_*), not a recomputation over every eval episode in the bag."""
+    src = record_run(tmp_path / "run.mcap", "CartPole", [("eval", 0.3, 4), ("eval", 0.8, 4)],
+                     seed=11, risk_report=False)
+    contents = read_bag(src)
+    by_length = {}
+    for ep in contents.finished_episodes("eval"):
+        by_length.setdefault(ep.pole_length, []).append(ep)
+    rows = []
+    for length, eps in sorted(by_length.items()):
+        counted = eps[1:]  # the evaluator left the first episode at each length out (a sweep)
+        row = risk_summary([e.summary["episode_return"] for e in counted], (0.1, 0.9)).as_risk_row(length)
+        row["counted_env_id"] = [e.env_id for e in counted]
+        row["counted_episode"] = [e.episode for e in counted]
+        rows.append(row)
+    bag = tmp_path / "with_report.mcap"
+    shutil.copy(src, tmp_path / "copy.mcap")
+    with BagWriter(bag, metadata={"source": "test_replay"}) as w:  # the run, then the report
+        for ep in contents.episodes.values():
+            for i, (step, obs, rew) in enumerate(zip(ep.steps, ep.observations, ep.rewards)):
+                t = ep.step_log_times_ns[i]
+                last = step == ep.length
+                w.write_env_step({
+                    "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "CartPole"},
+                    "env_id": [0], "episode": [ep.episode], "step": [step], "observation_size": 4,
+                    "observation": obs, "reward": [rew], "terminated": [last and ep.terminated],
+                    "truncated": [last and not ep.terminated], "pole_length": [ep.pole_length]},
+                    log_time_ns=t)
+            w.write_episode_summary(ep.summary, log_time_ns=t + 2)
+        w.write_risk_report({"header": {"stamp": {"sec": t // 10**9 + 1, "nanosec": 0}},
+                             "algorithm": "r_ac", "beta": -0.5, "alphas": [0.1, 0.9], "rows": rows},
+                            log_time_ns=t + 3)
+    recorded = read_bag(bag).risk_reports[-1]["rows"]
+    assert [list(r["counted_episode"]) for r in recorded] == [r["counted_episode"] for r in rows]
+    code, out, err = run_replay(bag, "-o", tmp_path / "m.rrd")
+    assert code == 0, err
+    table = Rrd(tmp_path / "m.rrd").static_value("/risk/table", "TextDocument:text")
+    shown = table_rows(table)
+    assert [c[:6] for c in shown] == [
+        [f"{r['pole_length']:.3f}", str(r["num_episodes"]), f"{r['mean']:.2f}", f"{r['std']:.2f}",
+         f"{r['cvar'][0]:.2f}", f"{r['cvar'][1]:.2f}"] for r in recorded]
+    assert [c[1] for c in shown] == ["3", "3"]  # 3 counted of the 4 eval episodes per length
+    assert "The evaluator's RiskReport" in table and "r_ac, beta -0.5" in table
+    assert "largest difference 0" in table
+    for r, cells in zip(rows, shown):  # the worst counted episode per length, to jump to
+        worst = min(r["counted_episode"], key=lambda k: contents.episodes[(0, k)].summary["episode_return"])
+        assert cells[6].split()[0] == str(worst)
+        assert f"episode {worst}, return" in out
+
+
+def test_one_episode_is_read_through_the_index(cartpole, tmp_path):
+    """--episode reads the summaries and the chosen episode's time window only."""
+    bag, _, _ = cartpole
+    full = read_bag(bag)
+    key = [k for k, ep in full.episodes.items() if ep.summary and ep.summary["mode"] == "eval"][2]
+    part = replay.read_episodes_indexed(bag, [key[1]], None)
+    assert part is not None
+    with_steps = [k for k, ep in part.episodes.items() if ep.steps]
+    assert key in with_steps and len(with_steps) <= 3  # the window holds at most its neighbours
+    for name in ("steps", "observations", "rewards", "action_steps", "actions", "summary"):
+        assert getattr(part.episodes[key], name) == getattr(full.episodes[key], name), name
+    assert {k: e.summary for k, e in part.episodes.items()} == {k: e.summary for k, e in full.episodes.items()}
+    assert part.risk_reports == full.risk_reports
+    code, out, err = run_replay(bag, "--episode", key[1], "-o", tmp_path / "one.rrd")
+    assert code == 0, err
+    assert "read through the MCAP index" in out
+    rrd = Rrd(tmp_path / "one.rrd")
+    assert set(rrd.temporal["/system/env_0/pole"]["episode"]) == {key[1]}
+    # the learning curve still covers the whole run
+    assert sum(len(rrd.temporal[e]["episode"]) for e in rrd.temporal if e.startswith("/returns/")) \
+        == len(full.finished_episodes())
 
 
 def test_one_row_per_recorded_step_and_the_pole_in_force(cartpole):
@@ -251,27 +417,35 @@ def test_one_row_per_recorded_step_and_the_pole_in_force(cartpole):
     for r, obs in zip(rows, chosen.observations):
         x, theta, half = obs[0], obs[2], chosen.pole_length
         (pivot, tip), = r["LineStrips2D:strips"]
-        assert pivot == pytest.approx([x, GYM_AXLE])
-        assert tip == pytest.approx([x + 2 * half * math.sin(theta), GYM_AXLE + 2 * half * math.cos(theta)])
+        # gymnasium's picture with y flipped: Rerun's 2D view has y pointing down
+        assert pivot == pytest.approx([x, -GYM_AXLE])
+        assert tip == pytest.approx([x + 2 * half * math.sin(theta), -(GYM_AXLE + 2 * half * math.cos(theta))])
         assert math.dist(pivot, tip) == pytest.approx(2 * 0.3)
     carts = rrd.rows("/system/env_0/cart", episode=chosen.episode)
-    assert np.array([c["Boxes2D:centers"][0] for c in carts]) == pytest.approx(
-        np.array([[o[0], 0.0] for o in chosen.observations]))
+    half_bar = drawing.CART_WIDTH / 2 - drawing.CART_HEIGHT / 2  # a bar as wide as the cart
+    assert np.array([np.mean(c["LineStrips2D:strips"][0], axis=0) for c in carts]) == pytest.approx(
+        np.array([[o[0], 0.0] for o in chosen.observations]), abs=1e-6)  # Rerun stores float32
+    assert [math.dist(*c["LineStrips2D:strips"][0]) for c in carts] == pytest.approx([2 * half_bar] * len(carts))
+    captions = rrd.rows("/system/env_0/caption", episode=chosen.episode)
+    assert captions[3]["Points2D:labels"] == [f"episode {chosen.episode} (eval) · step 3 · half length 0.300 m"]
     # every step of every episode is drawn exactly once
     assert len(rrd.temporal["/system/env_0/pole"]["step"]) == sum(
         len(ep.steps) for ep in contents.episodes.values())
 
-    rewards = rrd.rows("/plots/env_0/reward", episode=chosen.episode)
+    angles = rrd.rows("/plots/env_0/pole_angle", episode=chosen.episode)
+    assert [r["Scalars:scalars"][0] for r in angles] == pytest.approx(
+        [math.degrees(o[2]) for o in chosen.observations])
     returns = rrd.rows("/plots/env_0/return", episode=chosen.episode)
-    assert [r["Scalars:scalars"][0] for r in rewards] == chosen.rewards
     assert [r["Scalars:scalars"][0] for r in returns] == pytest.approx(np.cumsum(chosen.rewards))
     actions = rrd.rows("/plots/env_0/action", episode=chosen.episode)
     # the action recorded for the terminal step is ignored by the env, so it is not plotted
     assert [a["step"] for a in actions] == chosen.action_steps[:-1]
     assert [a["Scalars:scalars"][0] for a in actions] == chosen.actions[:-1]
+    # drawn as recorded: no averaging of 0/1 pushes into 0.5 when zoomed out
+    assert rrd.static_value("/plots/env_0/action", "SeriesLines:aggregation_policy") == 1  # Off
 
 
-def test_returns_by_pole_length_and_risk(cartpole):
+def test_learning_curve_and_charts(cartpole):
     bag, rrd_path, _ = cartpole
     contents = read_bag(bag)
     rrd = Rrd(rrd_path)
@@ -279,24 +453,15 @@ def test_returns_by_pole_length_and_risk(cartpole):
     for length, returns in groups.items():
         pts = rrd.rows(f"/returns/eval/l_{length:.3f}")
         assert [p["Scalars:scalars"][0] for p in pts] == returns
+        assert {"episode", "frame", "bag_time"} <= set(pts[0])  # on every timeline one starts on
         name = rrd.static_value(f"/returns/eval/l_{length:.3f}", "SeriesPoints:names")
-        assert name == f"eval, l = {length:.3f} m"
-    lengths = sorted(groups)
-    expected = {"mean": [risk_summary(groups[l]).mean for l in lengths],
-                "cvar_0.1": [risk_summary(groups[l]).cvar[0] for l in lengths],
-                "cvar_0.9": [risk_summary(groups[l]).cvar[1] for l in lengths]}
-    for name, values in expected.items():
-        curve = rrd.rows(f"/risk/curves/{name}")
-        assert [c["pole_length_mm"] for c in curve] == [round(l * 1000) for l in lengths]
-        assert [c["Scalars:scalars"][0] for c in curve] == pytest.approx(values)
-        bars = rrd.static_value(f"/risk/bars/{name}", "BarChart:values")
-        assert bars["shape"] == [len(lengths)] and bars["buffer"] == pytest.approx(values)
-        centres = rrd.static_value(f"/risk/bars/{name}", "BarChart:abscissa")["buffer"]
-        assert np.all(np.abs(np.array(centres) - lengths) < min(np.diff(lengths)) / 2)
-    table = rrd.static_value("/risk/table", "TextDocument:text")
-    for l in lengths:
-        assert f"| {l:.3f} | {len(groups[l])} | {np.mean(groups[l]):.2f} |" in table
-    assert "Last RiskReport recorded by the evaluator" in table
+        assert name == f"eval l = {length:.3f} m"
+    # the learning curve spans the whole run, not a window around the cursor
+    ranges = [r for r in rrd.blueprint_values("VisibleTimeRanges:ranges") if r["timeline"] == "episode"]
+    assert ranges == [{"timeline": "episode", "range": {"start": None, "end": None}}]
+    for entity in ("/risk/chart", "/risk/distribution"):
+        png = rrd.static_value(entity, "EncodedImage:blob")
+        assert bytes(png[:8]) == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
 
 def test_episode_env_and_topic_selection(cartpole, tmp_path):
@@ -338,11 +503,12 @@ def test_acrobot_links_follow_the_recorded_link_length(acrobot, tmp_path):
     l1 = 0.7
     for r, (c1, s1, c2, s2, *_) in zip(rows, chosen.observations):
         (base, elbow, tip), = r["LineStrips2D:strips"]
-        # cos/sin of theta1 + theta2 by the angle-sum identities, no atan2
+        # cos/sin of theta1 + theta2 by the angle-sum identities, no atan2; in view
+        # coordinates (y down), so gymnasium's y = -l1 cos(theta1) is drawn at +l1 cos(theta1)
         s12, c12 = s1 * c2 + c1 * s2, c1 * c2 - s1 * s2
         assert base == pytest.approx([0.0, 0.0])
-        assert elbow == pytest.approx([l1 * s1, -l1 * c1], abs=1e-6)
-        assert tip == pytest.approx([l1 * s1 + s12, -l1 * c1 - c12], abs=1e-6)
+        assert elbow == pytest.approx([l1 * s1, l1 * c1], abs=1e-6)
+        assert tip == pytest.approx([l1 * s1 + s12, l1 * c1 + c12], abs=1e-6)
 
 
 # ----------------------------------------------------------------------------- bad input

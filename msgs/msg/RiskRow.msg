@@ -22,3 +22,10 @@ float64[] cvar
 # The paper's plug-in estimator E[R | R <= VaR_a] at each alpha (eq. cvar of the paper);
 # differs from cvar when returns tie at VaR_a.
 float64[] cvar_conditional_mean
+
+# The episodes this row is computed over, pairwise (EpisodeSummary.env_id, .episode): with
+# them anyone reading the bag recomputes exactly this row (the evaluator records every eval
+# episode, but a sweep counts only the episodes that ran with each level's length). Empty when
+# the publisher does not say.
+uint32[] counted_env_id
+uint32[] counted_episode

@@ -3,6 +3,8 @@
 Pure numpy geometry for the Rerun replay (and anything else that wants to draw a recorded
 state). Every function is vectorised: scalars or arrays of N states in, arrays of N points out
 (last axis = (x, y)). The frame is gymnasium's picture in world units: x to the right, y up.
+Rerun's 2D view has its y axis pointing DOWN (the image convention): :func:`to_view` maps world
+points into it, or the pole would hang below the cart.
 
 CartPole (gymnasium ``classic_control/cartpole.py``, ``render``)
     The screen is 600 px wide for a world of width ``2 * x_threshold`` = 4.8 m: 125 px per metre.
@@ -87,11 +89,27 @@ def acrobot_points(theta1, theta2, link_length_1,
     return base, elbow, tip
 
 
+CAPTION_DEPTH = 0.45  # m below the track: where the replay writes its caption (nothing moves there)
+
+
+def to_view(points) -> np.ndarray:
+    """World points [..., 2] (y up) -> Rerun 2D view coordinates (y down): (x, -y)."""
+    out = np.array(points, dtype=np.float64, copy=True)
+    out[..., 1] *= -1.0
+    return out
+
+
+def view_range(y_range: Tuple[float, float]) -> Tuple[float, float]:
+    """A world (y_min, y_max) as the view's y range (y down)."""
+    return (-float(y_range[1]), -float(y_range[0]))
+
+
 def cartpole_extent(max_half_length: float) -> Tuple[Tuple[float, float], Tuple[float, float]]:
-    """((x_min, x_max), (y_min, y_max)) that holds the track and a pole of that half length."""
+    """World ((x_min, x_max), (y_min, y_max)) that holds the track, a pole of that half length
+    (upright or fallen) and the caption below the track."""
     reach = 2.0 * float(max_half_length) + AXLE_HEIGHT + POLE_WIDTH
     return ((-TRACK_HALF_WIDTH, TRACK_HALF_WIDTH),
-            (-max(CART_HEIGHT, reach), max(CART_HEIGHT, reach)))
+            (-(CAPTION_DEPTH + 0.2), max(CART_HEIGHT, reach)))
 
 
 def acrobot_extent(link_length_1: float,

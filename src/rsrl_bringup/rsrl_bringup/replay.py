@@ -51,13 +51,15 @@ MAX_SYSTEM_VIEWS = 4  # one drawing per environment, up to this many (all are re
 MAX_LENGTH_GROUPS = 12  # more distinct pole lengths than this are binned for the returns plot
 RENDER_FPS = {"CartPole": 50, "Acrobot": 15}  # gymnasium's metadata["render_fps"]
 
-# gymnasium's colours
-CART_COLOUR = (0, 0, 0)
+# gymnasium's colours, except the cart and track: gymnasium's black disappears on Rerun's dark
+# theme, so they are mid-greys that read on both themes
+CART_COLOUR = (120, 130, 150)
+TRACK_COLOUR = (150, 150, 150)
+CAPTION_COLOUR = (150, 150, 150)
 POLE_COLOUR = (202, 152, 101)
 AXLE_COLOUR = (129, 132, 203)
 LINK_COLOUR = (0, 204, 204)
 JOINT_COLOUR = (204, 204, 0)
-RISK_COLOURS = {"mean": (31, 119, 180), "cvar_0.9": (44, 160, 44), "cvar_0.1": (214, 39, 40)}
 
 
 class ReplayError(Exception):
@@ -117,6 +119,7 @@ class EpisodeTrack:
     actions: np.ndarray  # float64 [T], NaN where no (applied) action was recorded
     finished: bool
     episode_return: float
+    end_time_ns: int = 0  # log time of the last recorded step (else the summary's stamp)
     frames: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
@@ -151,10 +154,13 @@ def episode_track(ep) -> EpisodeTrack:
     kind = ep.env_kind or {4: "CartPole", 6: "Acrobot"}.get(dim, "")
     length = ep.pole_length if ep.pole_length is not None else summary.get("pole_length", math.nan)
     ret = float(summary["episode_return"]) if "episode_return" in summary else float(rewards.sum())
+    stamp = summary.get("header", {}).get("stamp", {})
+    end = int(times[-1]) if len(times) else int(stamp.get("sec", 0)) * 10**9 + int(stamp.get("nanosec", 0))
     return EpisodeTrack(
         env_id=ep.env_id, episode=ep.episode, kind=kind, pole_length=float(length),
         mode=str(summary.get("mode", "")), steps=steps, observations=obs, rewards=rewards,
-        log_times_ns=times, actions=actions, finished=ep.finished, episode_return=ret)
+        log_times_ns=times, actions=actions, finished=ep.finished or bool(summary) and not len(steps),
+        episode_return=ret, end_time_ns=end)
 
 
 def select_episodes(contents, episodes: Optional[Sequence[int]], env_ids: Optional[Sequence[int]],
@@ -198,47 +204,145 @@ def assign_frames(tracks: Sequence[EpisodeTrack]) -> int:
 
 
 # ----------------------------------------------------------------------------- risk
-def risk_rows(contents, records) -> Tuple[List[dict], Tuple[float, ...]]:
-    """RiskRow dicts recomputed from the selected eval episodes (risk_summary), and the alphas."""
-    from rsrl_eval_node.bag_reader import BagContents
+@dataclass
+class RiskTable:
+    """The risk rows the replay shows, and where they come from.
+
+    ``source`` is "report" (the last RiskReport the evaluator recorded in the bag: the numbers
+    of its .json/.md files) or "recomputed" (no report in the bag: risk_summary over the
+    replayed eval episodes). ``counted[length]`` lists the (env_id, episode) keys behind a row:
+    the report's RiskRow.counted_* fields, or for a report without them (older bags) and for
+    recomputed rows every finished eval episode at that length.
+    """
+
+    rows: List[dict]
+    alphas: Tuple[float, ...]
+    source: str
+    counted: Dict[float, List[Tuple[int, int]]]
+    counted_known: bool  # the report named its episodes
+    algorithm: str = ""
+    beta: float = math.nan
+    check: str = ""  # the recomputation from the counted episodes, in words
+
+
+def _length_key(value: float) -> float:
+    return round(float(value), 9)
+
+
+def _eval_keys_by_length(contents) -> Dict[float, List[Tuple[int, int]]]:
+    out: Dict[float, List[Tuple[int, int]]] = {}
+    for ep in contents.episodes.values():
+        # the evaluator counts summaries; an episode read as its summary alone (--episode) too
+        if (ep.summary or {}).get("mode") != "eval" or not (ep.finished or not ep.steps):
+            continue
+        length = ep.pole_length if ep.pole_length is not None else ep.summary.get("pole_length")
+        if length is None or math.isnan(float(length)):
+            continue
+        out.setdefault(_length_key(length), []).append((ep.env_id, ep.episode))
+    return out
+
+
+def _episode_return(contents, key) -> Optional[float]:
+    ep = contents.episodes.get(key)
+    if ep is None:
+        return None
+    if ep.summary and "episode_return" in ep.summary:
+        return float(ep.summary["episode_return"])
+    return float(sum(ep.rewards)) if ep.finished else None
+
+
+def risk_table(contents) -> RiskTable:
+    """The evaluator's own numbers when the bag holds a RiskReport, else a recomputation."""
     from rsrl_eval_node.risk_metrics import risk_summary
 
-    alphas = tuple(contents.risk_reports[-1].get("alphas") or ALPHAS) if contents.risk_reports else ALPHAS
-    subset = BagContents(path=contents.path, episodes={(r.env_id, r.episode): r for r in records})
-    groups = subset.returns_by_pole_length("eval")
-    rows = [risk_summary(rets, alphas).as_risk_row(length) for length, rets in groups.items()
-            if not math.isnan(length)]
-    return rows, alphas
+    all_eval = _eval_keys_by_length(contents)
+    if contents.risk_reports:
+        report = contents.risk_reports[-1]
+        alphas = tuple(float(a) for a in report.get("alphas") or ALPHAS)
+        rows = [dict(r) for r in report.get("rows") or []]
+        named = bool(rows) and all(len(r.get("counted_episode") or ()) == int(r["num_episodes"])
+                                   and len(r.get("counted_env_id") or ()) == int(r["num_episodes"])
+                                   for r in rows)
+        counted = {}
+        for r in rows:
+            k = _length_key(r["pole_length"])
+            counted[k] = (list(zip(map(int, r["counted_env_id"]), map(int, r["counted_episode"])))
+                          if named else all_eval.get(k, []))
+        table = RiskTable(rows=rows, alphas=alphas, source="report", counted=counted,
+                          counted_known=named, algorithm=str(report.get("algorithm", "")),
+                          beta=float(report.get("beta", math.nan)))
+        # Recompute each row from the episodes it names: the bag must give the same numbers.
+        worst = 0.0
+        missing = 0
+        for r in rows:
+            rets = [_episode_return(contents, key) for key in counted[_length_key(r["pole_length"])]]
+            missing += sum(v is None for v in rets)
+            rets = [v for v in rets if v is not None]
+            if not rets:
+                continue
+            again = risk_summary(rets, alphas).as_risk_row(r["pole_length"])
+            worst = max([worst, abs(again["mean"] - r["mean"])]
+                        + [abs(a - b) for a, b in zip(again["cvar"], r["cvar"])])
+        if named:
+            table.check = (f"recomputed from the episodes each row names: largest difference "
+                           f"{worst:.2g}" + (f"; {missing} named episode(s) not in the bag" if missing else ""))
+        else:
+            n_all = sum(len(v) for v in all_eval.values())
+            table.check = (f"this report does not name its episodes (recorded before RiskRow."
+                           f"counted_episode existed); the bag holds {n_all} finished eval "
+                           f"episodes, the report counts {sum(int(r['num_episodes']) for r in rows)}")
+        return table
+    alphas = ALPHAS
+    rows = [risk_summary([_episode_return(contents, k) for k in keys], alphas).as_risk_row(length)
+            for length, keys in sorted(all_eval.items())]
+    summaries = [e.summary for e in contents.finished_episodes("eval")]
+    return RiskTable(rows=rows, alphas=alphas, source="recomputed", counted=all_eval,
+                     counted_known=False,
+                     algorithm=str(summaries[-1].get("algorithm", "")) if summaries else "",
+                     beta=float(summaries[-1].get("beta", math.nan)) if summaries else math.nan,
+                     check="no RiskReport in the bag: recomputed from every finished eval episode")
 
 
-def risk_markdown(rows: List[dict], alphas: Sequence[float], recorded: Optional[dict]) -> str:
-    """The risk table(s) as markdown."""
-    def table(rows_: List[dict], alphas_: Sequence[float]) -> List[str]:
-        head = ["pole length [m]", "episodes", "mean", "std"] + [f"CVaR_{a:g}" for a in alphas_] \
-            + [f"VaR_{a:g}" for a in alphas_]
-        out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for r in rows_:
-            cells = [f"{r['pole_length']:.3f}", str(r["num_episodes"]), f"{r['mean']:.2f}",
-                     f"{r['std']:.2f}"] + [f"{v:.2f}" for v in r["cvar"]] \
-                + [f"{v:.2f}" for v in r["value_at_risk"]]
-            out.append("| " + " | ".join(cells) + " |")
-        return out
+def worst_episodes(contents, table: RiskTable) -> Dict[float, Tuple[Tuple[int, int], float]]:
+    """{pole length: ((env_id, episode), return)} of the lowest return among the counted episodes."""
+    out = {}
+    for length, keys in table.counted.items():
+        scored = [(ret, key) for key in keys if (ret := _episode_return(contents, key)) is not None]
+        if scored:
+            ret, key = min(scored)
+            out[length] = (key, ret)
+    return out
 
-    lines = ["# Risk of the evaluation returns", ""]
-    if rows:
-        lines += ["Recomputed from the replayed eval episodes (rsrl_eval_node.risk_metrics; CVaR is "
-                  "the lower tail, Acerbi-Tasche):", ""] + table(rows, alphas)
+
+def risk_markdown(table: RiskTable, worst: Dict[float, Tuple[Tuple[int, int], float]],
+                  first_frames: Dict[Tuple[int, int], int]) -> str:
+    """The risk table as markdown: the evaluator's numbers, then how to jump to the worst episodes."""
+    alphas = table.alphas
+    head = ["pole length [m]", "episodes", "mean", "std"] + [f"CVaR_{a:g}" for a in alphas] \
+        + ["worst episode (return)", "frame"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in table.rows:
+        w = worst.get(_length_key(r["pole_length"]))
+        frame = first_frames.get(w[0]) if w else None
+        lines.append("| " + " | ".join(
+            [f"{r['pole_length']:.3f}", str(r["num_episodes"]), f"{r['mean']:.2f}", f"{r['std']:.2f}"]
+            + [f"{v:.2f}" for v in r["cvar"]]
+            + [f"{w[0][1]} ({w[1]:.0f})" + (f" env {w[0][0]}" if w and w[0][0] else "") if w else "-",
+               str(frame) if frame is not None else "-"]) + " |")
+    if table.source == "report":
+        title = (f"**The evaluator's RiskReport** (the last one recorded in the bag, as in its "
+                 f".json/.md report): {table.algorithm or '?'}, beta {table.beta:g}")
     else:
-        lines += ["No finished eval episodes in the replayed selection."]
-    if recorded:
-        lines += ["", f"Last RiskReport recorded by the evaluator (algorithm "
-                      f"{recorded.get('algorithm', '?')}, beta {recorded.get('beta', float('nan')):g}):",
-                  ""] + table(recorded.get("rows") or [], recorded.get("alphas") or ALPHAS)
-    return "\n".join(lines) + "\n"
-
-
-def _risk_key(alpha: float) -> str:
-    return f"cvar_{alpha:g}"
+        title = "**Recomputed** from the replayed eval episodes (no RiskReport in the bag)"
+    out = [title, ""] + lines + [
+        "", f"Check: {table.check}.",
+        "", "Jump to an episode: the worst one per length is listed by its `episode` number; on the "
+            "`episode` timeline enter that number, on `frame` the frame given (its first step); "
+            "or replay it alone with `rsrl replay BAG --episode N`.",
+        "", "CVaR_a: mean of the worst a-fraction of the returns (lower tail, Acerbi-Tasche). "
+            "VaR_a: " + "; ".join(f"{r['pole_length']:g} m " + "/".join(f"{v:g}" for v in r["value_at_risk"])
+                                  for r in table.rows) + f" (a = {', '.join(f'{a:g}' for a in alphas)})."]
+    return "\n".join(out) + "\n"
 
 
 # ----------------------------------------------------------------------------- logging
@@ -297,61 +401,111 @@ def _time_columns(rr, rows: StepRows, mask: Optional[np.ndarray] = None) -> list
 
 
 def log_static_scene(rec, rr, env_id: int, kind: str) -> None:
-    """The parts of the drawing that never move, and the styles of the moving ones."""
+    """The parts of the drawing that never move, and the styles of the moving ones.
+
+    Everything goes through drawing.to_view (Rerun's 2D y axis points down). The colours are
+    mid-tones that read on the dark and the light theme alike; draw_order stacks track < cart <
+    pole < axle.
+    """
     root = f"/system/env_{env_id}"
     if kind == "CartPole":
         w = drawing.TRACK_HALF_WIDTH
-        rec.log(f"{root}/track", rr.LineStrips2D([[[-w, 0.0], [w, 0.0]]], colors=[(0, 0, 0)],
-                                                 radii=0.005), static=True)
-        rec.log(f"{root}/cart", rr.Boxes2D.from_fields(
-            half_sizes=[[drawing.CART_WIDTH / 2, drawing.CART_HEIGHT / 2]],
-            colors=[CART_COLOUR], show_labels=True), static=True)
+        rec.log(f"{root}/track", rr.LineStrips2D([drawing.to_view([[-w, 0.0], [w, 0.0]])],
+                                                 colors=[TRACK_COLOUR], radii=0.01, draw_order=1.0),
+                static=True)
+        # The cart as a bar of its height (Boxes2D draws outlines only): a strip between the
+        # centres of its rounded ends.
+        rec.log(f"{root}/cart", rr.LineStrips2D.from_fields(
+            radii=[drawing.CART_HEIGHT / 2], colors=[CART_COLOUR], draw_order=2.0), static=True)
         rec.log(f"{root}/pole", rr.LineStrips2D.from_fields(
-            radii=[drawing.POLE_WIDTH / 2], colors=[POLE_COLOUR]), static=True)
+            radii=[drawing.POLE_WIDTH / 2], colors=[POLE_COLOUR], draw_order=3.0), static=True)
         rec.log(f"{root}/axle", rr.Points2D.from_fields(
-            radii=[drawing.POLE_WIDTH / 2], colors=[AXLE_COLOUR]), static=True)
+            radii=[drawing.POLE_WIDTH / 2], colors=[AXLE_COLOUR], draw_order=4.0), static=True)
     elif kind == "Acrobot":
         w = drawing.ACROBOT_GOAL_HALF_WIDTH
         h = drawing.ACROBOT_GOAL_HEIGHT
-        rec.log(f"{root}/goal", rr.LineStrips2D([[[-w, h], [w, h]]], colors=[(0, 0, 0)],
-                                                radii=0.01), static=True)
+        rec.log(f"{root}/goal", rr.LineStrips2D([drawing.to_view([[-w, h], [w, h]])],
+                                                colors=[TRACK_COLOUR], radii=0.01, draw_order=1.0),
+                static=True)
         rec.log(f"{root}/links", rr.LineStrips2D.from_fields(
-            radii=[drawing.ACROBOT_LINK_WIDTH / 2], colors=[LINK_COLOUR], show_labels=True),
-            static=True)
+            radii=[drawing.ACROBOT_LINK_WIDTH / 2], colors=[LINK_COLOUR], draw_order=2.0), static=True)
         rec.log(f"{root}/joints", rr.Points2D.from_fields(
-            radii=[drawing.ACROBOT_JOINT_RADIUS], colors=[JOINT_COLOUR]), static=True)
+            radii=[drawing.ACROBOT_JOINT_RADIUS], colors=[JOINT_COLOUR], draw_order=3.0), static=True)
+    rec.log(f"{root}/caption", rr.Points2D.from_fields(
+        radii=[0.001], colors=[CAPTION_COLOUR], show_labels=True), static=True)
+
+
+def caption_position(kind: str) -> np.ndarray:
+    """Where the caption goes, in view coordinates: below everything that moves."""
+    if kind == "CartPole":
+        return drawing.to_view([0.0, -drawing.CAPTION_DEPTH])
+    (x0, _), (y0, _) = drawing.acrobot_extent(1.0)
+    return drawing.to_view([0.0, y0 + 0.15])  # under the lowest reach of the links
 
 
 def log_system(rec, rr, rows: StepRows) -> None:
-    """One drawing per recorded step."""
+    """One drawing per recorded step (view coordinates, see drawing.to_view)."""
     root = f"/system/env_{rows.env_id}"
     times = _time_columns(rr, rows)
     if rows.kind == "CartPole":
         x, theta = drawing.cartpole_state(rows.observations)
         centre, pivot, tip = drawing.cartpole_points(x, theta, rows.pole_lengths)
+        half = drawing.CART_WIDTH / 2 - drawing.CART_HEIGHT / 2
+        ends = np.stack([centre - [half, 0.0], centre + [half, 0.0]], axis=1)
         rec.send_columns(f"{root}/cart", indexes=times,
-                         columns=rr.Boxes2D.columns(centers=centre, labels=rows.captions))
-        rec.send_columns(f"{root}/pole", indexes=times,
-                         columns=rr.LineStrips2D.columns(strips=np.stack([pivot, tip], axis=1)))
-        rec.send_columns(f"{root}/axle", indexes=times, columns=rr.Points2D.columns(positions=pivot))
+                         columns=rr.LineStrips2D.columns(strips=drawing.to_view(ends)))
+        rec.send_columns(f"{root}/pole", indexes=times, columns=rr.LineStrips2D.columns(
+            strips=drawing.to_view(np.stack([pivot, tip], axis=1))))
+        rec.send_columns(f"{root}/axle", indexes=times,
+                         columns=rr.Points2D.columns(positions=drawing.to_view(pivot)))
     elif rows.kind == "Acrobot":
         t1, t2 = drawing.acrobot_angles(rows.observations)
         base, elbow, tip = drawing.acrobot_points(t1, t2, rows.pole_lengths)
         rec.send_columns(f"{root}/links", indexes=times, columns=rr.LineStrips2D.columns(
-            strips=np.stack([base, elbow, tip], axis=1), labels=rows.captions))
+            strips=drawing.to_view(np.stack([base, elbow, tip], axis=1))))
         rec.send_columns(f"{root}/joints", indexes=times, columns=rr.Points2D.columns(
-            positions=np.stack([base, elbow], axis=1).reshape(-1, 2)).partition([2] * len(base)))
+            positions=drawing.to_view(np.stack([base, elbow], axis=1).reshape(-1, 2))).partition(
+                [2] * len(base)))
+    spot = np.tile(caption_position(rows.kind), (len(rows.steps), 1))
+    rec.send_columns(f"{root}/caption", indexes=times,
+                     columns=rr.Points2D.columns(positions=spot, labels=rows.captions))
 
 
-def log_plots(rec, rr, rows: StepRows, with_actions: bool) -> None:
-    """Reward, return so far and (if recorded) action against the step."""
+def state_signal(rows: StepRows) -> Tuple[str, str, np.ndarray]:
+    """(entity leaf, view name, values): the one state variable that tells how an episode goes:
+    CartPole's pole angle (the episode ends at +-12 degrees), Acrobot's tip height (goal 1 m)."""
+    if rows.kind == "CartPole":
+        return "pole_angle", "pole angle [deg] (falls at +-12)", np.degrees(rows.observations[:, 2])
+    t1, t2 = drawing.acrobot_angles(rows.observations)
+    _, _, tip = drawing.acrobot_points(t1, t2, rows.pole_lengths)
+    return "tip_height", "tip height [m] (goal 1 m)", tip[:, 1]
+
+
+def rewards_vary(rows: StepRows) -> bool:
+    """False when every reward after a reset is the same (CartPole's 1, Acrobot's -1): a flat
+    reward plot says nothing the return plot does not."""
+    r = rows.rewards[rows.steps > 0]
+    return bool(len(r)) and bool(np.ptp(r) > 0)
+
+
+def log_plots(rec, rr, rows: StepRows, with_actions: bool, with_reward: bool) -> None:
+    """State, return so far, action (if recorded) and reward (if it varies) against the step."""
     root = f"/plots/env_{rows.env_id}"
     times = _time_columns(rr, rows)
-    rec.send_columns(f"{root}/reward", indexes=times, columns=rr.Scalars.columns(scalars=rows.rewards))
+    leaf, _, values = state_signal(rows)
+    rec.send_columns(f"{root}/{leaf}", indexes=times, columns=rr.Scalars.columns(scalars=values))
+    rec.log(f"{root}/{leaf}", rr.SeriesLines(names=[f"env {rows.env_id}"]), static=True)
     rec.send_columns(f"{root}/return", indexes=times,
                      columns=rr.Scalars.columns(scalars=rows.returns_so_far))
+    rec.log(f"{root}/return", rr.SeriesLines(names=[f"env {rows.env_id}"]), static=True)
+    if with_reward:
+        rec.send_columns(f"{root}/reward", indexes=times, columns=rr.Scalars.columns(scalars=rows.rewards))
     has = ~np.isnan(rows.actions)
     if with_actions and has.any():
+        # Off: zoomed out, Rerun would average 0/1 pushes into a flat 0.5
+        rec.log(f"{root}/action", rr.SeriesLines(
+            names=[f"env {rows.env_id}"], aggregation_policy="Off", interpolation_mode="StepAfter"),
+            static=True)
         rec.send_columns(f"{root}/action", indexes=_time_columns(rr, rows, has),
                          columns=rr.Scalars.columns(scalars=rows.actions[has]))
 
@@ -384,8 +538,9 @@ def _colour(fraction: float) -> Tuple[int, int, int]:
     return tuple(int(round(v)) for v in c)
 
 
-def log_returns(rec, rr, tracks: Sequence[EpisodeTrack]) -> List[str]:
-    """One point per episode on the ``episode`` (and ``frame``) timeline, a series per length."""
+def log_returns(rec, rr, tracks: Sequence[EpisodeTrack], with_frames: bool) -> List[str]:
+    """The learning curve: one point per episode, a series per (mode, pole length), on the
+    ``episode`` and ``bag_time`` timelines and, in a full replay, ``frame`` (its last step)."""
     groups = length_groups([t.pole_length for t in tracks])
     lengths = [t.pole_length for t in tracks if not math.isnan(t.pole_length)]
     lo, hi = (min(lengths), max(lengths)) if lengths else (0.0, 1.0)
@@ -398,74 +553,119 @@ def log_returns(rec, rr, tracks: Sequence[EpisodeTrack]) -> List[str]:
         frac = 0.5 if hi <= lo or math.isnan(mid) else (mid - lo) / (hi - lo)
         mode = members[0].mode or "unknown"
         rec.log(entity, rr.SeriesPoints(colors=[_colour(frac)],
-                                        names=[f"{mode}, {groups[mid][1]}"],
+                                        names=[f"{mode} {groups[mid][1]}"],
                                         markers=["circle" if mode == "eval" else "diamond"],
-                                        marker_sizes=[3.0]), static=True)
-        frames = np.array([t.frames[-1] if len(t.frames) else 0 for t in members], dtype=np.int64)
-        rec.send_columns(entity, indexes=[
-            rr.TimeColumn("episode", sequence=[t.episode for t in members]),
-            rr.TimeColumn("frame", sequence=frames),
-        ], columns=rr.Scalars.columns(scalars=[t.episode_return for t in members]))
+                                        marker_sizes=[2.5]), static=True)
+        indexes = [rr.TimeColumn("episode", sequence=[t.episode for t in members]),
+                   rr.TimeColumn("bag_time", timestamp=np.array(
+                       [t.end_time_ns for t in members], dtype=np.int64).astype("datetime64[ns]"))]
+        if with_frames:
+            indexes.append(rr.TimeColumn("frame", sequence=np.array(
+                [t.frames[-1] if len(t.frames) else 0 for t in members], dtype=np.int64)))
+        rec.send_columns(entity, indexes=indexes,
+                         columns=rr.Scalars.columns(scalars=[t.episode_return for t in members]))
     return sorted(entities)
 
 
-def log_risk(rec, rr, rows: List[dict], alphas: Sequence[float], markdown: str) -> None:
-    """Mean and CVaR against pole length: bar charts (any timeline), curves, and the table."""
+def log_risk(rec, rr, contents, table: RiskTable, markdown: str, trained_at: float,
+             charts: bool = True) -> List[str]:
+    """The risk table (markdown) and, with rows, the two charts (static images)."""
     rec.log("/risk/table", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
-    if not rows:
-        return
-    lengths = np.array([r["pole_length"] for r in rows])
-    series = {"mean": np.array([r["mean"] for r in rows])}
-    for i, a in enumerate(alphas):
-        series[_risk_key(a)] = np.array([r["cvar"][i] for r in rows])
-    gap = float(np.min(np.diff(lengths))) if len(lengths) > 1 else 0.1
-    width = gap / (len(series) + 1)
-    for j, (name, values) in enumerate(series.items()):
-        colour = RISK_COLOURS.get(name, _colour(j / max(len(series) - 1, 1)))
-        offset = (j - (len(series) - 1) / 2) * width
-        rec.log(f"/risk/bars/{name}", rr.BarChart(values, abscissa=lengths + offset,
-                                                  widths=np.full(len(lengths), width),
-                                                  color=colour), static=True)
-        label = "mean" if name == "mean" else name.replace("cvar_", "CVaR_")
-        rec.log(f"/risk/curves/{name}", rr.SeriesLines(colors=[colour], names=[label]), static=True)
-        rec.send_columns(f"/risk/curves/{name}", indexes=[
-            rr.TimeColumn("pole_length_mm", sequence=np.round(lengths * 1000).astype(np.int64))],
-            columns=rr.Scalars.columns(scalars=values))
+    if not table.rows or not charts:
+        return ["/risk/table"]
+    from . import replay_charts
+
+    what = ("evaluator's RiskReport" if table.source == "report" else "recomputed from the bag")
+    title = f"{table.algorithm or '?'}, beta {table.beta:g} ({what})"
+    rec.log("/risk/chart", rr.EncodedImage(contents=replay_charts.risk_chart_png(
+        table.rows, table.alphas, title, trained_at), media_type="image/png"), static=True)
+    alpha = min(table.alphas)
+    i = list(table.alphas).index(alpha)
+    returns = {}
+    for r in table.rows:
+        vals = [v for k in table.counted.get(_length_key(r["pole_length"]), [])
+                if (v := _episode_return(contents, k)) is not None]
+        if vals:
+            returns[r["pole_length"]] = vals
+    if not returns:
+        return ["/risk/table", "/risk/chart"]
+    rec.log("/risk/distribution", rr.EncodedImage(contents=replay_charts.distribution_png(
+        returns, alpha, {r["pole_length"]: r["cvar"][i] for r in table.rows},
+        {r["pole_length"]: r["value_at_risk"][i] for r in table.rows},
+        f"return per pole length, the episodes each row counts ({title})"),
+        media_type="image/png"), static=True)
+    return ["/risk/table", "/risk/chart", "/risk/distribution"]
 
 
-def blueprint(rrb, env_ids: Sequence[int], kind: str, max_length: float, have: Dict[str, bool]):
-    """The layout: drawings and step plots on the left, episodes and risk on the right."""
+def _whole_run(rrb, timelines: Sequence[str]):
+    return [rrb.VisibleTimeRange(t, start=rrb.TimeRangeBoundary.infinite(),
+                                 end=rrb.TimeRangeBoundary.infinite()) for t in timelines]
+
+
+def blueprint(rrb, env_ids: Sequence[int], kind: str, max_length: float, have: Dict[str, object],
+              timeline: str = "frame"):
+    """The layout: drawings and step plots on the left, learning curve and risk on the right.
+
+    Every view names the entities it shows explicitly (Rerun's queries support only a trailing
+    ``/**`` wildcard; ``/plots/*/reward`` would match nothing).
+    """
     if kind == "CartPole":
-        (x0, x1), (y0, y1) = drawing.cartpole_extent(max_length)
+        (x0, x1), y = drawing.cartpole_extent(max_length)
     else:
-        (x0, x1), (y0, y1) = drawing.acrobot_extent(max_length)
+        (x0, x1), y = drawing.acrobot_extent(max_length)
+    shown = list(env_ids)[:MAX_SYSTEM_VIEWS]
     left = []
     if have["system"]:
         left += [rrb.Spatial2DView(name=f"{kind} env {e}", origin=f"/system/env_{e}",
-                                   visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1]))
-                 for e in list(env_ids)[:MAX_SYSTEM_VIEWS]]
+                                   visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1],
+                                                                    y_range=list(drawing.view_range(y))))
+                 for e in shown]
+    # the step plots show the last few episodes up to the cursor
+    recent = [rrb.VisibleTimeRange("frame", start=rrb.TimeRangeBoundary.cursor_relative(seq=-600),
+                                   end=rrb.TimeRangeBoundary.cursor_relative(seq=60))]
     if have["plots"]:
-        left.append(rrb.Horizontal(
-            rrb.TimeSeriesView(name="reward", origin="/plots", contents=["/plots/*/reward"]),
-            rrb.TimeSeriesView(name="return so far", origin="/plots", contents=["/plots/*/return"]),
-            *([rrb.TimeSeriesView(name="action", origin="/plots", contents=["/plots/*/action"])]
-              if have["actions"] else []),
-        ))
-    right = [rrb.TimeSeriesView(name="return per episode, by pole length", origin="/returns")]
-    if have["risk"]:
-        right.append(rrb.Tabs(
-            rrb.BarChartView(name="mean / CVaR vs pole length", origin="/risk/bars"),
-            rrb.TimeSeriesView(name="risk curves (timeline pole_length_mm)", origin="/risk/curves"),
-        ))
-    right.append(rrb.Tabs(
-        rrb.TextDocumentView(name="risk table", origin="/risk/table"),
-        rrb.TextDocumentView(name="about this replay", origin="/info"),
-    ))
+        leaf, state_name = have["state"]
+        plots = [rrb.TimeSeriesView(name=state_name, origin="/plots",
+                                    contents=[f"/plots/env_{e}/{leaf}" for e in env_ids],
+                                    time_ranges=recent, plot_legend=rrb.PlotLegend(visible=len(env_ids) > 1)),
+                 rrb.TimeSeriesView(name="return so far", origin="/plots",
+                                    contents=[f"/plots/env_{e}/return" for e in env_ids],
+                                    time_ranges=recent, plot_legend=rrb.PlotLegend(visible=len(env_ids) > 1))]
+        if have["actions"]:
+            top = 2.1 if kind == "Acrobot" else 1.1
+            plots.append(rrb.TimeSeriesView(
+                name="action (CartPole 0 left, 1 right)" if kind == "CartPole" else "action (0 -1, 1 0, 2 +1)",
+                origin="/plots", contents=[f"/plots/env_{e}/action" for e in env_ids],
+                time_ranges=recent, axis_y=rrb.ScalarAxis(range=(-0.1, top)),
+                plot_legend=rrb.PlotLegend(visible=len(env_ids) > 1)))
+        if have["reward"]:
+            plots.append(rrb.TimeSeriesView(name="reward", origin="/plots",
+                                            contents=[f"/plots/env_{e}/reward" for e in env_ids],
+                                            time_ranges=recent))
+        left.append(rrb.Horizontal(*plots))
+    right = [rrb.TimeSeriesView(name="return per episode (learning curve, whole run)", origin="/returns",
+                                contents=list(have["returns"]),
+                                time_ranges=_whole_run(rrb, ("frame", "episode", "bag_time", "step")),
+                                axis_x=rrb.TimeAxis(view_range=rrb.TimeRange(
+                                    start=rrb.TimeRangeBoundary.infinite(),
+                                    end=rrb.TimeRangeBoundary.infinite())),
+                                plot_legend=rrb.PlotLegend("LeftTop"))] if have["returns"] else []
+    tabs = [rrb.TextDocumentView(name="risk table (evaluator)", origin="/risk/table")]
+    if "/risk/chart" in have["risk"]:
+        tabs.append(rrb.Spatial2DView(name="mean / CVaR vs pole length", origin="/risk/chart"))
+    if "/risk/distribution" in have["risk"]:
+        tabs.append(rrb.Spatial2DView(name="return distribution per pole length",
+                                      origin="/risk/distribution"))
+    tabs.append(rrb.TextDocumentView(name="about this replay", origin="/info"))
+    right.append(rrb.Tabs(*tabs, active_tab=0))
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Vertical(*left) if left else rrb.TextDocumentView(origin="/info"),
-                       rrb.Vertical(*right), column_shares=[3, 2]),
-        rrb.TimePanel(timeline="frame", fps=RENDER_FPS.get(kind, 30)),
-        collapse_panels=False,
+        rrb.Horizontal(rrb.Vertical(*left, row_shares=[2] * len(left[:-1]) + [1]) if left
+                       else rrb.TextDocumentView(origin="/info"),
+                       rrb.Vertical(*right, row_shares=[1, 1.2][:len(right)]), column_shares=[1, 1]),
+        rrb.TimePanel(timeline=timeline, fps=RENDER_FPS.get(kind, 30), play_state="paused",
+                      state="expanded"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )
 
 
@@ -518,11 +718,107 @@ def _output_path(args, bag: Path) -> Path:
     return out
 
 
+def read_episodes_indexed(path: Path, episodes: Sequence[int], env_ids: Optional[Sequence[int]]):
+    """Read only what ``--episode`` needs through the MCAP summary's chunk index: every
+    EpisodeSummary and RiskReport (small; they give the learning curve and the risk table), and
+    the EnvStep/Action messages of the time window around the chosen episodes.
+
+    The window of episode N of an env runs from the log time of the summary of its episode
+    N - 2 (episode N - 1 lies between, so N's first step cannot come earlier) to that of episode
+    N + 1 (an action for N's last step can be recorded after N's summary). Returns None, and
+    the caller reads the whole bag, when the file has no summary (cut off) or a chosen episode
+    does not come out complete (first step 0, the summary's length + 1 steps).
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rsrl_eval_node import bag_reader
+    from rsrl_eval_node import ros2_schemas as schemas
+    from rsrl_eval_node.bag_writer import to_plain
+
+    contents = bag_reader.BagContents(path=str(path), file_size=path.stat().st_size)
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            if summary is None or summary.statistics is None:
+                return None
+            header = reader.get_header()
+            contents.profile, contents.library = header.profile, header.library
+            by_schema: Dict[str, List[str]] = {}
+            for cid, channel in summary.channels.items():
+                schema = summary.schemas.get(channel.schema_id)
+                contents.topics[channel.topic] = schema.name if schema else ""
+                contents.channel_metadata[channel.topic] = dict(channel.metadata)
+                contents.message_counts[channel.topic] = int(
+                    summary.statistics.channel_message_counts.get(cid, 0))
+                by_schema.setdefault(contents.topics[channel.topic], []).append(channel.topic)
+            if not any(t.startswith(schemas.RSRL_PACKAGE + "/") for t in contents.topics.values()):
+                return None  # let the full reader say what is wrong with it
+            factory = DecoderFactory()
+            decoders: Dict[int, object] = {}
+
+            def decode(schema, channel, message):
+                if channel.id not in decoders:
+                    decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+                return to_plain(decoders[channel.id](message.data))
+
+            summary_times: Dict[Tuple[int, int], int] = {}
+            small = by_schema.get(schemas.EPISODE_SUMMARY, []) + by_schema.get(schemas.RISK_REPORT, [])
+            for schema, channel, message in reader.iter_messages(topics=small, log_time_order=True):
+                msg = decode(schema, channel, message)
+                if schema.name == schemas.EPISODE_SUMMARY:
+                    bag_reader._add_summary(contents, msg)
+                    summary_times[(int(msg["env_id"]), int(msg["episode"]))] = message.log_time
+                else:
+                    contents.risk_reports.append(msg)
+            wanted = {k for k in summary_times if k[1] in set(episodes)
+                      and (not env_ids or k[0] in set(env_ids))}
+            if not wanted:
+                return None  # the full read names what is missing
+            first, last = summary.statistics.message_start_time, summary.statistics.message_end_time
+            start = min(summary_times.get((e, k - 2), first) for e, k in wanted)
+            end = max(summary_times.get((e, k + 1), last) for e, k in wanted)
+            big = by_schema.get(schemas.ENV_STEP, []) + by_schema.get(schemas.ACTION, [])
+            for schema, channel, message in reader.iter_messages(
+                    topics=big, starting_at=start, ending_at=end, log_time_order=True):
+                msg = decode(schema, channel, message)
+                keep = [i for i, key in enumerate(zip(msg["env_id"], msg["episode"]))
+                        if (int(key[0]), int(key[1])) in wanted]
+                if not keep:
+                    continue
+                if schema.name == schemas.ENV_STEP:
+                    d = int(msg["observation_size"])
+                    msg["observation"] = [v for i in keep for v in msg["observation"][i * d:(i + 1) * d]]
+                    for name in ("env_id", "episode", "step", "reward", "terminated", "truncated",
+                                 "pole_length"):
+                        msg[name] = [msg[name][i] for i in keep]
+                    bag_reader._add_env_step(contents, msg, message.log_time)
+                else:
+                    for name in ("env_id", "episode", "step", "action"):
+                        msg[name] = [msg[name][i] for i in keep]
+                    bag_reader._add_action(contents, msg)
+    except (McapError, OSError, ValueError, KeyError):
+        return None
+    for key in wanted:
+        ep = contents.episodes[key]
+        if not ep.steps or min(ep.steps) != 0 or len(set(ep.steps)) != int(ep.summary["length"]) + 1:
+            return None
+    return contents
+
+
 def _run(args: argparse.Namespace) -> int:
     bag: Path = args.bag
     out = _output_path(args, bag)
-    contents = read(bag, args.topics)
+    contents = None
+    if args.episode and not args.topics and bag.is_file():
+        contents = read_episodes_indexed(bag, args.episode, args.env_id)
+    indexed = contents is not None
+    if contents is None:
+        contents = read(bag, args.topics)
     records = select_episodes(contents, args.episode, args.env_id, args.mode)
+    if indexed:  # the other episodes were read as summaries only: not drawn
+        records = [r for r in records if r.steps]
     tracks = [episode_track(r) for r in records]
     drawn = [t for t in tracks if len(t.steps)]
     kinds = sorted({t.kind for t in drawn if t.kind})
@@ -535,12 +831,26 @@ def _run(args: argparse.Namespace) -> int:
     n_frames = assign_frames(drawn)
     env_ids = sorted({t.env_id for t in drawn})
     have_actions = any((~np.isnan(t.actions)).any() for t in drawn)
-    rows, alphas = risk_rows(contents, records)
-    recorded_report = contents.risk_reports[-1] if contents.risk_reports else None
+    table = risk_table(contents)
+    # the learning curve covers the whole run, whatever is drawn
+    drawn_by_key = {t.key: t for t in drawn}
+    curve = [drawn_by_key.get(k) or episode_track(r) for k, r in contents.episodes.items()]
+    curve = [t for t in curve if t.finished or t.mode]
+    if not indexed and drawn:
+        all_times = np.unique(np.concatenate([t.log_times_ns for t in drawn]))
+        for t in curve:
+            if t.key not in drawn_by_key:
+                t.frames = np.array([max(int(np.searchsorted(all_times, t.end_time_ns, "right")) - 1, 0)])
+    first_frames = {t.key: int(t.frames[0]) for t in drawn if len(t.frames)}
+    worst = worst_episodes(contents, table)
+    train_lengths = {round(t.pole_length, 6) for t in curve if t.mode == "train"}
+    trained_at = train_lengths.pop() if len(train_lengths) == 1 else math.nan
 
     print(f"rsrl replay: {bag}: {kind or 'unknown environment'}, {len(contents.episodes)} episodes "
           f"in the bag, {len(contents.risk_reports)} risk report(s)"
-          + (f"; replaying {len(tracks)} selected" if len(tracks) != len(contents.episodes) else ""))
+          + (f"; replaying {len(tracks)} selected" if len(tracks) != len(contents.episodes) else "")
+          + ("; read through the MCAP index (summaries + the chosen episodes' time window)"
+             if indexed else ""))
     notes = _notes(contents, bag, tracks, drawn, args)
     for line in notes:
         print(line)
@@ -550,21 +860,31 @@ def _run(args: argparse.Namespace) -> int:
 
     max_length = max([t.pole_length for t in drawn if not math.isnan(t.pole_length)],
                      default=drawing.ACROBOT_LINK_LENGTH_2 if kind == "Acrobot" else 0.5)
-    have = {"system": bool(drawn), "plots": bool(drawn), "actions": have_actions,
-            "risk": bool(rows)}
-    layout = blueprint(rrb, env_ids, kind or "CartPole", max_length, have)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{bag.stem}")
-    rec.save(str(out), default_blueprint=layout)
+    rec.save(str(out))
+    rec.send_recording_name(f"rsrl replay {bag.name}")
+    with_reward = False
+    state = ("pole_angle", "pole angle [deg]")
     for e in env_ids:
         log_static_scene(rec, rr, e, kind)
     for e in env_ids:
         env_rows = step_rows([t for t in drawn if t.env_id == e])
+        with_reward = with_reward or rewards_vary(env_rows)
+    for e in env_ids:
+        env_rows = step_rows([t for t in drawn if t.env_id == e])
         log_system(rec, rr, env_rows)
-        log_plots(rec, rr, env_rows, have_actions)
-    return_entities = log_returns(rec, rr, [t for t in tracks if t.finished or t.mode])
-    log_risk(rec, rr, rows, alphas, risk_markdown(rows, alphas, recorded_report))
+        log_plots(rec, rr, env_rows, have_actions, with_reward)
+        state = state_signal(env_rows)[:2]
+    return_entities = log_returns(rec, rr, curve, with_frames=not indexed)
+    # the charts take matplotlib (~2 s); --episode is for looking at one episode quickly
+    risk_entities = log_risk(rec, rr, contents, table, risk_markdown(table, worst, first_frames),
+                             trained_at, charts=not args.episode)
     rec.log("/info", rr.TextDocument(_info_markdown(bag, contents, tracks, drawn, n_frames, notes),
                                      media_type=rr.MediaType.MARKDOWN), static=True)
+    have = {"system": bool(drawn), "plots": bool(drawn), "actions": have_actions,
+            "reward": with_reward, "state": state, "returns": return_entities, "risk": risk_entities}
+    rec.send_blueprint(blueprint(rrb, env_ids, kind or "CartPole", max_length, have,
+                                 timeline="bag_time" if indexed else "frame"))
     rec.flush()
     rec.disconnect()  # finishes the .rrd (footer) before anyone opens it
 
@@ -572,7 +892,13 @@ def _run(args: argparse.Namespace) -> int:
     print(f"replayed {len(tracks)} episode(s), {steps} steps in {n_frames} frames"
           f"{'' if have_actions or not drawn else ' (no actions recorded)'}; "
           f"{len(return_entities)} return series; risk table: "
-          + (f"{len(rows)} pole length(s)" if rows else "no eval episodes"))
+          + (f"{len(table.rows)} pole length(s) from the "
+             + ("evaluator's RiskReport" if table.source == "report" else "replayed eval episodes")
+             if table.rows else "no eval episodes"))
+    for length, (key, ret) in sorted(worst.items()):
+        where = f"frame {first_frames[key]}" if key in first_frames else "not drawn"
+        print(f"  worst counted eval episode at {length:g} m: episode {key[1]}"
+              f"{f' (env {key[0]})' if key[0] else ''}, return {ret:g} ({where})")
     print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KiB); open it with: rerun {out}")
     if args.spawn or args.web:
         return _view(out, args)
