@@ -19,6 +19,7 @@ COMMANDS = {
     "sweep": ("rsrl_bringup.sweep",
               "reproduce the paper in-process: seeds x betas x learning rates x pole lengths"),
     "replay": ("rsrl_bringup.replay", "replay an MCAP bag in Rerun"),
+    "watch": ("rsrl_bringup.watch", "watch a running graph live in Rerun (drops frames, never blocks it)"),
 }
 
 

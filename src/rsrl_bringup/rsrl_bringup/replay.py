@@ -50,6 +50,7 @@ ALPHAS = (0.1, 0.9)  # the paper's tails, as the evaluator reports them
 MAX_SYSTEM_VIEWS = 4  # one drawing per environment, up to this many (all are recorded)
 MAX_LENGTH_GROUPS = 12  # more distinct pole lengths than this are binned for the returns plot
 RENDER_FPS = {"CartPole": 50, "Acrobot": 15}  # gymnasium's metadata["render_fps"]
+RISK_TABS = ("table", "chart", "distribution")
 
 # gymnasium's colours, except the cart and track: gymnasium's black disappears on Rerun's dark
 # theme, so they are mid-greys that read on both themes
@@ -89,6 +90,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--topics", nargs="+", metavar="TOPIC",
                         help="read only these bag topics (e.g. /env_step /episode_summary); "
                              "the parts of the layout that need the others are left out")
+    parser.add_argument("--risk-tab", choices=RISK_TABS, default="table",
+                        help="which tab of the risk panel is open at the start: the evaluator's "
+                             "table (default), the mean/CVaR chart or the return distribution")
     parser.add_argument("--recover", action="store_true",
                         help="for a truncated bag, also write <bag>.recovered.mcap, a finished "
                              "copy that `rerun BAG` can open")
@@ -315,11 +319,12 @@ def worst_episodes(contents, table: RiskTable) -> Dict[float, Tuple[Tuple[int, i
 
 
 def risk_markdown(table: RiskTable, worst: Dict[float, Tuple[Tuple[int, int], float]],
-                  first_frames: Dict[Tuple[int, int], int]) -> str:
-    """The risk table as markdown: the evaluator's numbers, then how to jump to the worst episodes."""
+                  first_frames: Dict[Tuple[int, int], int], live: bool = False) -> str:
+    """The risk table as markdown: the evaluator's numbers, then how to jump to the worst
+    episodes (``live``: the latest report of a running evaluator, no episodes to jump to)."""
     alphas = table.alphas
     head = ["pole length [m]", "episodes", "mean", "std"] + [f"CVaR_{a:g}" for a in alphas] \
-        + ["worst episode (return)", "frame"]
+        + ([] if live else ["worst episode (return)", "frame"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in table.rows:
         w = worst.get(_length_key(r["pole_length"]))
@@ -327,18 +332,22 @@ def risk_markdown(table: RiskTable, worst: Dict[float, Tuple[Tuple[int, int], fl
         lines.append("| " + " | ".join(
             [f"{r['pole_length']:.3f}", str(r["num_episodes"]), f"{r['mean']:.2f}", f"{r['std']:.2f}"]
             + [f"{v:.2f}" for v in r["cvar"]]
-            + [f"{w[0][1]} ({w[1]:.0f})" + (f" env {w[0][0]}" if w and w[0][0] else "") if w else "-",
-               str(frame) if frame is not None else "-"]) + " |")
-    if table.source == "report":
+            + ([] if live else
+               [f"{w[0][1]} ({w[1]:.0f})" + (f" env {w[0][0]}" if w and w[0][0] else "") if w else "-",
+                str(frame) if frame is not None else "-"])) + " |")
+    if live:
+        title = (f"**The evaluator's latest RiskReport** (live): {table.algorithm or '?'}, "
+                 f"beta {table.beta:g}")
+    elif table.source == "report":
         title = (f"**The evaluator's RiskReport** (the last one recorded in the bag, as in its "
                  f".json/.md report): {table.algorithm or '?'}, beta {table.beta:g}")
     else:
         title = "**Recomputed** from the replayed eval episodes (no RiskReport in the bag)"
-    out = [title, ""] + lines + [
-        "", f"Check: {table.check}.",
+    jump = [] if live else [
         "", "Jump to an episode: the worst one per length is listed by its `episode` number; on the "
             "`episode` timeline enter that number, on `frame` the frame given (its first step); "
-            "or replay it alone with `rsrl replay BAG --episode N`.",
+            "or replay it alone with `rsrl replay BAG --episode N`."]
+    out = [title, ""] + lines + ["", f"Check: {table.check}."] + jump + [
         "", "CVaR_a: mean of the worst a-fraction of the returns (lower tail, Acerbi-Tasche). "
             "VaR_a: " + "; ".join(f"{r['pole_length']:g} m " + "/".join(f"{v:g}" for v in r["value_at_risk"])
                                   for r in table.rows) + f" (a = {', '.join(f'{a:g}' for a in alphas)})."]
@@ -529,9 +538,13 @@ def length_groups(lengths: Sequence[float]) -> Dict[float, Tuple[str, str]]:
     return out
 
 
+TRAIN_COLOUR = (170, 170, 170)
+
+
 def _colour(fraction: float) -> Tuple[int, int, int]:
-    """A viridis-like ramp (dark blue -> green -> yellow) without matplotlib."""
-    stops = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], float)
+    """A ramp blue -> teal -> green -> amber -> coral (pole length), without matplotlib: no
+    stop is so dark that it vanishes on the dark theme or so pale that it does on the light one."""
+    stops = np.array([(66, 146, 255), (0, 190, 170), (120, 200, 60), (240, 180, 30), (240, 90, 70)], float)
     f = min(max(float(fraction), 0.0), 1.0) * (len(stops) - 1)
     i = min(int(f), len(stops) - 2)
     c = stops[i] + (stops[i + 1] - stops[i]) * (f - i)
@@ -552,7 +565,7 @@ def log_returns(rec, rr, tracks: Sequence[EpisodeTrack], with_frames: bool) -> L
         mid = members[0].pole_length
         frac = 0.5 if hi <= lo or math.isnan(mid) else (mid - lo) / (hi - lo)
         mode = members[0].mode or "unknown"
-        rec.log(entity, rr.SeriesPoints(colors=[_colour(frac)],
+        rec.log(entity, rr.SeriesPoints(colors=[_colour(frac) if mode == "eval" else TRAIN_COLOUR],
                                         names=[f"{mode} {groups[mid][1]}"],
                                         markers=["circle" if mode == "eval" else "diamond"],
                                         marker_sizes=[2.5]), static=True)
@@ -595,6 +608,15 @@ def log_risk(rec, rr, contents, table: RiskTable, markdown: str, trained_at: flo
         f"return per pole length, the episodes each row counts ({title})"),
         media_type="image/png"), static=True)
     return ["/risk/table", "/risk/chart", "/risk/distribution"]
+
+
+def curve_name(tracks: Sequence[EpisodeTrack]) -> str:
+    """The learning curve's title, which says what the colours mean (a legend would cover it)."""
+    lengths = sorted({round(t.pole_length, 3) for t in tracks if t.mode == "eval"
+                      and not math.isnan(t.pole_length)})
+    colours = (f"eval ● by pole length, blue {lengths[0]:g} m → red {lengths[-1]:g} m"
+               if len(lengths) > 1 else "eval ●")
+    return f"return per episode, whole run: train ◆ grey, {colours}"
 
 
 def _whole_run(rrb, timelines: Sequence[str]):
@@ -643,13 +665,13 @@ def blueprint(rrb, env_ids: Sequence[int], kind: str, max_length: float, have: D
                                             contents=[f"/plots/env_{e}/reward" for e in env_ids],
                                             time_ranges=recent))
         left.append(rrb.Horizontal(*plots))
-    right = [rrb.TimeSeriesView(name="return per episode (learning curve, whole run)", origin="/returns",
+    right = [rrb.TimeSeriesView(name=have.get("curve_name", "return per episode"), origin="/returns",
                                 contents=list(have["returns"]),
                                 time_ranges=_whole_run(rrb, ("frame", "episode", "bag_time", "step")),
                                 axis_x=rrb.TimeAxis(view_range=rrb.TimeRange(
                                     start=rrb.TimeRangeBoundary.infinite(),
                                     end=rrb.TimeRangeBoundary.infinite())),
-                                plot_legend=rrb.PlotLegend("LeftTop"))] if have["returns"] else []
+                                plot_legend=rrb.PlotLegend(visible=False))] if have["returns"] else []
     tabs = [rrb.TextDocumentView(name="risk table (evaluator)", origin="/risk/table")]
     if "/risk/chart" in have["risk"]:
         tabs.append(rrb.Spatial2DView(name="mean / CVaR vs pole length", origin="/risk/chart"))
@@ -657,7 +679,10 @@ def blueprint(rrb, env_ids: Sequence[int], kind: str, max_length: float, have: D
         tabs.append(rrb.Spatial2DView(name="return distribution per pole length",
                                       origin="/risk/distribution"))
     tabs.append(rrb.TextDocumentView(name="about this replay", origin="/info"))
-    right.append(rrb.Tabs(*tabs, active_tab=0))
+    wanted = {"table": "/risk/table", "chart": "/risk/chart", "distribution": "/risk/distribution"}[
+        have.get("risk_tab", "table")]
+    active = next((i for i, v in enumerate(tabs) if str(v.origin) == wanted), 0)
+    right.append(rrb.Tabs(*tabs, active_tab=active))
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[2] * len(left[:-1]) + [1]) if left
                        else rrb.TextDocumentView(origin="/info"),
@@ -882,7 +907,8 @@ def _run(args: argparse.Namespace) -> int:
     rec.log("/info", rr.TextDocument(_info_markdown(bag, contents, tracks, drawn, n_frames, notes),
                                      media_type=rr.MediaType.MARKDOWN), static=True)
     have = {"system": bool(drawn), "plots": bool(drawn), "actions": have_actions,
-            "reward": with_reward, "state": state, "returns": return_entities, "risk": risk_entities}
+            "reward": with_reward, "state": state, "returns": return_entities, "risk": risk_entities,
+            "curve_name": curve_name(curve), "risk_tab": getattr(args, "risk_tab", "table")}
     rec.send_blueprint(blueprint(rrb, env_ids, kind or "CartPole", max_length, have,
                                  timeline="bag_time" if indexed else "frame"))
     rec.flush()

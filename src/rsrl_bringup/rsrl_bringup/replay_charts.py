@@ -68,37 +68,39 @@ def risk_chart_png(rows: Sequence[dict], alphas: Sequence[float], title: str,
 def distribution_png(returns_by_length: Dict[float, List[float]], alpha: float,
                      cvar_by_length: Dict[float, float], var_by_length: Dict[float, float],
                      title: str) -> bytes:
-    """One histogram per pole length, stacked on a shared return axis, the alpha-tail marked."""
+    """The return histogram of each pole length side by side (one column per length, on a
+    shared return axis, like a violin plot), the alpha-tail red and CVaR_alpha marked."""
     plt = _pyplot()
     lengths = sorted(returns_by_length)
     everything = np.concatenate([np.asarray(returns_by_length[v], float) for v in lengths])
     lo, hi = float(everything.min()), float(everything.max())
     if hi <= lo:
         hi = lo + 1.0
-    edges = np.linspace(lo, hi, 31)
-    fig, axes = plt.subplots(len(lengths), 1, sharex=True, squeeze=False,
-                             figsize=(7.0, 0.9 + 0.75 * len(lengths)))
-    for ax, length in zip(axes[:, 0], lengths):
+    edges = np.linspace(lo, hi, 26)
+    fig, axes = plt.subplots(1, len(lengths), sharey=True, squeeze=False,
+                             figsize=(max(6.0, 1.25 * len(lengths) + 1.2), 4.2))
+    for ax, length in zip(axes[0], lengths):
         values = np.asarray(returns_by_length[length], float)
         var = var_by_length.get(length, math.nan)
         counts, _ = np.histogram(values, bins=edges)
-        centres, width = (edges[:-1] + edges[1:]) / 2, edges[1] - edges[0]
+        centres, height = (edges[:-1] + edges[1:]) / 2, edges[1] - edges[0]
         tail = centres <= var if not math.isnan(var) else np.zeros(len(centres), bool)
-        ax.bar(centres[~tail], counts[~tail], width=width * 0.95, color=BODY_COLOUR)
-        ax.bar(centres[tail], counts[tail], width=width * 0.95, color=TAIL_COLOURS[0])
+        ax.barh(centres[~tail], counts[~tail], height=height * 0.9, color=BODY_COLOUR)
+        ax.barh(centres[tail], counts[tail], height=height * 0.9, color=TAIL_COLOURS[0])
         cv = cvar_by_length.get(length, math.nan)
         if not math.isnan(cv):
-            ax.axvline(cv, color=TAIL_COLOURS[0], linewidth=1.5)
-            ax.annotate(f"CVaR$_{{{alpha:g}}}$ {cv:.1f}", (cv, 0.95), xycoords=("data", "axes fraction"),
-                        xytext=(4, -2), textcoords="offset points", va="top", fontsize=8,
+            ax.axhline(cv, color=TAIL_COLOURS[0], linewidth=1.5)
+            ax.annotate(f"{cv:.1f}", (1.0, cv), xycoords=("axes fraction", "data"), xytext=(-2, 2),
+                        textcoords="offset points", ha="right", va="bottom", fontsize=8,
                         color=TAIL_COLOURS[0])
-        ax.axvline(float(values.mean()), color=MEAN_COLOUR, linewidth=1, linestyle="--")
-        ax.set_ylabel(f"{length:g} m\nn={len(values)}", rotation=0, ha="right", va="center", fontsize=8)
-        ax.set_yticks([])
-        for side in ("top", "right", "left"):
+        ax.axhline(float(values.mean()), color=MEAN_COLOUR, linewidth=1, linestyle="--")
+        ax.set_xlabel(f"{length:g} m\n(n={len(values)})", fontsize=9)
+        ax.set_xticks([])
+        for side in ("top", "right"):
             ax.spines[side].set_visible(False)
-    axes[-1, 0].set_xlabel(f"return (red: the worst {alpha:.0%}, below VaR$_{{{alpha:g}}}$; "
-                           f"red line CVaR$_{{{alpha:g}}}$, dashed blue the mean)")
-    fig.suptitle(title, fontsize=10)
+    axes[0, 0].set_ylabel("return")
+    fig.suptitle(f"{title}\nred: the worst {alpha:.0%} (below VaR$_{{{alpha:g}}}$); red line "
+                 f"CVaR$_{{{alpha:g}}}$ (value at right); dashed blue: the mean", fontsize=9)
+    fig.supxlabel("pole half length [m]; bars: number of episodes", fontsize=9)
     fig.tight_layout()
     return _png(fig)

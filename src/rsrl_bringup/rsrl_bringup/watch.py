@@ -1,0 +1,298 @@
+"""`rsrl watch`: a live Rerun view of a running graph (a node that only listens).
+
+::
+
+    rsrl watch                         # spawns the native viewer, watches the graph in /
+    rsrl watch --namespace /run1       # the graph started with --ros-args -r __ns:=/run1
+    rsrl watch --connect rerun+http://127.0.0.1:9876/proxy   # a viewer that is already running
+    rsrl watch --save live.rrd         # no viewer: record what it would show (headless)
+
+It subscribes, relative to its namespace, to ``env/step`` (the system and the step plots),
+``agent/episode`` (the learning curve) and ``eval/risk_report`` (the evaluator's risk table),
+and logs them to Rerun in the replay's layout (rsrl_bringup.replay), on the timelines
+``wall_time``, ``episode`` and ``step``.
+
+It never slows the loop it watches: its EnvStep subscription is best effort with a queue of
+one (the env node publishes without waiting for it), the callback only keeps the newest
+message, and a timer draws that one at most ``max_rate`` times a second; whatever arrived in
+between is dropped and counted (``--stats`` prints the counts on exit). Rerun's SDK sends from
+a background thread; ``memory_limit`` bounds what a spawned viewer holds.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from . import drawing, replay
+
+APPLICATION_ID = "rsrl_watch"
+
+
+# ----------------------------------------------------------------------------- the view (no rclpy)
+class LiveView:
+    """Turns EnvStep / EpisodeSummary / RiskReport fields into Rerun logs.
+
+    ``offer_step`` keeps only the newest EnvStep; ``draw`` logs it (once) and is called at the
+    drawing rate; every EnvStep that was replaced before it was drawn counts as dropped.
+    """
+
+    def __init__(self, rec, rr, rrb):
+        self.rec, self.rr, self.rrb = rec, rr, rrb
+        self.pending = None  # (EnvStep fields, receive time)
+        self.received = self.drawn = self.dropped = 0
+        self.kind = ""
+        self.env_ids: List[int] = []
+        self.returns_so_far: Dict[int, float] = {}
+        self.curve_entities: List[str] = []
+        self.max_length = 0.5
+        self.reports = 0
+
+    # --- input (cheap: called from the subscription callbacks)
+    def offer_step(self, fields: dict, now_ns: int) -> None:
+        self.received += 1
+        if self.pending is not None:
+            self.dropped += 1
+        self.pending = (fields, now_ns)
+
+    # --- output
+    def draw(self) -> bool:
+        """Log the newest EnvStep if there is one not drawn yet."""
+        if self.pending is None:
+            return False
+        msg, now_ns = self.pending
+        self.pending = None
+        rr = self.rr
+        kind = msg["frame_id"] or {4: "CartPole", 6: "Acrobot"}.get(int(msg["observation_size"]), "")
+        env_ids = [int(e) for e in msg["env_id"]]
+        lengths = [float(v) for v in msg["pole_length"]]
+        if kind != self.kind or sorted(set(env_ids) | set(self.env_ids)) != self.env_ids \
+                or max(lengths, default=0.0) > self.max_length:
+            self.kind = kind or "CartPole"
+            self.env_ids = sorted(set(env_ids) | set(self.env_ids))
+            self.max_length = max([self.max_length] + lengths)
+            for e in self.env_ids:
+                replay.log_static_scene(self.rec, rr, e, self.kind)
+            self.send_layout()
+        d = int(msg["observation_size"])
+        obs = np.asarray(msg["observation"], dtype=np.float64).reshape(len(env_ids), d)
+        for i, e in enumerate(env_ids):
+            step, episode = int(msg["step"][i]), int(msg["episode"][i])
+            self.returns_so_far[e] = (0.0 if step == 0 else self.returns_so_far.get(e, 0.0)) \
+                + float(msg["reward"][i])
+            self.rec.set_time("wall_time", timestamp=np.datetime64(now_ns, "ns"))
+            self.rec.set_time("episode", sequence=episode)
+            self.rec.set_time("step", sequence=step)
+            rows = replay.StepRows(
+                env_id=e, kind=self.kind, episodes=np.array([episode]), steps=np.array([step]),
+                frames=np.array([self.drawn]), log_times_ns=np.array([now_ns]),
+                observations=obs[i:i + 1], rewards=np.array([float(msg["reward"][i])]),
+                returns_so_far=np.array([self.returns_so_far[e]]), actions=np.array([math.nan]),
+                pole_lengths=np.array([lengths[i]]),
+                captions=[f"episode {episode} · step {step} · "
+                          f"{'half length' if self.kind == 'CartPole' else 'link 1'} {lengths[i]:.3f} m"
+                          f" · live, {self.dropped} frames skipped"])
+            self._log_state(rows)
+        self.drawn += 1
+        return True
+
+    def _log_state(self, rows: "replay.StepRows") -> None:
+        rr, rec = self.rr, self.rec
+        root = f"/system/env_{rows.env_id}"
+        if rows.kind == "CartPole":
+            x, theta = drawing.cartpole_state(rows.observations)
+            centre, pivot, tip = drawing.cartpole_points(x, theta, rows.pole_lengths)
+            half = drawing.CART_WIDTH / 2 - drawing.CART_HEIGHT / 2
+            rec.log(f"{root}/cart", rr.LineStrips2D(drawing.to_view(
+                np.stack([centre - [half, 0.0], centre + [half, 0.0]], axis=1))))
+            rec.log(f"{root}/pole", rr.LineStrips2D(drawing.to_view(np.stack([pivot, tip], axis=1))))
+            rec.log(f"{root}/axle", rr.Points2D(drawing.to_view(pivot)))
+        else:
+            t1, t2 = drawing.acrobot_angles(rows.observations)
+            base, elbow, tip = drawing.acrobot_points(t1, t2, rows.pole_lengths)
+            rec.log(f"{root}/links", rr.LineStrips2D(drawing.to_view(np.stack([base, elbow, tip], axis=1))))
+            rec.log(f"{root}/joints", rr.Points2D(drawing.to_view(np.concatenate([base, elbow]))))
+        rec.log(f"{root}/caption", rr.Points2D([replay.caption_position(rows.kind)], labels=rows.captions))
+        leaf, _, values = replay.state_signal(rows)
+        rec.log(f"/plots/env_{rows.env_id}/{leaf}", rr.Scalars(float(values[0])))
+        rec.log(f"/plots/env_{rows.env_id}/return", rr.Scalars(float(rows.returns_so_far[0])))
+
+    def episode(self, fields: dict, now_ns: int) -> None:
+        """One learning-curve point per finished episode (series per mode and pole length)."""
+        mode = str(fields["mode"]) or "unknown"
+        length = round(float(fields["pole_length"]), 3)
+        entity = f"/returns/{mode}/l_{length:.3f}"
+        if entity not in self.curve_entities:
+            self.curve_entities.append(entity)
+            self.rec.log(entity, self.rr.SeriesPoints(
+                names=[f"{mode} l = {length:.3f} m"], markers=["circle" if mode == "eval" else "diamond"],
+                marker_sizes=[2.5], colors=[replay._colour((length - 0.2) / 0.6) if mode == "eval"
+                                            else replay.TRAIN_COLOUR]), static=True)
+            self.send_layout()
+        self.rec.set_time("wall_time", timestamp=np.datetime64(now_ns, "ns"))
+        self.rec.set_time("episode", sequence=int(fields["episode"]))
+        self.rec.log(entity, self.rr.Scalars(float(fields["episode_return"])))
+
+    def risk_report(self, fields: dict) -> None:
+        """The evaluator's latest RiskReport as the risk table."""
+        self.reports += 1
+        from rsrl_eval_node.bag_reader import BagContents
+
+        table = replay.risk_table(BagContents(path="live", risk_reports=[fields]))
+        table.check = f"live: report {self.reports} received from the evaluator"
+        self.rec.log("/risk/table", self.rr.TextDocument(
+            replay.risk_markdown(table, {}, {}, live=True), media_type=self.rr.MediaType.MARKDOWN), static=True)
+        if self.reports == 1:
+            self.send_layout()
+
+    def send_layout(self) -> None:
+        rrb = self.rrb
+        if not self.env_ids:
+            return
+        (x0, x1), y = (drawing.cartpole_extent(self.max_length) if self.kind == "CartPole"
+                       else drawing.acrobot_extent(self.max_length))
+        leaf, state_name = ("pole_angle", "pole angle [deg] (falls at +-12)") if self.kind == "CartPole" \
+            else ("tip_height", "tip height [m] (goal 1 m)")
+        recent = [rrb.VisibleTimeRange("wall_time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-20.0),
+                                       end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.5))]
+        left = [rrb.Spatial2DView(name=f"{self.kind} env {e} (live)", origin=f"/system/env_{e}",
+                                  visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1],
+                                                                   y_range=list(drawing.view_range(y))))
+                for e in self.env_ids[:replay.MAX_SYSTEM_VIEWS]]
+        left.append(rrb.Horizontal(
+            rrb.TimeSeriesView(name=state_name, origin="/plots", time_ranges=recent,
+                               contents=[f"/plots/env_{e}/{leaf}" for e in self.env_ids],
+                               plot_legend=rrb.PlotLegend(visible=len(self.env_ids) > 1)),
+            rrb.TimeSeriesView(name="return so far", origin="/plots", time_ranges=recent,
+                               contents=[f"/plots/env_{e}/return" for e in self.env_ids],
+                               plot_legend=rrb.PlotLegend(visible=len(self.env_ids) > 1))))
+        right = []
+        if self.curve_entities:
+            right.append(rrb.TimeSeriesView(
+                name="return per episode: train ◆ grey, eval ● blue 0.2 m → red 0.8 m", origin="/returns",
+                contents=list(self.curve_entities),
+                time_ranges=[rrb.VisibleTimeRange(t, start=rrb.TimeRangeBoundary.infinite(),
+                                                  end=rrb.TimeRangeBoundary.infinite())
+                             for t in ("wall_time", "episode", "step")],
+                axis_x=rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                             end=rrb.TimeRangeBoundary.infinite())),
+                plot_legend=rrb.PlotLegend(visible=False)))
+        if self.reports:
+            right.append(rrb.TextDocumentView(name="risk table (evaluator, live)", origin="/risk/table"))
+        main = rrb.Horizontal(rrb.Vertical(*left, row_shares=[2] * (len(left) - 1) + [1]),
+                              *([rrb.Vertical(*right)] if right else []),
+                              column_shares=[1, 1] if right else None)
+        self.rec.send_blueprint(rrb.Blueprint(
+            # following: the viewer stays on the newest data as it arrives
+            main, rrb.TimePanel(timeline="wall_time", state="collapsed", play_state="following"),
+            rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed")))
+
+
+# ----------------------------------------------------------------------------- the node
+def make_node(view: LiveView, max_rate: float):
+    from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+
+    from rsrl_common.topics import ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
+    from rsrl_eval_node.bag_writer import to_plain
+    from rsrl_msgs.msg import EnvStep, EpisodeSummary, RiskReport
+
+    # best effort, one deep: the env node never waits for this reader, and a slow viewer
+    # makes DDS drop steps here instead of queueing them
+    LATEST_ONLY = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                             history=HistoryPolicy.KEEP_LAST)
+    EVERY = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+    class WatchNode(Node):
+        def __init__(self):
+            super().__init__("rsrl_watch")
+            self.declare_parameter("max_rate", float(max_rate), ParameterDescriptor(
+                description="Drawings per second at most (newer steps replace older ones; the "
+                            "rest are dropped and counted).",
+                floating_point_range=[FloatingPointRange(from_value=1.0, to_value=240.0)],
+                read_only=True))
+            self.view = view
+            self.create_subscription(EnvStep, ENV_STEP, self.on_step, LATEST_ONLY)
+            self.create_subscription(EpisodeSummary, EPISODE_SUMMARY, self.on_episode, EVERY)
+            self.create_subscription(RiskReport, RISK_REPORT, self.on_report, 10)
+            self.create_timer(1.0 / self.get_parameter("max_rate").value, self.on_draw_timer)
+            self.get_logger().info(
+                f"watching {self.resolve_topic_name(ENV_STEP)}, {self.resolve_topic_name(EPISODE_SUMMARY)}, "
+                f"{self.resolve_topic_name(RISK_REPORT)}; drawing at most "
+                f"{self.get_parameter('max_rate').value:g} per second")
+
+        def on_step(self, msg):
+            self.view.offer_step({"frame_id": msg.header.frame_id, "env_id": list(msg.env_id),
+                                  "episode": list(msg.episode), "step": list(msg.step),
+                                  "observation_size": msg.observation_size,
+                                  "observation": msg.observation.tolist(),
+                                  "reward": msg.reward.tolist(), "pole_length": msg.pole_length.tolist()},
+                                 time.time_ns())
+
+        def on_draw_timer(self):
+            self.view.draw()
+
+        def on_episode(self, msg):
+            self.view.episode(to_plain(msg), time.time_ns())
+
+        def on_report(self, msg):
+            self.view.risk_report(to_plain(msg))
+
+        def on_shutdown(self):
+            self.view.draw()
+
+    return WatchNode()
+
+
+# ----------------------------------------------------------------------------- command line
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--namespace", default="",
+                        help="namespace of the graph to watch (as in --ros-args -r __ns:=/run1)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--connect", metavar="URL",
+                       help="stream to a running viewer (e.g. rerun+http://127.0.0.1:9876/proxy)")
+    where.add_argument("--save", type=Path, metavar="FILE.rrd",
+                       help="no viewer: write what it would show to this .rrd file")
+    parser.add_argument("--port", type=int, default=9876,
+                        help="gRPC port of the viewer it spawns (default 9876)")
+    parser.add_argument("--max-rate", type=float, default=30.0,
+                        help="drawings per second at most (default 30)")
+    parser.add_argument("--stats", action="store_true", help="print received/drawn/dropped on exit")
+
+
+def main(args: argparse.Namespace) -> int:
+    if not 1.0 <= args.max_rate <= 240.0:
+        print(f"rsrl watch: error: --max-rate must be in [1, 240], got {args.max_rate:g}", file=sys.stderr)
+        return 2
+    if args.save is not None and (args.save.suffix != ".rrd" or not args.save.parent.is_dir()):
+        print(f"rsrl watch: error: --save needs an .rrd file in an existing directory, got "
+              f"{str(args.save)!r}", file=sys.stderr)
+        return 2
+    import rerun as rr
+    import rerun.blueprint as rrb
+    from rsrl_common.lifecycle import run
+
+    rec = rr.RecordingStream(APPLICATION_ID)
+    if args.save is not None:
+        rec.save(str(args.save))
+    elif args.connect:
+        rec.connect_grpc(args.connect)
+    else:
+        rec.spawn(port=args.port, memory_limit="25%")
+    rec.send_recording_name(f"rsrl watch {args.namespace or '/'}")
+    view = LiveView(rec, rr, rrb)
+    ros_args = ["--ros-args", "-r", f"__ns:={args.namespace}"] if args.namespace else None
+    code = run(lambda: make_node(view, args.max_rate), args=ros_args)
+    rec.flush()
+    rec.disconnect()
+    if args.stats or args.save is not None:
+        print(f"rsrl watch: {view.received} steps received, {view.drawn} drawn, {view.dropped} "
+              f"dropped (newer ones came first); {len(view.curve_entities)} return series, "
+              f"{view.reports} risk report(s)" + (f"; wrote {args.save}" if args.save else ""))
+    return code
