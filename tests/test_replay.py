@@ -619,3 +619,84 @@ def test_viewers_listen_on_localhost_only(cartpole, tmp_path, monkeypatch):
     assert "--web-viewer" not in native
     assert web_kw["start_new_session"] and native_kw["start_new_session"]
     assert "http://127.0.0.1:19999/" in out
+
+
+# ----------------------------------------------------------------------------- rsrl watch
+def cartpole_step(episode, step, theta, length=0.5):
+    return {"frame_id": "CartPole", "env_id": [0], "episode": [episode], "step": [step],
+            "observation_size": 4, "observation": [0.1 * step, 0.0, theta, 0.0],
+            "reward": [0.0 if step == 0 else 1.0], "pole_length": [length]}
+
+
+def test_live_view_draws_the_newest_step_and_drops_the_rest(tmp_path):
+    """The live view never queues: a step replaced before it was drawn is dropped, counted."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+    from rsrl_bringup.watch import LiveView
+
+    rec = rr.RecordingStream("rsrl_watch_test")
+    rec.save(str(tmp_path / "live.rrd"))
+    view = LiveView(rec, rr, rrb)
+    assert view.draw() is False  # nothing arrived yet
+    for step in range(5):
+        view.offer_step(cartpole_step(3, step, theta=0.01 * step), now_ns=1_000_000_000 + step)
+    assert view.draw() is True and view.draw() is False  # the newest, once
+    view.offer_step(cartpole_step(3, 5, theta=0.0, length=0.8), now_ns=2_000_000_000)
+    assert view.draw()
+    assert (view.received, view.drawn, view.dropped) == (6, 2, 4)
+    view.episode({"mode": "eval", "pole_length": 0.8, "episode": 3, "episode_return": 42.0}, 3)
+    report = {"algorithm": "r_ac", "beta": -0.5, "alphas": [0.1],
+              "rows": [dict(risk_summary([42.0, 30.0], (0.1,)).as_risk_row(0.8),
+                            counted_env_id=[0, 0], counted_episode=[2, 3])]}
+    view.risk_report(report)
+    rec.flush()
+    rec.disconnect()
+    rrd = Rrd(tmp_path / "live.rrd")
+    poles = rrd.temporal["/system/env_0/pole"]
+    assert rrd.rows("/system/env_0/pole")[0]["step"] == 4  # steps 0-3 were never drawn
+    (pivot, tip), = poles["LineStrips2D:strips"][-1]
+    assert tip[1] == pytest.approx(pivot[1] - 1.6, abs=1e-6)  # upright, 2 x 0.8 m above the axle
+    assert rrd.rows("/returns/eval/l_0.800")[0]["Scalars:scalars"] == [42.0]
+    table = rrd.static_value("/risk/table", "TextDocument:text")
+    assert table_rows(table)[0][:5] == ["0.800", "2", "36.00", "8.49", "30.00"]
+    for name, (origin, query) in view_queries(rrd).items():
+        assert any(rerun_query_matches(query, origin, e) for e in rrd.entities()), name
+
+
+@pytest.mark.ros
+def test_rsrl_watch_follows_a_graph(tmp_path):
+    """`rsrl watch --save` in its own process, fed by a publisher in a namespace."""
+    import signal
+    import time
+
+    from ros_support import Process, spinning_node, wait_for
+    from rsrl_msgs.msg import EnvStep, EpisodeSummary
+
+    out = tmp_path / "watch.rrd"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(SRC_PATHS + [env.get("PYTHONPATH", "")])
+    watch = Process([sys.executable, "-m", "rsrl_bringup.cli", "watch", "--namespace", "/w1",
+                     "--save", str(out), "--max-rate", "50"], tmp_path / "watch.log", env=env)
+    try:
+        with spinning_node("feeder", namespace="/w1") as node:
+            steps = node.create_publisher(EnvStep, "env/step", 10)
+            episodes = node.create_publisher(EpisodeSummary, "agent/episode", 10)
+            wait_for(lambda: steps.get_subscription_count() and episodes.get_subscription_count(),
+                     30, "rsrl watch to subscribe", process=watch)
+            for step in range(40):
+                steps.publish(EnvStep(env_id=[0], episode=[1], step=[step], observation_size=4,
+                                      observation=[0.0, 0.0, 0.02, 0.0], reward=[1.0],
+                                      terminated=[False], truncated=[False], pole_length=[0.5]))
+                time.sleep(0.01)
+            episodes.publish(EpisodeSummary(env_id=0, episode=1, mode="train", episode_return=40.0,
+                                            length=40, pole_length=0.5))
+            time.sleep(0.5)
+        os.killpg(watch.popen.pid, signal.SIGTERM)
+        watch.popen.wait(20)
+    finally:
+        watch.kill()
+    assert watch.popen.returncode == 0, watch.output
+    assert "steps received" in watch.output
+    rrd = Rrd(out)
+    assert len(rrd.temporal["/system/env_0/pole"]["step"]) >= 5
+    assert rrd.rows("/returns/train/l_0.500")[0]["Scalars:scalars"] == [40.0]

@@ -1024,9 +1024,12 @@ def _view(out: Path, args) -> int:
                   f"open {out} elsewhere)", file=sys.stderr)
         return code
     except KeyboardInterrupt:
+        # SIGTERM, not SIGINT: started from a background job, the viewer inherits SIGINT as
+        # ignored and a SIGINT would only run into the timeout (the 5-10 s stop of --web);
+        # the viewer exits on SIGTERM in well under 0.1 s
         try:
-            os.killpg(proc.pid, signal.SIGINT)
-            proc.wait(timeout=5)
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=2)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
