@@ -12,11 +12,14 @@ It subscribes, relative to its namespace, to ``env/step`` (the system and the st
 and logs them to Rerun in the replay's layout (rsrl_bringup.replay), on the timelines
 ``wall_time``, ``episode`` and ``step``.
 
-It never slows the loop it watches: its EnvStep subscription is best effort with a queue of
-one (the env node publishes without waiting for it), the callback only keeps the newest
-message, and a timer draws that one at most ``max_rate`` times a second; whatever arrived in
-between is dropped and counted (``--stats`` prints the counts on exit). Rerun's SDK sends from
-a background thread; ``memory_limit`` bounds what a spawned viewer holds.
+It does not slow the loop it watches: its EnvStep subscription is best effort with a queue
+of one (the env node publishes without waiting for it), and the node does not spin
+continuously: ``max_rate`` times a second it takes what is waiting (the newest step; DDS has
+overwritten the older ones in the queue of one, in its own threads, without waking Python),
+draws it and sleeps. Every step in between is dropped (the counts: ``--stats``). A Python
+callback per step would cost the 2 shared cores more than the loop can spare (a first version
+that spun continuously ran the loop at 0.57 x). Rerun's SDK sends from a background thread;
+``memory_limit`` bounds what a spawned viewer holds.
 """
 from __future__ import annotations
 
@@ -46,6 +49,8 @@ class LiveView:
         self.rec, self.rr, self.rrb = rec, rr, rrb
         self.pending = None  # (EnvStep fields, receive time)
         self.received = self.drawn = self.dropped = 0
+        self.skipped = 0  # steps of an episode between two that arrived (overwritten in DDS)
+        self.last_keys: Dict[int, tuple] = {}
         self.kind = ""
         self.env_ids: List[int] = []
         self.returns_so_far: Dict[int, float] = {}
@@ -58,6 +63,11 @@ class LiveView:
         self.received += 1
         if self.pending is not None:
             self.dropped += 1
+        for e, episode, step in zip(fields["env_id"], fields["episode"], fields["step"]):
+            last = self.last_keys.get(int(e))
+            if last is not None and last[0] == int(episode) and int(step) > last[1] + 1:
+                self.skipped += int(step) - last[1] - 1  # never reached us: DDS kept the newer one
+            self.last_keys[int(e)] = (int(episode), int(step))
         self.pending = (fields, now_ns)
 
     # --- output
@@ -96,7 +106,7 @@ class LiveView:
                 pole_lengths=np.array([lengths[i]]),
                 captions=[f"episode {episode} · step {step} · "
                           f"{'half length' if self.kind == 'CartPole' else 'link 1'} {lengths[i]:.3f} m"
-                          f" · live, {self.dropped} frames skipped"])
+                          f" · live"])
             self._log_state(rows)
         self.drawn += 1
         return True
@@ -221,13 +231,14 @@ def make_node(view: LiveView, max_rate: float):
             self.create_subscription(EnvStep, ENV_STEP, self.on_step, LATEST_ONLY)
             self.create_subscription(EpisodeSummary, EPISODE_SUMMARY, self.on_episode, EVERY)
             self.create_subscription(RiskReport, RISK_REPORT, self.on_report, 10)
-            self.create_timer(1.0 / self.get_parameter("max_rate").value, self.on_draw_timer)
+            self.callbacks = 0  # the polling loop (spin_at_rate) takes messages until none is left
             self.get_logger().info(
                 f"watching {self.resolve_topic_name(ENV_STEP)}, {self.resolve_topic_name(EPISODE_SUMMARY)}, "
                 f"{self.resolve_topic_name(RISK_REPORT)}; drawing at most "
                 f"{self.get_parameter('max_rate').value:g} per second")
 
         def on_step(self, msg):
+            self.callbacks += 1
             self.view.offer_step({"frame_id": msg.header.frame_id, "env_id": list(msg.env_id),
                                   "episode": list(msg.episode), "step": list(msg.step),
                                   "observation_size": msg.observation_size,
@@ -235,19 +246,59 @@ def make_node(view: LiveView, max_rate: float):
                                   "reward": msg.reward.tolist(), "pole_length": msg.pole_length.tolist()},
                                  time.time_ns())
 
-        def on_draw_timer(self):
-            self.view.draw()
-
         def on_episode(self, msg):
+            self.callbacks += 1
             self.view.episode(to_plain(msg), time.time_ns())
 
         def on_report(self, msg):
+            self.callbacks += 1
             self.view.risk_report(to_plain(msg))
 
         def on_shutdown(self):
             self.view.draw()
 
     return WatchNode()
+
+
+def spin_at_rate(node, view: LiveView, rate: float, ros_args) -> int:
+    """Poll the subscriptions ``rate`` times a second (see the module docstring); SIGTERM and
+    Ctrl-C end it. Returns the exit code."""
+    import signal
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)  # also when started with SIGINT ignored (a background job)
+    watcher = None
+    try:
+        watcher = node()
+        executor = SingleThreadedExecutor()
+        executor.add_node(watcher)
+        period = 1.0 / rate
+        while rclpy.ok():
+            start = time.monotonic()
+            while True:  # everything waiting now: one step at most, summaries, reports
+                before = watcher.callbacks
+                executor.spin_once(timeout_sec=0.0)
+                if watcher.callbacks == before:
+                    break
+            view.draw()
+            time.sleep(max(0.0, period - (time.monotonic() - start)))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if watcher is not None:
+            watcher.on_shutdown()
+            watcher.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 # ----------------------------------------------------------------------------- command line
@@ -261,8 +312,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="no viewer: write what it would show to this .rrd file")
     parser.add_argument("--port", type=int, default=9876,
                         help="gRPC port of the viewer it spawns (default 9876)")
-    parser.add_argument("--max-rate", type=float, default=30.0,
-                        help="drawings per second at most (default 30)")
+    parser.add_argument("--max-rate", type=float, default=15.0,
+                        help="drawings per second at most (default 15)")
     parser.add_argument("--stats", action="store_true", help="print received/drawn/dropped on exit")
 
 
@@ -276,7 +327,6 @@ def main(args: argparse.Namespace) -> int:
         return 2
     import rerun as rr
     import rerun.blueprint as rrb
-    from rsrl_common.lifecycle import run
 
     rec = rr.RecordingStream(APPLICATION_ID)
     if args.save is not None:
@@ -288,11 +338,11 @@ def main(args: argparse.Namespace) -> int:
     rec.send_recording_name(f"rsrl watch {args.namespace or '/'}")
     view = LiveView(rec, rr, rrb)
     ros_args = ["--ros-args", "-r", f"__ns:={args.namespace}"] if args.namespace else None
-    code = run(lambda: make_node(view, args.max_rate), args=ros_args)
+    code = spin_at_rate(lambda: make_node(view, args.max_rate), view, args.max_rate, ros_args)
     rec.flush()
     rec.disconnect()
     if args.stats or args.save is not None:
         print(f"rsrl watch: {view.received} steps received, {view.drawn} drawn, {view.dropped} "
-              f"dropped (newer ones came first); {len(view.curve_entities)} return series, "
+              f"dropped here, at least {view.skipped} skipped in DDS (newer ones came first); {len(view.curve_entities)} return series, "
               f"{view.reports} risk report(s)" + (f"; wrote {args.save}" if args.save else ""))
     return code
