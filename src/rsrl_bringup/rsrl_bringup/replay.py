@@ -8,22 +8,30 @@
     rsrl replay BAG --web                                            # + the web viewer, localhost only
     rsrl replay BAG --episode 3 7 --env-id 0 --mode eval --topics /env_step /episode_summary
 
-What the recording holds (entity paths; the blueprint lays them out):
+What the recording holds (entity paths; the blueprint lays them out, every view naming its
+entities explicitly: Rerun's queries support only a trailing ``/**`` wildcard):
 
-* ``/system/env_<i>/...``: the system as gymnasium draws it, in metres (rsrl_bringup.drawing):
-  CartPole ``track``, ``cart`` (box), ``pole`` (2 x the recorded half length, from the axle),
-  ``axle``; Acrobot ``goal`` line, ``links`` (link 1 = the recorded LINK_LENGTH_1, link 2 = 1 m),
-  ``joints``. One row per recorded step.
-* ``/plots/env_<i>/reward``, ``/return`` (return so far in the episode), ``/action``.
-* ``/returns/<mode>/<pole length>``: one point per episode, one series (colour) per pole length.
-* ``/risk/...``: mean, CVaR_0.1 and CVaR_0.9 of the evaluation returns against pole length
-  (``/risk/bars/*`` bar charts, ``/risk/curves/*`` series on the ``pole_length_mm`` timeline) and
-  ``/risk/table`` (markdown; a recorded RiskReport is shown beside the recomputed one).
+* ``/system/env_<i>/...``: the system as gymnasium draws it, in metres (rsrl_bringup.drawing),
+  y flipped for Rerun's 2D view (y down): CartPole ``track``, ``cart`` (a bar), ``pole`` (2 x
+  the recorded half length, from the axle), ``axle``; Acrobot ``goal`` line (above the joint),
+  ``links`` (link 1 = the recorded LINK_LENGTH_1, link 2 = 1 m), ``joints``; ``caption`` below
+  the track. One row per recorded step.
+* ``/plots/env_<i>/pole_angle`` (CartPole, degrees) or ``tip_height`` (Acrobot), ``return``
+  (return so far in the episode), ``action`` (no aggregation), ``reward`` (only if it varies).
+* ``/returns/<mode>/<pole length>``: the learning curve, one point per episode of the whole
+  run, one series per (mode, pole length), on the ``episode``, ``bag_time`` and ``frame``
+  timelines.
+* ``/risk/table``: the evaluator's last recorded RiskReport (markdown), checked against the
+  episodes its rows name (RiskRow.counted_*), with the worst counted episode per length;
+  ``/risk/chart`` (mean and CVaR vs pole length) and ``/risk/distribution`` (the return
+  histogram per pole length side by side, the CVaR_alpha tail marked): static images
+  (rsrl_bringup.replay_charts), so they show on every timeline.
 * ``/info``: what was replayed, and what was missing or cut off.
 
 Timelines: ``frame`` (the replayed EnvStep messages in recorded order: play this one),
-``step`` (step within the episode: use it with one episode selected), ``episode``,
-``bag_time`` (recording time) and ``pole_length_mm`` (the risk curves only).
+``step`` (step within the episode: use it with one episode selected), ``episode`` and
+``bag_time`` (recording time; the default with ``--episode``, which reads only the summaries
+and the chosen episodes' time window through the MCAP index).
 
 A bag whose writer was killed has no MCAP summary: Rerun's own MCAP loader refuses it, but this
 command reads it with rsrl_eval_node.bag_reader up to the cut and says so (``--recover`` also
@@ -968,7 +976,7 @@ def _info_markdown(bag, contents, tracks, drawn, n_frames, notes) -> str:
              f"{sum(len(t.steps) for t in drawn)} steps, {n_frames} frames",
              f"* topics: {', '.join(f'`{t}` ({contents.message_counts.get(t, 0)})' for t in sorted(contents.topics))}",
              "* timelines: `frame` (play this), `step` (within an episode: select one episode), "
-             "`episode` (returns), `pole_length_mm` (risk curves), `bag_time`",
+             "`episode` (jump to an episode), `bag_time`",
              "* CartPole's pole is drawn 2 x the recorded half length `length`; Acrobot's link 1 is "
              "the recorded LINK_LENGTH_1, link 2 is 1 m"]
     if notes:

@@ -82,11 +82,14 @@ def distribution_png(returns_by_length: Dict[float, List[float]], alpha: float,
     for ax, length in zip(axes[0], lengths):
         values = np.asarray(returns_by_length[length], float)
         var = var_by_length.get(length, math.nan)
-        counts, _ = np.histogram(values, bins=edges)
+        # red: the episodes strictly below VaR_alpha; a tie at VaR (many episodes at the cap)
+        # stays blue, its fractional share of the tail is in CVaR's value
+        below = values < var if not math.isnan(var) else np.zeros(len(values), bool)
+        low, _ = np.histogram(values[below], bins=edges)
+        rest, _ = np.histogram(values[~below], bins=edges)
         centres, height = (edges[:-1] + edges[1:]) / 2, edges[1] - edges[0]
-        tail = centres <= var if not math.isnan(var) else np.zeros(len(centres), bool)
-        ax.barh(centres[~tail], counts[~tail], height=height * 0.9, color=BODY_COLOUR)
-        ax.barh(centres[tail], counts[tail], height=height * 0.9, color=TAIL_COLOURS[0])
+        ax.barh(centres, low, height=height * 0.9, color=TAIL_COLOURS[0])
+        ax.barh(centres, rest, left=low, height=height * 0.9, color=BODY_COLOUR)
         cv = cvar_by_length.get(length, math.nan)
         if not math.isnan(cv):
             ax.axhline(cv, color=TAIL_COLOURS[0], linewidth=1.5)
@@ -99,8 +102,8 @@ def distribution_png(returns_by_length: Dict[float, List[float]], alpha: float,
         for side in ("top", "right"):
             ax.spines[side].set_visible(False)
     axes[0, 0].set_ylabel("return")
-    fig.suptitle(f"{title}\nred: the worst {alpha:.0%} (below VaR$_{{{alpha:g}}}$); red line "
-                 f"CVaR$_{{{alpha:g}}}$ (value at right); dashed blue: the mean", fontsize=9)
+    fig.suptitle(f"{title}\nred: episodes below VaR$_{{{alpha:g}}}$ (the worst {alpha:.0%}, "
+                 f"ties at VaR in blue); red line CVaR$_{{{alpha:g}}}$ (value at right); dashed blue: the mean", fontsize=9)
     fig.supxlabel("pole half length [m]; bars: number of episodes", fontsize=9)
     fig.tight_layout()
     return _png(fig)

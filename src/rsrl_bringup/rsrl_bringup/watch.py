@@ -144,6 +144,7 @@ class LiveView:
                 marker_sizes=[2.5], colors=[replay._colour((length - 0.2) / 0.6) if mode == "eval"
                                             else replay.TRAIN_COLOUR]), static=True)
             self.send_layout()
+        self.rec.reset_time()  # no step timeline left over from the last drawing
         self.rec.set_time("wall_time", timestamp=np.datetime64(now_ns, "ns"))
         self.rec.set_time("episode", sequence=int(fields["episode"]))
         self.rec.log(entity, self.rr.Scalars(float(fields["episode_return"])))
