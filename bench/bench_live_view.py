@@ -107,10 +107,14 @@ def main() -> int:
     without = statistics.mean(r["round_trips_per_s"] for r in runs["without"])
     with_ = statistics.mean(r["round_trips_per_s"] for r in runs["with"])
     ratio = with_ / without
+    # each "with" run against the "without" run just before it: how much the load drifted
+    pairs = [w["round_trips_per_s"] / o["round_trips_per_s"] for o, w in zip(runs["without"], runs["with"])]
     print(f"lockstep loop: {without:.0f} round trips/s without, {with_:.0f} with rsrl watch attached: "
-          f"ratio {ratio:.3f} (target 0.9)")
+          f"ratio {ratio:.3f} (target 0.9); run pairs {', '.join(f'{p:.2f}' for p in pairs)} "
+          f"(median {statistics.median(pairs):.2f}: the spread is the machine's load, not the view)")
     result = {"machine_note": "2 shared cores; figures vary with load, the ratio is the point",
               "runs": runs, "without_round_trips_per_s": without, "with_round_trips_per_s": with_,
+              "pair_ratios": pairs,
               "targets": [{"name": "live_view: lockstep loop with rsrl watch vs without", "ratio": ratio,
                            "target": 0.9, "met": bool(ratio >= 0.9)}]}
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
