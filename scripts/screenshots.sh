@@ -17,6 +17,7 @@ cd "$(dirname "$0")/.."
 reshoot=false
 if [ "${1:-}" = "--reshoot" ]; then reshoot=true; shift; fi
 train=${1:-300}; evals=${2:-30}
+bash scripts/setup.sh >/dev/null  # the installed `rsrl` must be the current source (seconds if it is)
 set +u  # colcon's setup.bash reads unset variables
 # shellcheck disable=SC1091
 source env.sh
