@@ -2,7 +2,7 @@
 #   - the virtual environment .venv (ROS 2 Jazzy wheels, torch, gymnasium, mcap, rerun)
 #   - the venv as ROS prefix (AMENT_PREFIX_PATH / CMAKE_PREFIX_PATH) and its library path
 #   - the colcon workspace overlay ros_ws/install (rsrl_msgs and the node packages)
-#   - the `rsrl` command on PATH
+#   - the `rsrl` command on PATH; `ros2` (in the venv, or from a sourced full ROS 2 Jazzy)
 #   - DDS kept on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID
 #     (both only if you have not set them yourself; see README "Running across machines").
 # Run `make setup` first (the test and demo commands do it for you).
@@ -18,6 +18,12 @@ _rsrl_venv="$RSRL_ROOT/.venv"
 if [ ! -x "$_rsrl_venv/bin/python" ] || [ ! -f "$RSRL_ROOT/ros_ws/install/setup.bash" ]; then
     echo "rsrl: not set up yet; run 'make setup' in $RSRL_ROOT first" >&2
     return 1 2>/dev/null || exit 1
+fi
+
+# A full ROS 2 Jazzy that setup found sourced (e.g. /opt/ros/jazzy): source it again here.
+if [ -f "$RSRL_ROOT/.setup-stamps/system_ros" ] && [ -z "${ROS_DISTRO:-}" ]; then
+    # shellcheck disable=SC1090,SC1091
+    source "$(cat "$RSRL_ROOT/.setup-stamps/system_ros")/setup.bash"
 fi
 
 # Virtual environment (without its prompt change stacking up on repeated sourcing).
