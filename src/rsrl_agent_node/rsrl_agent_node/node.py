@@ -15,8 +15,9 @@ and `agent/episode` (rsrl_msgs/EpisodeSummary) after every finished episode.
 - max_episodes > 0: after that many training episodes (counted across restarts) the agent saves
   and then, with after_training 'exit' (default), exits with code 0 so a launched training run
   finishes; with 'eval' it switches to eval mode and keeps answering.
-Training hyperparameters (algorithm, beta, gamma, lr_actor, lr_critic, hidden, seed, env,
-checkpoint, checkpoint_dir) are fixed while the node runs: a change is refused with the reason.
+Training hyperparameters (algorithm, beta, gamma, lr_actor, lr_critic, weight_form, hidden, seed,
+env), checkpoint, checkpoint_dir and max_episodes are read_only: fixed while the node runs.
+Messages from another environment kind are dropped and reported once (not once per resend).
 """
 from __future__ import annotations
 
@@ -29,19 +30,17 @@ from rclpy.parameter import Parameter
 
 from rsrl_common import arrays
 from rsrl_common.lifecycle import run
-from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
-                                    describe, validate_changes)
+from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, check_finite_in_range,
+                                    declare, describe, validate_changes)
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
 
 MODES = ("train", "eval")
 AFTER_TRAINING = ("exit", "eval")
 # environment kind -> (observation size, number of actions) of the env node's models
-ENV_SPACES = {"CartPole": (4, 2), "Acrobot": (6, 3)}
+ENV_SPACES = {kind: (spec.observation_size, spec.num_actions) for kind, spec in ENV_SPECS.items()}
 HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "seed", "env")
-FIXED_REASON = ("is a training hyperparameter, fixed while the agent runs (the network, its Adam "
-                "state and its checkpoints belong to the current value); restart the node with "
-                "-p {name}:=VALUE (and a new checkpoint_dir) to train with another value")
 CHECKPOINT_PREFIX = "agent_"
 
 
@@ -60,6 +59,7 @@ class AgentNode(Node):
                                            greedy=self.get_parameter("greedy").value)
         self.progress = Progress(window=20)
         self.malformed = 0
+        self.other_kind = 0           # messages from an environment of another kind (dropped)
         self.refused_vectorised = 0
         self.saved_at = None          # training_episodes of the last checkpoint written
         self.finished = False         # max_episodes reached
@@ -76,49 +76,61 @@ class AgentNode(Node):
     # --- parameters ---------------------------------------------------------------------------
     def _declare_parameters(self):
         from rsrl_agent_node.algorithms import ALGORITHMS
-        fixed = " Fixed while the node runs."
+        # Read-only: the network, its Adam state and its checkpoints belong to these values; to
+        # train with others, restart the node with -p NAME:=VALUE (and a new checkpoint_dir).
+        fixed = " Fixed while the node runs (read-only)."
+
+        def known_algorithm(value):
+            try:
+                self.algorithms.canonical_algorithm(value)
+            except ValueError:
+                return f"must be one of {list(ALGORITHMS)}, got {value!r}"
+            return None
+
         self.algorithm = self.algorithms.canonical_algorithm(declare(self, "algorithm", "r_reinforce", describe(
             "Learning algorithm: 'r_reinforce' (Alg. 1; beta = 0 is REINFORCE), 'reinforce_baseline' "
             "(risk-neutral REINFORCE with a learned baseline, beta must be 0) or 'r_ac' (Alg. 2, online "
-            "risk-sensitive actor-critic)." + fixed, choices=ALGORITHMS)))
+            "risk-sensitive actor-critic)." + fixed, read_only=True, choices=ALGORITHMS),
+            check=known_algorithm))
         self.beta = declare(self, "beta", 0.0, describe(
             "Risk parameter of the exponential criterion: 0 risk-neutral, < 0 risk-averse, > 0 "
-            "risk-seeking." + fixed, float_range=(-100.0, 100.0)))
+            "risk-seeking." + fixed, read_only=True, float_range=(-100.0, 100.0)))
         self.gamma = declare(self, "gamma", 0.99, describe(
             "Discount factor (also used for EpisodeSummary.discounted_return)." + fixed,
-            float_range=(1e-6, 1.0)))
+            read_only=True, float_range=(1e-6, 1.0)))
         self.lr_actor = declare(self, "lr_actor", 0.01, describe(
-            "Actor (policy) Adam learning rate alpha." + fixed, float_range=(0.0, 10.0)))
+            "Actor (policy) Adam learning rate alpha." + fixed, read_only=True, float_range=(0.0, 10.0)))
         self.lr_critic = declare(self, "lr_critic", 0.002, describe(
-            "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline)." + fixed, float_range=(0.0, 10.0)))
+            "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline)." + fixed, read_only=True,
+            float_range=(0.0, 10.0)))
         self.weight_form = declare(self, "weight_form", "alg1", describe(
             "r_reinforce's weight: 'alg1' = (1/beta) e^{beta R_t}, the paper's Alg. 1 (its constant "
             "1/beta acts as a natural baseline for beta < 0); 'centred' = (e^{beta R_t} - 1)/beta, "
-            "continuous at beta = 0 (use it for |beta| << 1/R)." + fixed, choices=("alg1", "centred")))
+            "continuous at beta = 0 (use it for |beta| << 1/R)." + fixed, read_only=True,
+            choices=("alg1", "centred")), check=check_choice(("alg1", "centred")))
         self.hidden = declare(self, "hidden", 16, describe(
             "Hidden units of the one-hidden-layer actor/critic networks (paper: 16 CartPole, 64 Acrobot)."
-            + fixed, int_range=(1, 4096)))
+            + fixed, read_only=True, int_range=(1, 4096)))
         self.seed = declare(self, "seed", 0, describe(
-            "Seed of the initial weights and of the action sampling stream." + fixed, int_range=(0, 2**31 - 1)))
+            "Seed of the initial weights and of the action sampling stream." + fixed, read_only=True,
+            int_range=(0, 2**31 - 1)))
         self.env_kind = declare(self, "env", "CartPole", describe(
             "Environment the agent acts in; fixes the observation size and action count "
             "(CartPole 4/2, Acrobot 6/3). Messages from another kind are dropped." + fixed,
-            choices=tuple(ENV_SPACES)))
-        if self.env_kind not in ENV_SPACES:
-            raise SystemExit(f"parameter env must be one of {list(ENV_SPACES)}, got {self.env_kind!r}")
+            read_only=True, choices=tuple(ENV_SPACES)), check=check_choice(ENV_SPACES))
         mode = declare(self, "mode", "train", describe(
             "'train': learn online (needs num_envs = 1); 'eval': frozen policy for any number of "
-            "environments. Changeable at runtime; a switch abandons the partial episode.", choices=MODES))
-        if mode not in MODES:
-            raise SystemExit(f"parameter mode must be one of {list(MODES)}, got {mode!r}")
+            "environments. Changeable at runtime; a switch abandons the partial episode.", choices=MODES),
+            check=check_choice(MODES))
         declare(self, "greedy", False, describe(
             "eval mode: act with the most probable action instead of sampling."))
         declare(self, "checkpoint", "", describe(
             "Checkpoint file to start from (its hyperparameters must equal the parameters); empty: "
-            "fresh weights. A newer checkpoint in checkpoint_dir takes precedence (resume)." + fixed))
+            "fresh weights. A newer checkpoint in checkpoint_dir takes precedence (resume)." + fixed,
+            read_only=True))
         declare(self, "checkpoint_dir", "", describe(
             "Directory for checkpoints (empty: none). A restart with the same directory resumes from "
-            "its newest checkpoint." + fixed))
+            "its newest checkpoint." + fixed, read_only=True))
         declare(self, "checkpoint_every", 50, describe(
             "Write a checkpoint every this many training episodes (0: only after max_episodes and at "
             "shutdown).", int_range=(0, 1_000_000)))
@@ -127,21 +139,19 @@ class AgentNode(Node):
             int_range=(1, 1_000_000)))
         declare(self, "max_episodes", 0, describe(
             "Training episodes (counted across restarts) after which the agent saves and stops "
-            "training, see after_training; 0: no limit.", int_range=(0, 1_000_000_000)))
+            "training, see after_training; 0: no limit." + fixed, read_only=True,
+            int_range=(0, 1_000_000_000)))
         declare(self, "after_training", "exit", describe(
             "What to do at max_episodes: 'exit' the node (code 0) or switch to 'eval' mode.",
-            choices=AFTER_TRAINING))
+            choices=AFTER_TRAINING), check=check_choice(AFTER_TRAINING))
         declare(self, "log_every", 10, describe(
             "Log progress every this many training episodes (eval episodes: every one is logged at "
             "debug level).", int_range=(1, 1_000_000)))
 
         accept_integers_for_doubles(self, ["beta", "gamma", "lr_actor", "lr_critic"])
         validate_changes(self, validators={
-            "mode": lambda v: None if v in MODES else f"must be one of {list(MODES)}, got {v!r}",
-            "after_training": lambda v: None if v in AFTER_TRAINING else f"must be one of {list(AFTER_TRAINING)}, got {v!r}",
-        }, frozen={name: FIXED_REASON.format(name=name)
-                   for name in HYPERPARAMETERS + ("checkpoint", "checkpoint_dir")})
-        self.add_post_set_parameters_callback(self.on_parameters_set)
+            "mode": check_choice(MODES), "after_training": check_choice(AFTER_TRAINING),
+        }, on_changed=self.on_parameters_set)
         for name, value in (("gamma", self.gamma), ("lr_actor", self.lr_actor), ("lr_critic", self.lr_critic)):
             high = 1.0 if name == "gamma" else 10.0
             reason = check_finite_in_range(value, 1e-6 if name == "gamma" else 0.0, high)
@@ -208,10 +218,14 @@ class AgentNode(Node):
 
     # --- the step loop ------------------------------------------------------------------------
     def on_env_step(self, msg: EnvStep):
+        if msg.header.frame_id and msg.header.frame_id != self.env_kind:
+            self.other_kind += 1
+            if self.other_kind == 1:
+                self.get_logger().error(
+                    f"the env node runs {msg.header.frame_id}, this agent acts in {self.env_kind}: "
+                    f"its messages are dropped (start the agent with -p env:={msg.header.frame_id})")
+            return
         try:
-            if msg.header.frame_id and msg.header.frame_id != self.env_kind:
-                raise self.protocol.MalformedStep(
-                    f"message is from a {msg.header.frame_id} environment, this agent acts in {self.env_kind}")
             entries = self.protocol.entries_from_arrays(
                 msg.env_id, msg.episode, msg.step, msg.observation_size, arrays.to_numpy(msg.observation, np.float64),
                 arrays.to_numpy(msg.reward, np.float64), msg.terminated, msg.truncated,
@@ -295,7 +309,8 @@ class AgentNode(Node):
             f"shutting down: {self.online.training_episodes} training episodes, "
             f"{int(self.agents.updates_done[0])} updates; unexpected entries: "
             f"{dict(self.online.counts) or 'none'}; abandoned episodes: {dict(self.online.abandoned) or 'none'}; "
-            f"malformed messages: {self.malformed}; refused multi-env messages: {self.refused_vectorised}")
+            f"malformed messages: {self.malformed}; refused multi-env messages: {self.refused_vectorised}; "
+            f"messages from another environment kind: {self.other_kind}")
 
 
 def main(args=None):

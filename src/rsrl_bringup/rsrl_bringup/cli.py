@@ -22,6 +22,20 @@ COMMANDS = {
 }
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Help lines end with "(default: X)" where an option has a real default that its help
+    text does not already state (None, False and [] mean "not given" and are not shown)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if (action.option_strings and "default" not in text and default is not argparse.SUPPRESS
+                and default is not None and default is not False and default != [] and default != ""):
+            shown = " ".join(map(str, default)) if isinstance(default, (list, tuple)) else default
+            text += f" (default: {shown})"
+        return text
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(
@@ -35,7 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     name = argv[0]
     module = importlib.import_module(COMMANDS[name][0])
-    command_parser = argparse.ArgumentParser(prog=f"rsrl {name}", description=COMMANDS[name][1])
+    command_parser = argparse.ArgumentParser(prog=f"rsrl {name}", description=COMMANDS[name][1],
+                                             formatter_class=DefaultsHelpFormatter)
     module.add_arguments(command_parser)
     args = command_parser.parse_args(argv[1:])
     try:

@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from rsrl_bringup.launch_graph import Launcher, NodeSpec, apply_overrides
+from rsrl_bringup.launch_graph import ALGORITHMS, Launcher, NodeSpec, apply_overrides
 
 DEFAULT_LENGTHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
 
@@ -138,7 +138,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes per pole length")
     parser.add_argument("--pole-lengths", type=float, nargs="+", default=DEFAULT_LENGTHS, metavar="L",
                         help="evaluation pole lengths in metres (CartPole half-length)")
-    parser.add_argument("--algorithm", default="r_reinforce", help="r_reinforce | reinforce_baseline | r_ac")
+    parser.add_argument("--algorithm", choices=ALGORITHMS, default="r_reinforce", help="learning algorithm")
     parser.add_argument("--beta", type=float, default=-0.1, help="risk parameter (< 0 risk-averse)")
     parser.add_argument("--lr-actor", type=float, default=0.01, help="actor learning rate alpha")
     parser.add_argument("--seed", type=int, default=1, help="seed of the env and the agent")

@@ -23,7 +23,11 @@ import time
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
-ENV_KINDS = ("CartPole", "Acrobot")
+from rsrl_common.env_spec import ENV_KINDS
+
+# the agent node's algorithms (rsrl_agent_node.algorithms.ALGORITHMS; that module imports torch,
+# which `rsrl launch --help` must not wait for; a test keeps the two equal)
+ALGORITHMS = ("r_reinforce", "reinforce_baseline", "r_ac")
 STOP_GRACE_SECONDS = 10.0
 _EPISODE_LINE = re.compile(r"train episode (\d+): return ([-\d.e+]+), mean of last \d+ ([-\d.e+na]+)")
 
@@ -216,15 +220,15 @@ class Launcher:
 
 def add_arguments(parser) -> None:
     parser.add_argument("graph", choices=["train"], help="which graph to start (train: env + agent [+ eval])")
-    parser.add_argument("--env", choices=ENV_KINDS, default="CartPole")
-    parser.add_argument("--algorithm", default="r_reinforce", help="r_reinforce | reinforce_baseline | r_ac")
+    parser.add_argument("--env", choices=ENV_KINDS, default="CartPole", help="environment")
+    parser.add_argument("--algorithm", choices=ALGORITHMS, default="r_reinforce", help="learning algorithm")
     parser.add_argument("--beta", type=float, default=0.0, help="risk parameter (0 = risk-neutral)")
     parser.add_argument("--episodes", type=int, default=500, help="training episodes, then the graph stops")
     parser.add_argument("--namespace", default="", help="run the whole graph under this namespace, e.g. /run1")
     parser.add_argument("--seed", type=int, default=0, help="seed of the env and the agent")
     parser.add_argument("--max-episode-steps", type=int, default=200, help="episode cap (paper: 200)")
     parser.add_argument("--eval", dest="evaluate", action=argparse.BooleanOptionalAction, default=False,
-                        help="also start the evaluator node (default: --no-eval)")
+                        help="also start the evaluator node")
     parser.add_argument("--checkpoint-dir", default="", help="agent checkpoints (resume on restart)")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",
                         help="set a parameter of one node (NODE: env, agent, eval), e.g. -p agent:lr_actor:=0.005")

@@ -6,7 +6,7 @@
     rsrl replay BAG -o run.rrd                                       # headless: just the file
     rsrl replay BAG --spawn                                          # + the native viewer
     rsrl replay BAG --web                                            # + the web viewer, localhost only
-    rsrl replay BAG --episode 3 7 --env-id 0 --mode eval --topics /env_step /episode_summary
+    rsrl replay BAG --episode 3 7 --env-id 0 --mode eval --topics /env/step /agent/episode
 
 What the recording holds (entity paths; the blueprint lays them out):
 
@@ -85,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("train", "eval"), default=None,
                         help="replay only episodes whose EpisodeSummary has this mode")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC",
-                        help="read only these bag topics (e.g. /env_step /episode_summary); "
+                        help="read only these bag topics (e.g. /env/step /agent/episode); "
                              "the parts of the layout that need the others are left out")
     parser.add_argument("--recover", action="store_true",
                         help="for a truncated bag, also write <bag>.recovered.mcap, a finished "

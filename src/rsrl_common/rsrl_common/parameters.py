@@ -5,7 +5,13 @@ through one on-set callback per node that returns SetParametersResult(successful
 reason=...) for a bad value, so the old value stays. Two conveniences for the command line:
 - `ros2 param set /node x 1` sends an INTEGER; for a double parameter that integer is taken as
   the same number (a pre-set callback turns it into a DOUBLE before validation);
-- `--ros-args -p x:=1` at start-up likewise.
+- `--ros-args -p x:=1` at start-up likewise; an integer array for a double array
+  (`pole_length_range "[0, 0]"`) likewise.
+Setting a parameter to the value it already has is a no-op: it is accepted without validation and
+the node's "changed" callbacks do not see it (so `ros2 param load` of a `ros2 param dump` works).
+Fixed parameters are `read_only` in their descriptors: rclpy refuses any set of them.
+A bad start-up value (`-p num_envs:=0`, `-p pole_length:=abc`) stops the node with one line
+`error: parameter ...` and exit code 2 (rsrl_common.lifecycle.run prints it), never a traceback.
 """
 from __future__ import annotations
 
@@ -14,7 +20,7 @@ from typing import Callable, Iterable
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.exceptions import InvalidParameterTypeException
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -39,31 +45,75 @@ def describe(description: str, *, read_only: bool = False, float_range: tuple | 
     return descriptor
 
 
-def declare(node: Node, name: str, default, descriptor: ParameterDescriptor):
-    """Declare a parameter and return its value; an integer override of a double is converted."""
+def _type_text(default) -> str:
+    if isinstance(default, list):
+        return f"a list of {_type_text(default[0]).split(' ', 1)[1]}s" if default else "a list"
+    return {bool: "a boolean", int: "an integer", float: "a number",
+            str: "a string"}.get(type(default), type(default).__name__)
+
+
+def _range_text(descriptor: ParameterDescriptor) -> str:
+    for ranges in (descriptor.floating_point_range, descriptor.integer_range):
+        if ranges:
+            return f"within [{ranges[0].from_value:g}, {ranges[0].to_value:g}]"
+    return "valid"
+
+
+def declare(node: Node, name: str, default, descriptor: ParameterDescriptor,
+            check: "Validator | None" = None):
+    """Declare a parameter and return its value; an integer override of a double is converted.
+
+    A start-up value of the wrong type, outside the descriptor's range, or refused by `check`
+    raises SystemExit with a one-line reason (the node exits with code 2).
+    """
+    override = getattr(node, "_parameter_overrides", {}).get(name)  # rclpy has no public accessor
     try:
-        return node.declare_parameter(name, default, descriptor).value
+        value = node.declare_parameter(name, default, descriptor).value
     except InvalidParameterTypeException:
-        # rclpy has no public accessor for the command-line overrides of a node.
-        override = getattr(node, "_parameter_overrides", {}).get(name)
-        value = override.value if override is not None else None
-        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-            return node.declare_parameter(name, float(value), descriptor, ignore_override=True).value
-        raise
+        given = override.value if override is not None else None
+        if isinstance(default, float) and isinstance(given, int) and not isinstance(given, bool):
+            value = node.declare_parameter(name, float(given), descriptor, ignore_override=True).value
+        elif isinstance(default, list) and isinstance(given, list) and all(
+                isinstance(v, int) and not isinstance(v, bool) for v in given) and (
+                not default or isinstance(default[0], float)):
+            value = node.declare_parameter(name, [float(v) for v in given], descriptor,
+                                           ignore_override=True).value
+        else:
+            raise SystemExit(f"parameter {name} must be {_type_text(default)}, got {given!r}")
+    except InvalidParameterValueException:
+        given = override.value if override is not None else None
+        raise SystemExit(f"parameter {name} must be {_range_text(descriptor)}, got {given!r}")
+    if check is not None:
+        reason = check(value)
+        if reason is not None:
+            raise SystemExit(f"parameter {name} {reason}")
+    return value
 
 
-def accept_integers_for_doubles(node: Node, double_names: Iterable[str]) -> None:
-    """Register a pre-set callback: INTEGER values for the given double parameters become DOUBLE.
+def check_choice(choices: Iterable[str]) -> "Validator":
+    allowed = tuple(choices)
+    return lambda v: None if v in allowed else f"must be one of {list(allowed)}, got {v!r}"
+
+
+def accept_integers_for_doubles(node: Node, double_names: Iterable[str],
+                                double_array_names: Iterable[str] = ()) -> None:
+    """Register a pre-set callback: INTEGER values for the given double parameters become DOUBLE
+    (and INTEGER_ARRAY values for the double arrays become DOUBLE_ARRAY).
 
     rclpy concatenates the lists returned by several pre-set callbacks, so a node must not
     register another one beside this.
     """
-    names = set(double_names)
+    names, array_names = set(double_names), set(double_array_names)
 
     def convert(parameters: list[Parameter]) -> list[Parameter]:
-        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-                if p.name in names and p.type_ == Parameter.Type.INTEGER else p
-                for p in parameters]
+        converted = []
+        for p in parameters:
+            if p.name in names and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            elif p.name in array_names and p.type_ == Parameter.Type.INTEGER_ARRAY:
+                p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+            converted.append(p)
+        return converted
 
     node.add_pre_set_parameters_callback(convert)
 
@@ -82,16 +132,31 @@ def check_finite_in_range(value, low: float, high: float, unit: str = "") -> str
 Validator = Callable[[object], "str | None"]
 
 
-def validate_changes(node: Node, validators: dict[str, Validator], frozen: dict[str, str]):
-    """Register the node's on-set callback.
+def _same(a, b) -> bool:
+    if isinstance(a, (list, tuple)) or hasattr(a, "tolist"):
+        return list(a) == list(b) if b is not None else False
+    return type(a) is type(b) and a == b
+
+
+def validate_changes(node: Node, validators: dict[str, Validator], frozen: dict[str, str] | None = None,
+                     on_changed: Callable[[list[Parameter]], None] | None = None):
+    """Register the node's on-set callback (and its post-set callback `on_changed`).
 
     validators: name -> function returning None (accept) or a reason (refuse).
-    frozen: name -> reason why it cannot change while the node runs (refused with that reason).
-    Parameters not named in either are accepted as rclpy's descriptors allow.
+    frozen: name -> reason why it cannot change right now (refused with that reason); parameters
+    that can never change are read_only in their descriptors instead.
+    on_changed: called after a successful set with the parameters whose value really changed.
+    A parameter set to the value it has is accepted as it is and not passed to on_changed.
     """
+    unchanged: set[str] = set()
+
     def on_set(parameters: list[Parameter]) -> SetParametersResult:
+        unchanged.clear()
         for p in parameters:
-            if p.name in frozen:
+            if node.has_parameter(p.name) and _same(p.value, node.get_parameter(p.name).value):
+                unchanged.add(p.name)
+                continue
+            if frozen and p.name in frozen:
                 return SetParametersResult(successful=False, reason=f"{p.name}: {frozen[p.name]}")
             check = validators.get(p.name)
             if check is not None:
@@ -101,4 +166,6 @@ def validate_changes(node: Node, validators: dict[str, Validator], frozen: dict[
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)
-
+    if on_changed is not None:
+        node.add_post_set_parameters_callback(
+            lambda parameters: on_changed([p for p in parameters if p.name not in unchanged]))

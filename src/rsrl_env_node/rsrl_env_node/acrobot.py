@@ -14,8 +14,12 @@ from math import pi
 
 import numpy as np
 
+from rsrl_common.env_spec import ENV_SPECS
+
+SPEC = ENV_SPECS["Acrobot"]  # sizes, nominal length, length range, rate: written once there
+
 # --- Physical constants (SI units), exactly gymnasium's -------------------------------------
-DT = 0.2  # s, one RK4 step per environment step
+DT = 1.0 / SPEC.physical_rate_hz  # s (0.2), one RK4 step per environment step
 GRAVITY = 9.8  # m/s^2
 NOMINAL_LENGTH = 1.0  # m, LINK_LENGTH_1, the perturbed parameter
 LINK_MASS_1 = 1.0  # kg
@@ -30,8 +34,8 @@ AVAIL_TORQUE = np.array([-1.0, 0.0, +1.0])  # N m on the elbow joint for actions
 
 RESET_LOW, RESET_HIGH = -0.1, 0.1  # every state component ~ U(-0.1, 0.1) at reset
 
-OBSERVATION_SIZE = 6
-NUM_ACTIONS = 3
+OBSERVATION_SIZE = SPEC.observation_size
+NUM_ACTIONS = SPEC.num_actions
 
 # --- Valid first-link lengths for perturbation -------------------------------------------------
 # 0.2 .. 3.0 m: well around the paper's test range 0.7 .. 1.3. The mass matrix stays positive
@@ -39,8 +43,7 @@ NUM_ACTIONS = 3
 # is a stub (in the "paper" convention its centre of mass, fixed at 0.5 m, would lie far beyond
 # its end) and the task degenerates to a single pendulum; above 3 m link 1 dwarfs link 2 and the
 # slow, heavy swing makes the 500-step budget rather than the policy decide the outcome.
-MIN_LENGTH = 0.2  # m
-MAX_LENGTH = 3.0  # m
+MIN_LENGTH, MAX_LENGTH = SPEC.length_range  # m
 
 
 def physics_for_length(length, convention):

@@ -11,6 +11,10 @@ import math
 
 import numpy as np
 
+from rsrl_common.env_spec import ENV_SPECS
+
+SPEC = ENV_SPECS["CartPole"]  # sizes, nominal length, length range, rate: written once there
+
 # --- Physical constants (SI units), exactly gymnasium's -------------------------------------
 GRAVITY = 9.8  # m/s^2
 MASSCART = 1.0  # kg
@@ -18,7 +22,7 @@ MASSPOLE = 0.1  # kg
 TOTAL_MASS = MASSPOLE + MASSCART  # kg, summed in the same order as gymnasium
 NOMINAL_LENGTH = 0.5  # m, HALF the pole's length (distance pivot -> centre of mass)
 FORCE_MAG = 10.0  # N, pushed left (action 0) or right (action 1)
-TAU = 0.02  # s between state updates
+TAU = 1.0 / SPEC.physical_rate_hz  # s between state updates (0.02)
 
 # --- Episode end -----------------------------------------------------------------------------
 THETA_THRESHOLD_RADIANS = 12 * 2 * math.pi / 360  # 12 degrees, same expression as gymnasium
@@ -26,8 +30,8 @@ X_THRESHOLD = 2.4  # m
 
 RESET_LOW, RESET_HIGH = -0.05, 0.05  # every state component ~ U(-0.05, 0.05) at reset
 
-OBSERVATION_SIZE = 4
-NUM_ACTIONS = 2
+OBSERVATION_SIZE = SPEC.observation_size
+NUM_ACTIONS = SPEC.num_actions
 
 # --- Valid half-lengths for perturbation -------------------------------------------------------
 # One decade either side of nominal (0.05 .. 5.0 m), which covers the paper's test range
@@ -35,8 +39,7 @@ NUM_ACTIONS = 2
 # omega = sqrt(g / (l (4/3 - m_p/M))) exceeds ~12.6 1/s, so omega * TAU > 0.25 and the explicit
 # Euler step no longer follows the fall (the integrator, not the physics, would decide the
 # result). Above 5 m the 0.1 kg pole would be a 10 m rod; the range is kept symmetric in log.
-MIN_LENGTH = 0.05  # m
-MAX_LENGTH = 5.0  # m
+MIN_LENGTH, MAX_LENGTH = SPEC.length_range  # m
 
 
 def physics_for_length(length, convention):

@@ -28,8 +28,9 @@ from rclpy.parameter import Parameter
 
 from rsrl_common import arrays
 from rsrl_common.lifecycle import run
-from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
-                                    describe, validate_changes)
+from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, check_finite_in_range,
+                                    declare, describe, validate_changes)
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_QOS
 from rsrl_env_node.vector_env import (DEFAULT_MAX_EPISODE_STEPS, LENGTH_CONVENTIONS, MODELS,
                                       check_pole_length, make_vector_env, pole_length_range)
@@ -37,8 +38,6 @@ from rsrl_msgs.msg import Action, EnvStep
 from rsrl_msgs.srv import Reset
 
 MODES = ("lockstep", "realtime")
-PHYSICAL_RATE_HZ = {"CartPole": 50.0, "Acrobot": 5.0}  # 1 / integration time step (0.02 s, 0.2 s)
-NOMINAL_POLE_LENGTH = {"CartPole": 0.5, "Acrobot": 1.0}  # m
 
 
 class EnvNode(Node):
@@ -80,24 +79,25 @@ class EnvNode(Node):
     def _declare_parameters(self):
         self.kind = declare(self, "env", "CartPole", describe(
             "Which environment to simulate (gymnasium CartPole-v1 or Acrobot-v1 physics).",
-            read_only=True, choices=MODELS))
-        if self.kind not in MODELS:
-            raise SystemExit(f"parameter env must be one of {list(MODELS)}, got {self.kind!r}")
+            read_only=True, choices=MODELS), check=check_choice(MODELS))
+        spec = ENV_SPECS[self.kind]
         low, high = pole_length_range(self.kind)
-        declare(self, "pole_length", NOMINAL_POLE_LENGTH[self.kind], describe(
+        declare(self, "pole_length", spec.nominal_length, describe(
             "Pole length in metres (CartPole: half-length `length`, nominal 0.5; Acrobot: "
             "LINK_LENGTH_1, nominal 1.0). Changeable at any time; applied at the start of each "
             "environment's next episode; the value in force is stamped on every step message.",
-            float_range=(low, high), constraints="an integer value is taken as that number of metres"))
+            float_range=(low, high), constraints="an integer value is taken as that number of metres; "
+            "refused while pole_length_range is active"), check=lambda v: check_pole_length(self.kind, v))
         declare(self, "length_convention", "consistent", describe(
             "How a pole length change enters the physics: 'consistent' keeps it physically "
             "consistent (CartPole's polemass_length follows); 'paper' reproduces the authors' code "
             "(only CartPole's `length` / Acrobot's LINK_LENGTH_1 change).",
-            read_only=True, choices=LENGTH_CONVENTIONS))
+            read_only=True, choices=LENGTH_CONVENTIONS), check=check_choice(LENGTH_CONVENTIONS))
         declare(self, "pole_length_range", [0.0, 0.0], describe(
             "Domain randomisation: [low, high] in metres to draw each episode's pole length "
             "uniformly from (overrides pole_length); [0, 0] turns it off. Applied at the next reset.",
-            constraints=f"low <= high within [{low}, {high}] m, or [0, 0]"))
+            constraints=f"low <= high within [{low}, {high}] m, or [0, 0]; integers are taken as metres"),
+            check=self._check_length_range)
         self.seed = declare(self, "seed", 0, describe(
             "Seed of the environments' reset streams (environment i uses seed + i, as gymnasium).",
             read_only=True, int_range=(0, 2**31 - 1)))
@@ -109,24 +109,29 @@ class EnvNode(Node):
             read_only=True, int_range=(1, 4096)))
         self.mode = declare(self, "mode", "lockstep", describe(
             "'lockstep': advance when the answering actions arrive; 'realtime': advance at rate_hz "
-            "holding the last action.", read_only=True, choices=MODES))
-        if self.mode not in MODES:
-            raise SystemExit(f"parameter mode must be one of {list(MODES)}, got {self.mode!r}")
-        declare(self, "rate_hz", PHYSICAL_RATE_HZ[self.kind], describe(
+            "holding the last action.", read_only=True, choices=MODES), check=check_choice(MODES))
+        declare(self, "rate_hz", spec.physical_rate_hz, describe(
             "realtime mode: steps per second (default: the physics' own rate, CartPole 50, Acrobot 5).",
             float_range=(0.1, 10_000.0)))
         declare(self, "resend_period", 1.0, describe(
             "lockstep mode: seconds without an answer after which the current step message is "
             "published again.", float_range=(0.05, 60.0)))
 
-        accept_integers_for_doubles(self, ["pole_length", "rate_hz", "resend_period"])
+        accept_integers_for_doubles(self, ["pole_length", "rate_hz", "resend_period"],
+                                    double_array_names=["pole_length_range"])
         validate_changes(self, validators={
-            "pole_length": lambda v: check_pole_length(self.kind, v),
+            "pole_length": self._check_pole_length_change,
             "pole_length_range": self._check_length_range,
             "rate_hz": lambda v: check_finite_in_range(v, 0.1, 10_000.0, "Hz"),
             "resend_period": lambda v: check_finite_in_range(v, 0.05, 60.0, "s"),
-        }, frozen={})
-        self.add_post_set_parameters_callback(self.on_parameters_set)
+        }, on_changed=self.on_parameters_set)
+
+    def _check_pole_length_change(self, value):
+        randomised = self._length_range(self.get_parameter("pole_length_range").value)
+        if randomised is not None:
+            return (f"would be ignored: pole_length_range {list(randomised)} m draws each episode's "
+                    "length; set pole_length_range to [0.0, 0.0] first")
+        return check_pole_length(self.kind, value)
 
     def _check_length_range(self, value):
         try:

@@ -39,6 +39,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
+from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import check_finite_in_range, declare, describe, validate_changes
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -50,6 +51,7 @@ from rsrl_eval_node.sweep_plan import (LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, Retu
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport, RiskRow
 
 START_SWEEP_SERVICE = "eval/start_sweep"
+CANCEL_SWEEP_SERVICE = "eval/cancel_sweep"
 MODES = ("train", "eval")
 # The recorder is not in the lockstep loop: when it is briefly slower (a busy core, an fsync)
 # its subscriptions must buffer what arrives meanwhile. A deep reader queue keeps everything
@@ -143,6 +145,8 @@ class EvalNode(Node):
         self._shutting_down = False
         self._first_step_logged = False
         self.messages_received = 0
+        self.env_kind = ""            # header.frame_id of the env's step messages, once seen
+        self.agent_mode = ""          # mode of the newest episode summary, once seen
 
         self.step_sub = self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, RECORD_QOS)
         self.action_sub = self.create_subscription(Action, ACTION, self.on_action, RECORD_QOS)
@@ -150,6 +154,7 @@ class EvalNode(Node):
             EpisodeSummary, EPISODE_SUMMARY, self.on_episode, RECORD_QOS)
         self.report_pub = self.create_publisher(RiskReport, RISK_REPORT, 10)
         self.create_service(Trigger, START_SWEEP_SERVICE, self.on_start_sweep)
+        self.create_service(Trigger, CANCEL_SWEEP_SERVICE, self.on_cancel_sweep)
 
         namespace = self.get_namespace().rstrip("/")
         bag_dir = self.get_parameter("bag_dir").value
@@ -294,6 +299,7 @@ class EvalNode(Node):
                 f"{self.step_keys.missed} env steps never reached the recorder so far (it fell "
                 "more than the publisher's queue depth behind; the bag has gaps)",
                 throttle_duration_sec=5.0)
+        self.env_kind = msg.header.frame_id or self.env_kind
         if not keep:
             return
         if not self._first_step_logged:
@@ -348,6 +354,7 @@ class EvalNode(Node):
                 "recorded, not counted", throttle_duration_sec=5.0)
             return
         self.episodes_seen[msg.mode] += 1
+        self.agent_mode = msg.mode
         if msg.mode != "eval":
             return
         if not (math.isfinite(msg.episode_return) and math.isfinite(msg.pole_length)):
@@ -432,6 +439,16 @@ class EvalNode(Node):
         lengths = list(self.get_parameter("sweep_pole_lengths").value)
         if not lengths:
             return False, "no sweep lengths: set the parameter sweep_pole_lengths first"
+        spec = ENV_SPECS.get(self.env_kind)
+        if spec is not None:   # known once an env step has arrived
+            for length in lengths:
+                reason = spec.check_length(length)
+                if reason is not None:
+                    return False, f"sweep_pole_lengths: {reason} (the env node runs {spec.kind})"
+        if self.agent_mode == "train":
+            return False, ("the agent is training (its newest episode was a training episode): a "
+                           "sweep would change the pole length under it; switch it to eval first, "
+                           "e.g. ros2 param set /rsrl_agent mode eval")
         self.sweep = SweepPlan(lengths, self.get_parameter("sweep_episodes").value)
         service = self.resolve_service_name(
             self.get_parameter("env_node").value.rstrip("/") + "/set_parameters")
@@ -444,6 +461,16 @@ class EvalNode(Node):
         return True, (f"sweep over {len(lengths)} pole lengths {lengths} m, "
                       f"{self.sweep.episodes_per_length} eval episodes each, via "
                       f"{self._set_client.service_name}")
+
+    def on_cancel_sweep(self, request: Trigger.Request, response: Trigger.Response):
+        if self.sweep is None or not self.sweep.running:
+            response.success, response.message = False, "no sweep is running"
+            return response
+        progress = self.sweep.progress()
+        self._cancel_sweep_wait()
+        self._sweep_failed(f"cancelled through {CANCEL_SWEEP_SERVICE} ({progress})")
+        response.success, response.message = True, f"sweep cancelled ({progress})"
+        return response
 
     def _request_sweep_length(self):
         """Send the current level's length to the env (after its service appears); never waits."""

@@ -1,0 +1,47 @@
+"""The facts about each environment kind, written once (pure Python, no rclpy).
+
+The env node's physics, its parameter ranges and defaults, the agent's network sizes and the
+command line's choices all read them from here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    kind: str
+    observation_size: int
+    num_actions: int
+    nominal_length: float        # m: CartPole's half-length `length`, Acrobot's LINK_LENGTH_1
+    length_range: tuple[float, float]   # m: the pole lengths the physics accepts
+    physical_rate_hz: float      # 1 / integration time step
+
+    def check_length(self, value) -> str | None:
+        """None if value is a pole length this kind accepts, else the reason (one phrase)."""
+        import math
+        low, high = self.length_range
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"pole length must be a number in metres, got {type(value).__name__} {value!r}"
+        if math.isnan(value):
+            return "pole length must be a number in metres, got NaN"
+        if math.isinf(value):
+            return f"pole length must be finite, got {value}"
+        if not low <= value <= high:
+            return f"pole length {value} m is outside the valid {self.kind} range [{low}, {high}] m"
+        return None
+
+
+ENV_SPECS: dict[str, EnvSpec] = {
+    "CartPole": EnvSpec("CartPole", observation_size=4, num_actions=2, nominal_length=0.5,
+                        length_range=(0.05, 5.0), physical_rate_hz=50.0),    # tau 0.02 s
+    "Acrobot": EnvSpec("Acrobot", observation_size=6, num_actions=3, nominal_length=1.0,
+                       length_range=(0.2, 3.0), physical_rate_hz=5.0),       # dt 0.2 s
+}
+ENV_KINDS = tuple(ENV_SPECS)
+
+
+def env_spec(kind: str) -> EnvSpec:
+    if kind not in ENV_SPECS:
+        raise ValueError(f"unknown environment kind {kind!r}; expected one of {list(ENV_KINDS)}")
+    return ENV_SPECS[kind]
