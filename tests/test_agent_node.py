@@ -345,7 +345,7 @@ def test_parameter_changes(tmp_path):
             assert get("beta").double_value == -1.0
             for name, value in (("beta", -0.5), ("algorithm", "r_ac"), ("lr_actor", 0.1), ("beta", 2)):
                 result = call(client.set_parameters([Parameter(name, value=value)])).results[0]
-                assert not result.successful and "training hyperparameter" in result.reason, (name, result.reason)
+                assert not result.successful and "read-only parameter" in result.reason, (name, result.reason)
             assert get("beta").double_value == -1.0 and get("algorithm").string_value == "r_reinforce"
             wait_for(lambda: len(summaries) >= 2, 30, "training episodes", process=agent)
             result = call(client.set_parameters([Parameter("mode", value="eval")])).results[0]

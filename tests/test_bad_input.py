@@ -14,28 +14,37 @@ pytestmark = pytest.mark.ros
 READ_ONLY_ENV = ["env", "length_convention", "seed", "max_episode_steps", "num_envs", "mode"]
 
 
-def _env_rules(name, value, current):
-    if name in READ_ONLY_ENV:
-        return None
-    if name == "pole_length":
-        return finite_in(value, 0.05, 5.0)
-    if name == "rate_hz":
-        return finite_in(value, 0.1, 10_000.0)
-    if name == "resend_period":
-        return finite_in(value, 0.05, 60.0)
-    if name == "pole_length_range":
-        if not isinstance(value, list) or len(value) != 2 or not all(is_number(v) for v in value):
+def env_rules():
+    """The env node's rules; stateful: pole_length is refused while pole_length_range is active."""
+    length_range = [0.0, 0.0]
+
+    def rules(name, value, current):
+        nonlocal length_range
+        if name in READ_ONLY_ENV:
             return None
-        if all(isinstance(v, bool) for v in value):
-            return None
-        if not all(isinstance(v, float) for v in value):
-            return None  # a parameter holds one type: an integer array is not a double array
-        if value == [0.0, 0.0]:
-            return value
-        low, high = value
-        ok = all(finite_in(v, 0.05, 5.0) is not None for v in value) and low <= high
-        return [float(low), float(high)] if ok else None
-    raise AssertionError(name)
+        if name == "pole_length":
+            length = finite_in(value, 0.05, 5.0)
+            if length is not None and length == current:
+                return length          # the value it has: a no-op, accepted
+            return length if length_range == [0.0, 0.0] else None
+        if name == "rate_hz":
+            return finite_in(value, 0.1, 10_000.0)
+        if name == "resend_period":
+            return finite_in(value, 0.05, 60.0)
+        if name == "pole_length_range":
+            if not isinstance(value, list) or len(value) != 2 or not all(is_number(v) for v in value):
+                return None
+            # an integer array is taken as the same numbers (`ros2 param set ... "[0, 0]"`)
+            value = [float(v) for v in value]
+            low, high = value
+            ok = value == [0.0, 0.0] or (
+                all(finite_in(v, 0.05, 5.0) is not None for v in value) and low <= high)
+            if ok:
+                length_range = value
+            return value if ok else None
+        raise AssertionError(name)
+
+    return rules
 
 
 def test_env_node_parameter_fuzz(tmp_path):
@@ -43,11 +52,13 @@ def test_env_node_parameter_fuzz(tmp_path):
     try:
         with spinning_node("fuzzer") as node:
             names = ["pole_length", "pole_length_range", "rate_hz", "resend_period", *READ_ONLY_ENV]
-            accepted, refused = fuzz_parameters(node, "/rsrl_env", names, _env_rules, count=300, seed=1)
+            accepted, refused = fuzz_parameters(node, "/rsrl_env", names, env_rules(), count=300, seed=1)
             assert env_proc.alive(), env_proc.output[-2000:]
     finally:
         env_proc.interrupt()
-    assert accepted > 20 and refused > 150, (accepted, refused)
+    # (few are accepted: random values rarely fit, and pole_length is refused while a random
+    # pole_length_range is active)
+    assert accepted > 10 and refused > 150, (accepted, refused)
     assert "Traceback" not in env_proc.output
 
 

@@ -11,7 +11,7 @@ what lets the node move on, so the agent always sees every final observation fir
 
 - lockstep: the environments advance only when, for every one of them, the action answering its
   current (episode, step) has arrived. Stale, duplicated, future and invalid actions are dropped,
-  counted and logged (rate-limited), never applied. With no answer for `resend_period` seconds the
+  counted and logged (rate-limited), never applied (the rules: rsrl_env_node.lockstep). With no answer for `resend_period` seconds the
   current step message is published again, so an agent that starts late, or lost a message,
   picks the loop up.
 - realtime: a timer advances the environments at `rate_hz`, holding each environment's last
@@ -32,6 +32,7 @@ from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, check_finite_in_range,
                                     declare, describe, validate_changes)
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_QOS
+from rsrl_env_node import lockstep
 from rsrl_env_node.vector_env import (DEFAULT_MAX_EPISODE_STEPS, LENGTH_CONVENTIONS, MODELS,
                                       check_pole_length, make_vector_env, pole_length_range)
 from rsrl_msgs.msg import Action, EnvStep
@@ -219,59 +220,24 @@ class EnvNode(Node):
             self._drop("malformed", n or 1, "arrays of different lengths "
                        f"(env_id {n}, episode {len(msg.episode)}, step {len(msg.step)}, action {len(msg.action)})")
             return
-        if self._apply_if_all_valid(msg):
-            if self.mode == "lockstep" and self.answered.all():
-                self.advance()
-            return
-        for env_id, episode, step, action in zip(msg.env_id, msg.episode, msg.step, msg.action):
-            reason = self._check_action(env_id, episode, step, action)
-            if reason is not None:
-                self._drop(reason, 1, f"env {env_id} episode {episode} step {step} action {action}")
-                continue
-            self.action[env_id] = action
-            self.answered[env_id] = True
+        env_id, episode, step, action = (arrays.to_numpy(a, np.int64)
+                                         for a in (msg.env_id, msg.episode, msg.step, msg.action))
+        codes = lockstep.classify(
+            env_id, episode, step, action, current_episode=self.episode,
+            current_step=self.env.episode_steps, answered=self.answered,
+            ending=self.terminated | self.truncated, num_actions=self.env.num_actions,
+            lockstep=self.mode == "lockstep")
+        applied = lockstep.last_per_env(env_id, codes == lockstep.ACCEPTED)
+        self.action[env_id[applied]] = action[applied]
+        self.answered[env_id[applied]] = True
+        if len(applied) < n:
+            for code in np.unique(codes[codes != lockstep.ACCEPTED]):
+                dropped = np.flatnonzero(codes == code)
+                i = dropped[0]
+                self._drop(lockstep.REASONS[code - 1], len(dropped),
+                           f"env {env_id[i]} episode {episode[i]} step {step[i]} action {action[i]}")
         if self.mode == "lockstep" and self.answered.all():
             self.advance()
-
-    def _apply_if_all_valid(self, msg: Action) -> bool:
-        """Fast path (the usual answer): if every entry passes _check_action, apply them all at
-        once with numpy and return True; otherwise apply nothing (the per-entry loop then drops
-        and counts the bad entries exactly as it always did)."""
-        env_id = arrays.to_numpy(msg.env_id, np.int64)
-        if len(env_id) == 0 or env_id.max() >= self.num_envs or env_id.min() < 0:
-            return False
-        if len(env_id) > 1 and np.unique(env_id).size != len(env_id):
-            return False                      # one env twice: the loop decides which one counts
-        episode = arrays.to_numpy(msg.episode, np.int64)
-        step = arrays.to_numpy(msg.step, np.int64)
-        action = arrays.to_numpy(msg.action, np.int64)
-        if not (np.array_equal(episode, self.episode[env_id])
-                and np.array_equal(step, self.env.episode_steps[env_id])):
-            return False
-        if self.mode == "lockstep" and self.answered[env_id].any():
-            return False
-        ending = self.terminated[env_id] | self.truncated[env_id]
-        if not (ending | ((action >= 0) & (action < self.env.num_actions))).all():
-            return False
-        self.action[env_id] = action
-        self.answered[env_id] = True
-        return True
-
-    def _check_action(self, env_id, episode, step, action):
-        """None if the action entry may be applied, else why it is dropped."""
-        if env_id >= self.num_envs:
-            return "unknown_env"
-        current_episode, current_step = self.episode[env_id], self.env.episode_steps[env_id]
-        if episode < current_episode or (episode == current_episode and step < current_step):
-            return "stale"
-        if episode > current_episode or step > current_step:
-            return "future"
-        if self.mode == "lockstep" and self.answered[env_id]:
-            return "duplicate"
-        ending = self.terminated[env_id] or self.truncated[env_id]
-        if not ending and not 0 <= action < self.env.num_actions:
-            return "out_of_range"
-        return None
 
     def _drop(self, reason, count, detail):
         self.dropped[reason] += count
