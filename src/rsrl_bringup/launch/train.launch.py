@@ -1,4 +1,4 @@
-"""ROS 2 launch file of the training graph (needs a full ROS install with launch_ros):
+"""ROS 2 launch file of the training graph (`make setup` installs `ros2 launch`; see the README):
 
     ros2 launch rsrl_bringup train.launch.py env:=CartPole algorithm:=r_ac beta:=-0.001 episodes:=500
 
