@@ -40,6 +40,8 @@ def test_launch_train_runs_to_completion(tmp_path):
     out = run.output
     assert run.popen.returncode == 0, out[-3000:]
     assert "[agent]" in out and "[env]" in out and "train episode 5:" in out, out[-3000:]
+    # progress from the agent's EpisodeSummary messages (launch_graph.TrainingProgress)
+    assert "[rsrl] training 5/5 episodes (100%), mean return" in out, out[-3000:]
     assert "launch_done.rsrl_agent" in out                      # the namespace reached the nodes
     assert "[env]   " in out and "shutting down after" in out    # the env was stopped cleanly too
     assert list((tmp_path / "ckpt").glob("agent_*.pt"))

@@ -1,6 +1,7 @@
 """`rsrl launch`: start the rsrl node graph the way `ros2 run` would, stop it on Ctrl-C.
 
-For pip-only setups without `ros2 launch`. Each node is found like `ros2 run PKG EXE` finds it
+For setups without `ros2 launch`. Progress lines come from the agent's EpisodeSummary messages
+(TrainingProgress), not from its log text. Each node is found like `ros2 run PKG EXE` finds it
 (ament index -> <prefix>/lib/<pkg>/<exe>) and started with
 `--ros-args -p name:=value ... [-r __ns:=NAMESPACE]`. Every output line of a child is prefixed
 with its name. `rsrl launch train` exits when the agent has trained its episodes (the agent node
@@ -20,6 +21,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
@@ -29,7 +31,6 @@ from rsrl_common.env_spec import ENV_KINDS
 # which `rsrl launch --help` must not wait for; a test keeps the two equal)
 ALGORITHMS = ("r_reinforce", "reinforce_baseline", "r_ac")
 STOP_GRACE_SECONDS = 10.0
-_EPISODE_LINE = re.compile(r"train episode (\d+): return ([-\d.e+]+), mean of last \d+ ([-\d.e+na]+)")
 
 
 @dataclass
@@ -140,6 +141,49 @@ class Child:
                 pass
 
 
+class TrainingProgress:
+    """Training progress read from the agent's EpisodeSummary messages (data, not its log text):
+    a line every `every` training episodes with the mean return of the last `window`."""
+
+    def __init__(self, namespace: str, episodes: int, say, window: int = 20):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
+        from rsrl_msgs.msg import EpisodeSummary
+
+        self.episodes, self.say = episodes, say
+        self.every = max(1, episodes // 20)
+        self.returns: deque = deque(maxlen=window)
+        self.latest = 0               # training episodes reported by the agent so far
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("rsrl_launch_progress", namespace=namespace or "/",
+                                      context=self.context)
+        self.node.create_subscription(EpisodeSummary, EPISODE_SUMMARY, self.on_summary, STREAM_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def on_summary(self, msg) -> None:
+        if msg.mode != "train":
+            return
+        self.returns.append(msg.episode_return)
+        self.latest = n = int(msg.training_episodes)
+        if n % self.every == 0 or n == self.episodes:
+            mean = sum(self.returns) / len(self.returns)
+            self.say(f"[rsrl] training {n}/{self.episodes} episodes ({100.0 * n / self.episodes:.0f}%), "
+                     f"mean return {mean:.1f}")
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+        self.thread.join(2.0)
+
+
 class Launcher:
     def __init__(self, graph: List[NodeSpec], namespace: str = "", episodes: Optional[int] = None,
                  out=sys.stdout, echo=None, log_path=None):
@@ -149,6 +193,7 @@ class Launcher:
         self.echo = echo
         self.log = open(log_path, "a", buffering=1) if log_path else None
         self.children: List[Child] = []
+        self.progress: Optional[TrainingProgress] = None
         self._lock = threading.Lock()
         width = max(len(s.key) for s in graph)
         self._prefix = {s.key: f"[{s.key}]".ljust(width + 3) for s in graph}
@@ -167,11 +212,6 @@ class Launcher:
                     self.log.write(prefix + line + "\n")
             if self.echo is None or self.echo(child.spec.key, line):
                 self.say(prefix + line)
-            match = _EPISODE_LINE.search(line) if child.spec.key == "agent" and self.episodes else None
-            if match:
-                n = int(match.group(1))
-                self.say(f"[rsrl] training {n}/{self.episodes} episodes "
-                         f"({100.0 * n / self.episodes:.0f}%), mean return {match.group(3)}")
         child.popen.stdout.close()
 
     def start(self) -> None:
@@ -183,6 +223,8 @@ class Launcher:
         for child in self.children:
             child.thread = threading.Thread(target=self._pump, args=(child,), daemon=True)
             child.thread.start()
+        if self.episodes:   # after the forks: rclpy starts threads of its own
+            self.progress = TrainingProgress(self.namespace, self.episodes, self.say)
 
     def wait(self, until_key: str = "agent") -> int:
         """Block until the `until_key` child exits (its code) or another child dies (1)."""
@@ -213,6 +255,9 @@ class Launcher:
         for child in self.children:
             if child.thread is not None:
                 child.thread.join(2.0)
+        if self.progress is not None:
+            self.progress.close()
+            self.progress = None
         if self.log is not None:
             self.log.close()
             self.log = None
