@@ -435,14 +435,16 @@ def test_sweep_reports_one_row_per_length_from_episodes_that_ran_with_it(tmp_pat
 
 def test_start_sweep_service_and_a_refused_length(tmp_path):
     bag_dir = tmp_path / "bags"
-    env = env_node(tmp_path, "-p", "max_episode_steps:=10")
     ev = eval_node(tmp_path, bag_dir, "-p", "sweep_pole_lengths:=[0.4, 99.0]",
                    "-p", "sweep_episodes:=2", "-p", "exit_when_done:=true")
+    env = None
     try:
         with spinning_node("scripted_agent") as node:
             agent = ScriptedAgent(node, seed=3)
-            # Before the agent answers anything, so the first sweep is surely still running.
+            # Before the env runs: the evaluator cannot know its length range yet (once it has
+            # seen a step, 99 m is refused at the start: test_ros2_cli), so the env refuses it.
             answers = [call_trigger(node, "eval/start_sweep", ev) for _ in range(2)]
+            env = env_node(tmp_path, "-p", "max_episode_steps:=10")
             refusals = {name: set_parameter(node, "rsrl_eval", name, value) for name, value in (
                 ("alphas", [0.1, 1.5]), ("sweep_pole_lengths", [0.3, 0.3]),
                 ("bag_dir", "/elsewhere"), ("report_period", 0.0), ("env_node", "9 bad"))}
@@ -452,7 +454,8 @@ def test_start_sweep_service_and_a_refused_length(tmp_path):
             wait_for(lambda: not ev.alive(), 60, "the evaluator to stop on the refusal")
     finally:
         ev.interrupt()
-        env.interrupt()
+        if env is not None:
+            env.interrupt()
 
     for name, result in refusals.items():
         assert not result.successful and result.reason, name

@@ -31,8 +31,8 @@ from rclpy.parameter import Parameter
 from rsrl_common import arrays
 from rsrl_common.lifecycle import run
 from rsrl_common.env_spec import ENV_SPECS
-from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, check_finite_in_range,
-                                    declare, describe, validate_changes)
+from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, declare, describe,
+                                    validate_changes)
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
 
@@ -152,11 +152,6 @@ class AgentNode(Node):
         validate_changes(self, validators={
             "mode": check_choice(MODES), "after_training": check_choice(AFTER_TRAINING),
         }, on_changed=self.on_parameters_set)
-        for name, value in (("gamma", self.gamma), ("lr_actor", self.lr_actor), ("lr_critic", self.lr_critic)):
-            high = 1.0 if name == "gamma" else 10.0
-            reason = check_finite_in_range(value, 1e-6 if name == "gamma" else 0.0, high)
-            if reason is not None:
-                raise SystemExit(f"parameter {name} {reason}")
 
     def on_parameters_set(self, parameters: list[Parameter]):
         for p in parameters:

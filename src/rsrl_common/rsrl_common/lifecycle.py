@@ -1,10 +1,12 @@
 """Start a node, spin it, and stop it cleanly on Ctrl-C (SIGINT) or SIGTERM.
 
 rclpy's own signal handler shuts the context down before our code runs, so a node could no
-longer log its final summary. We take SIGINT/SIGTERM ourselves: the node gets `on_shutdown()`
-while its context is still valid, then it is destroyed and rclpy shut down; the exit code is 0.
-Python only raises KeyboardInterrupt between bytecodes, so the executor is spun with a short
-timeout: a node with nothing to do still notices Ctrl-C within SPIN_TIMEOUT seconds.
+longer log its final summary. We take SIGINT/SIGTERM ourselves: the handler only records the
+request (an exception raised from it could land inside rclpy's C++ calls, e.g. while a message
+is taken, and surface there as a RuntimeError), the spin loop sees it within SPIN_TIMEOUT seconds,
+the node gets `on_shutdown()` while its context is still valid, then it is destroyed and rclpy
+shut down; the exit code is 0. The handler is installed even if SIGINT was inherited as ignored
+(a background job of a non-interactive shell), as rclpy's own would be.
 """
 from __future__ import annotations
 
@@ -17,20 +19,27 @@ from rclpy.signals import SignalHandlerOptions
 SPIN_TIMEOUT = 0.2  # s
 
 
-def _raise_keyboard_interrupt(signum, frame):
-    raise KeyboardInterrupt
+_stop_requested = False
+
+
+def _request_stop(signum, frame):
+    global _stop_requested
+    _stop_requested = True
 
 
 def run(node_factory, args=None) -> int:
+    global _stop_requested
+    _stop_requested = False
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
     node = None
     code = 0
     try:
         node = node_factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not _stop_requested:
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

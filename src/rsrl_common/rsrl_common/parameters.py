@@ -132,6 +132,19 @@ def check_finite_in_range(value, low: float, high: float, unit: str = "") -> str
 Validator = Callable[[object], "str | None"]
 
 
+def range_validator(descriptor: ParameterDescriptor) -> "Validator | None":
+    """The validator of a descriptor's numeric range: the numbers are written once, in the
+    descriptor (rclpy checks the range too; this adds the NaN/inf/type reasons in one wording)."""
+    if descriptor.floating_point_range:
+        r = descriptor.floating_point_range[0]
+        return lambda v: check_finite_in_range(v, r.from_value, r.to_value)
+    if descriptor.integer_range:
+        r = descriptor.integer_range[0]
+        return lambda v: (f"must be an integer, got {v!r}" if isinstance(v, bool) or not isinstance(v, int)
+                          else check_finite_in_range(v, r.from_value, r.to_value))
+    return None
+
+
 def _same(a, b) -> bool:
     if isinstance(a, (list, tuple)) or hasattr(a, "tolist"):
         return list(a) == list(b) if b is not None else False
@@ -142,7 +155,8 @@ def validate_changes(node: Node, validators: dict[str, Validator], frozen: dict[
                      on_changed: Callable[[list[Parameter]], None] | None = None):
     """Register the node's on-set callback (and its post-set callback `on_changed`).
 
-    validators: name -> function returning None (accept) or a reason (refuse).
+    validators: name -> function returning None (accept) or a reason (refuse); a parameter without
+    one is checked against its descriptor's range (range_validator).
     frozen: name -> reason why it cannot change right now (refused with that reason); parameters
     that can never change are read_only in their descriptors instead.
     on_changed: called after a successful set with the parameters whose value really changed.
@@ -159,6 +173,8 @@ def validate_changes(node: Node, validators: dict[str, Validator], frozen: dict[
             if frozen and p.name in frozen:
                 return SetParametersResult(successful=False, reason=f"{p.name}: {frozen[p.name]}")
             check = validators.get(p.name)
+            if check is None and node.has_parameter(p.name):
+                check = range_validator(node.describe_parameter(p.name))
             if check is not None:
                 reason = check(p.value)
                 if reason is not None:

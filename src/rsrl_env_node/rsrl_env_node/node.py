@@ -29,8 +29,8 @@ from rclpy.parameter import Parameter
 from rsrl_common import arrays
 from rsrl_common.lifecycle import run
 from rsrl_common.env_spec import ENV_SPECS
-from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, check_finite_in_range,
-                                    declare, describe, validate_changes)
+from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, declare, describe,
+                                    validate_changes)
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_QOS
 from rsrl_env_node import lockstep
 from rsrl_env_node.vector_env import (DEFAULT_MAX_EPISODE_STEPS, LENGTH_CONVENTIONS, MODELS,
@@ -122,9 +122,7 @@ class EnvNode(Node):
                                     double_array_names=["pole_length_range"])
         validate_changes(self, validators={
             "pole_length": self._check_pole_length_change,
-            "pole_length_range": self._check_length_range,
-            "rate_hz": lambda v: check_finite_in_range(v, 0.1, 10_000.0, "Hz"),
-            "resend_period": lambda v: check_finite_in_range(v, 0.05, 60.0, "s"),
+            "pole_length_range": self._check_length_range,   # rate_hz, resend_period: their ranges
         }, on_changed=self.on_parameters_set)
 
     def _check_pole_length_change(self, value):
