@@ -240,13 +240,22 @@ def test_realtime_mode_advances_by_itself_holding_the_last_action(tmp_path):
     # With action 0 held, the core gives the same trajectory.
     from rsrl_env_node.vector_env import make_vector_env
     # (The first steps may go out before the subscription matches: realtime waits for nobody.)
+    # (On a loaded machine the subscription may match only after episode 0: the core then
+    # follows the env node through its resets, which continue the same seeded stream.)
     core = make_vector_env("Acrobot", seed=3)
     core.reset()
-    compared = 0
-    for t in range(1, max(s for e, s in steps if e == 0) + 1):
-        obs, *_ = core.step(np.array([0]))
-        if (0, t) in steps:
-            np.testing.assert_array_equal(np.asarray(steps[(0, t)].observation), obs[0].astype(np.float64))
+    compared, episode, t = 0, 0, 0
+    while (episode, t) < max(steps):
+        obs, _, terminated, truncated = core.step(np.array([0]))
+        t += 1
+        if terminated[0] or truncated[0]:
+            if (episode, t) in steps:
+                np.testing.assert_array_equal(np.asarray(steps[(episode, t)].observation), obs[0].astype(np.float64))
+                compared += 1
+            obs = core.reset(mask=np.array([True]))
+            episode, t = episode + 1, 0
+        if (episode, t) in steps:
+            np.testing.assert_array_equal(np.asarray(steps[(episode, t)].observation), obs[0].astype(np.float64))
             compared += 1
     assert compared >= 10
 
