@@ -11,7 +11,7 @@ what lets the node move on, so the agent always sees every final observation fir
 
 - lockstep: the environments advance only when, for every one of them, the action answering its
   current (episode, step) has arrived. Stale, duplicated, future and invalid actions are dropped,
-  counted and logged (rate-limited), never applied. With no answer for `resend_period` seconds the
+  counted and logged (rate-limited), never applied (the rules: rsrl_env_node.lockstep). With no answer for `resend_period` seconds the
   current step message is published again, so an agent that starts late, or lost a message,
   picks the loop up.
 - realtime: a timer advances the environments at `rate_hz`, holding each environment's last
@@ -28,17 +28,17 @@ from rclpy.parameter import Parameter
 
 from rsrl_common import arrays
 from rsrl_common.lifecycle import run
-from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
-                                    describe, validate_changes)
+from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, declare, describe,
+                                    validate_changes)
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_QOS
+from rsrl_env_node import lockstep
 from rsrl_env_node.vector_env import (DEFAULT_MAX_EPISODE_STEPS, LENGTH_CONVENTIONS, MODELS,
                                       check_pole_length, make_vector_env, pole_length_range)
 from rsrl_msgs.msg import Action, EnvStep
 from rsrl_msgs.srv import Reset
 
 MODES = ("lockstep", "realtime")
-PHYSICAL_RATE_HZ = {"CartPole": 50.0, "Acrobot": 5.0}  # 1 / integration time step (0.02 s, 0.2 s)
-NOMINAL_POLE_LENGTH = {"CartPole": 0.5, "Acrobot": 1.0}  # m
 
 
 class EnvNode(Node):
@@ -80,24 +80,25 @@ class EnvNode(Node):
     def _declare_parameters(self):
         self.kind = declare(self, "env", "CartPole", describe(
             "Which environment to simulate (gymnasium CartPole-v1 or Acrobot-v1 physics).",
-            read_only=True, choices=MODELS))
-        if self.kind not in MODELS:
-            raise SystemExit(f"parameter env must be one of {list(MODELS)}, got {self.kind!r}")
+            read_only=True, choices=MODELS), check=check_choice(MODELS))
+        spec = ENV_SPECS[self.kind]
         low, high = pole_length_range(self.kind)
-        declare(self, "pole_length", NOMINAL_POLE_LENGTH[self.kind], describe(
+        declare(self, "pole_length", spec.nominal_length, describe(
             "Pole length in metres (CartPole: half-length `length`, nominal 0.5; Acrobot: "
             "LINK_LENGTH_1, nominal 1.0). Changeable at any time; applied at the start of each "
             "environment's next episode; the value in force is stamped on every step message.",
-            float_range=(low, high), constraints="an integer value is taken as that number of metres"))
+            float_range=(low, high), constraints="an integer value is taken as that number of metres; "
+            "refused while pole_length_range is active"), check=lambda v: check_pole_length(self.kind, v))
         declare(self, "length_convention", "consistent", describe(
             "How a pole length change enters the physics: 'consistent' keeps it physically "
             "consistent (CartPole's polemass_length follows); 'paper' reproduces the authors' code "
             "(only CartPole's `length` / Acrobot's LINK_LENGTH_1 change).",
-            read_only=True, choices=LENGTH_CONVENTIONS))
+            read_only=True, choices=LENGTH_CONVENTIONS), check=check_choice(LENGTH_CONVENTIONS))
         declare(self, "pole_length_range", [0.0, 0.0], describe(
             "Domain randomisation: [low, high] in metres to draw each episode's pole length "
             "uniformly from (overrides pole_length); [0, 0] turns it off. Applied at the next reset.",
-            constraints=f"low <= high within [{low}, {high}] m, or [0, 0]"))
+            constraints=f"low <= high within [{low}, {high}] m, or [0, 0]; integers are taken as metres"),
+            check=self._check_length_range)
         self.seed = declare(self, "seed", 0, describe(
             "Seed of the environments' reset streams (environment i uses seed + i, as gymnasium).",
             read_only=True, int_range=(0, 2**31 - 1)))
@@ -109,24 +110,27 @@ class EnvNode(Node):
             read_only=True, int_range=(1, 4096)))
         self.mode = declare(self, "mode", "lockstep", describe(
             "'lockstep': advance when the answering actions arrive; 'realtime': advance at rate_hz "
-            "holding the last action.", read_only=True, choices=MODES))
-        if self.mode not in MODES:
-            raise SystemExit(f"parameter mode must be one of {list(MODES)}, got {self.mode!r}")
-        declare(self, "rate_hz", PHYSICAL_RATE_HZ[self.kind], describe(
+            "holding the last action.", read_only=True, choices=MODES), check=check_choice(MODES))
+        declare(self, "rate_hz", spec.physical_rate_hz, describe(
             "realtime mode: steps per second (default: the physics' own rate, CartPole 50, Acrobot 5).",
             float_range=(0.1, 10_000.0)))
         declare(self, "resend_period", 1.0, describe(
             "lockstep mode: seconds without an answer after which the current step message is "
             "published again.", float_range=(0.05, 60.0)))
 
-        accept_integers_for_doubles(self, ["pole_length", "rate_hz", "resend_period"])
+        accept_integers_for_doubles(self, ["pole_length", "rate_hz", "resend_period"],
+                                    double_array_names=["pole_length_range"])
         validate_changes(self, validators={
-            "pole_length": lambda v: check_pole_length(self.kind, v),
-            "pole_length_range": self._check_length_range,
-            "rate_hz": lambda v: check_finite_in_range(v, 0.1, 10_000.0, "Hz"),
-            "resend_period": lambda v: check_finite_in_range(v, 0.05, 60.0, "s"),
-        }, frozen={})
-        self.add_post_set_parameters_callback(self.on_parameters_set)
+            "pole_length": self._check_pole_length_change,
+            "pole_length_range": self._check_length_range,   # rate_hz, resend_period: their ranges
+        }, on_changed=self.on_parameters_set)
+
+    def _check_pole_length_change(self, value):
+        randomised = self._length_range(self.get_parameter("pole_length_range").value)
+        if randomised is not None:
+            return (f"would be ignored: pole_length_range {list(randomised)} m draws each episode's "
+                    "length; set pole_length_range to [0.0, 0.0] first")
+        return check_pole_length(self.kind, value)
 
     def _check_length_range(self, value):
         try:
@@ -214,59 +218,24 @@ class EnvNode(Node):
             self._drop("malformed", n or 1, "arrays of different lengths "
                        f"(env_id {n}, episode {len(msg.episode)}, step {len(msg.step)}, action {len(msg.action)})")
             return
-        if self._apply_if_all_valid(msg):
-            if self.mode == "lockstep" and self.answered.all():
-                self.advance()
-            return
-        for env_id, episode, step, action in zip(msg.env_id, msg.episode, msg.step, msg.action):
-            reason = self._check_action(env_id, episode, step, action)
-            if reason is not None:
-                self._drop(reason, 1, f"env {env_id} episode {episode} step {step} action {action}")
-                continue
-            self.action[env_id] = action
-            self.answered[env_id] = True
+        env_id, episode, step, action = (arrays.to_numpy(a, np.int64)
+                                         for a in (msg.env_id, msg.episode, msg.step, msg.action))
+        codes = lockstep.classify(
+            env_id, episode, step, action, current_episode=self.episode,
+            current_step=self.env.episode_steps, answered=self.answered,
+            ending=self.terminated | self.truncated, num_actions=self.env.num_actions,
+            lockstep=self.mode == "lockstep")
+        applied = lockstep.last_per_env(env_id, codes == lockstep.ACCEPTED)
+        self.action[env_id[applied]] = action[applied]
+        self.answered[env_id[applied]] = True
+        if len(applied) < n:
+            for code in np.unique(codes[codes != lockstep.ACCEPTED]):
+                dropped = np.flatnonzero(codes == code)
+                i = dropped[0]
+                self._drop(lockstep.REASONS[code - 1], len(dropped),
+                           f"env {env_id[i]} episode {episode[i]} step {step[i]} action {action[i]}")
         if self.mode == "lockstep" and self.answered.all():
             self.advance()
-
-    def _apply_if_all_valid(self, msg: Action) -> bool:
-        """Fast path (the usual answer): if every entry passes _check_action, apply them all at
-        once with numpy and return True; otherwise apply nothing (the per-entry loop then drops
-        and counts the bad entries exactly as it always did)."""
-        env_id = arrays.to_numpy(msg.env_id, np.int64)
-        if len(env_id) == 0 or env_id.max() >= self.num_envs or env_id.min() < 0:
-            return False
-        if len(env_id) > 1 and np.unique(env_id).size != len(env_id):
-            return False                      # one env twice: the loop decides which one counts
-        episode = arrays.to_numpy(msg.episode, np.int64)
-        step = arrays.to_numpy(msg.step, np.int64)
-        action = arrays.to_numpy(msg.action, np.int64)
-        if not (np.array_equal(episode, self.episode[env_id])
-                and np.array_equal(step, self.env.episode_steps[env_id])):
-            return False
-        if self.mode == "lockstep" and self.answered[env_id].any():
-            return False
-        ending = self.terminated[env_id] | self.truncated[env_id]
-        if not (ending | ((action >= 0) & (action < self.env.num_actions))).all():
-            return False
-        self.action[env_id] = action
-        self.answered[env_id] = True
-        return True
-
-    def _check_action(self, env_id, episode, step, action):
-        """None if the action entry may be applied, else why it is dropped."""
-        if env_id >= self.num_envs:
-            return "unknown_env"
-        current_episode, current_step = self.episode[env_id], self.env.episode_steps[env_id]
-        if episode < current_episode or (episode == current_episode and step < current_step):
-            return "stale"
-        if episode > current_episode or step > current_step:
-            return "future"
-        if self.mode == "lockstep" and self.answered[env_id]:
-            return "duplicate"
-        ending = self.terminated[env_id] or self.truncated[env_id]
-        if not ending and not 0 <= action < self.env.num_actions:
-            return "out_of_range"
-        return None
 
     def _drop(self, reason, count, detail):
         self.dropped[reason] += count
