@@ -98,10 +98,15 @@ class AgentNode(Node):
         self.gamma = declare(self, "gamma", 0.99, describe(
             "Discount factor (also used for EpisodeSummary.discounted_return)." + fixed,
             read_only=True, float_range=(1e-6, 1.0)))
-        self.lr_actor = declare(self, "lr_actor", 0.01, describe(
-            "Actor (policy) Adam learning rate alpha." + fixed, read_only=True, float_range=(0.0, 10.0)))
-        self.lr_critic = declare(self, "lr_critic", 0.002, describe(
-            "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline)." + fixed, read_only=True,
+        # The defaults depend on the algorithm (algorithms/defaults.py; each learns CartPole, see
+        # bench/bench_defaults.py): R-AC needs a critic ten times faster than its actor.
+        from rsrl_agent_node.algorithms.defaults import DEFAULTS, describe_defaults
+        self.lr_actor = declare(self, "lr_actor", DEFAULTS[self.algorithm]["lr_actor"], describe(
+            "Actor (policy) Adam learning rate alpha. Default per algorithm: "
+            + describe_defaults("lr_actor") + "." + fixed, read_only=True, float_range=(0.0, 10.0)))
+        self.lr_critic = declare(self, "lr_critic", DEFAULTS[self.algorithm]["lr_critic"], describe(
+            "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline). Default per algorithm: "
+            + describe_defaults("lr_critic") + "." + fixed, read_only=True,
             float_range=(0.0, 10.0)))
         self.weight_form = declare(self, "weight_form", "alg1", describe(
             "r_reinforce's weight: 'alg1' = (1/beta) e^{beta R_t}, the paper's Alg. 1 (its constant "

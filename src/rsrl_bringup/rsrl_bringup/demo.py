@@ -30,7 +30,8 @@ def demo_graph(args) -> list[NodeSpec]:
             "env": "CartPole", "seed": args.seed, "max_episode_steps": 200, "mode": "lockstep"}),
         NodeSpec("agent", "rsrl_agent_node", "agent_node", "rsrl_agent", {
             "env": "CartPole", "algorithm": args.algorithm, "beta": float(args.beta),
-            "lr_actor": float(args.lr_actor), "seed": args.seed, "mode": "train",
+            **({} if args.lr_actor is None else {"lr_actor": float(args.lr_actor)}),
+            "seed": args.seed, "mode": "train",
             "max_episodes": args.train_episodes, "after_training": "eval",
             "log_every": max(1, args.train_episodes // 12)}),
         NodeSpec("eval", "rsrl_eval_node", "eval_node", "rsrl_eval", {
@@ -140,7 +141,8 @@ def add_arguments(parser) -> None:
                         help="evaluation pole lengths in metres (CartPole half-length)")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default="r_reinforce", help="learning algorithm")
     parser.add_argument("--beta", type=float, default=-0.1, help="risk parameter (< 0 risk-averse)")
-    parser.add_argument("--lr-actor", type=float, default=0.01, help="actor learning rate alpha")
+    parser.add_argument("--lr-actor", type=float, default=None,
+                        help="actor learning rate alpha (default: the agent node's default for the algorithm)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the env and the agent")
     parser.add_argument("--bag-dir", default="bags", help="where the evaluator writes the bag and report")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",

@@ -51,7 +51,7 @@ _COMMON: Dict[str, Any] = {
 
 # R-AC as derived here (Alg. 2, variant "paper") learns only with a critic faster than the actor:
 # see the diagnosis in README "R-AC: why it collapsed". The authors use one lr for both.
-AC_CRITIC_LR_RATIO = 4.0
+AC_CRITIC_LR_RATIO = 10.0
 
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {

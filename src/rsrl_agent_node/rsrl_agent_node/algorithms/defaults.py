@@ -2,7 +2,7 @@
 and the README's examples. Each learns CartPole with the 200-step cap over 10 seeds; the figures
 are measured by bench/bench_defaults.py (README "Defaults that learn").
 
-R-AC's critic learns LR_CRITIC_RATIO times faster than its actor. With one lr for both (the
+R-AC's critic learns ten times faster than its actor. With one lr for both (the
 authors' choice) Alg. 2 as derived here learns slowly or not at all, and with the actor faster
 than the critic (0.01 / 0.002, the old defaults) the policy collapses to one action within a few
 hundred episodes: README "R-AC: why it collapsed" has the measurements.
@@ -14,10 +14,10 @@ from typing import Dict
 DEFAULTS: Dict[str, Dict[str, float]] = {
     "r_reinforce": {"lr_actor": 0.01, "lr_critic": 0.002},          # lr_critic unused
     "reinforce_baseline": {"lr_actor": 0.01, "lr_critic": 0.01},
-    "r_ac": {"lr_actor": 0.0005, "lr_critic": 0.002},
+    "r_ac": {"lr_actor": 0.00025, "lr_critic": 0.0025},
 }
 
 
-def default_lr(algorithm: str, which: str) -> float:
-    """DEFAULTS[algorithm][which] ("lr_actor" | "lr_critic") for a canonical algorithm name."""
-    return DEFAULTS[algorithm][which]
+def describe_defaults(which: str) -> str:
+    """'r_reinforce 0.01, reinforce_baseline 0.01, r_ac 0.00025' for which = "lr_actor" | "lr_critic"."""
+    return ", ".join(f"{algorithm} {values[which]:g}" for algorithm, values in DEFAULTS.items())
