@@ -21,6 +21,7 @@ from pathlib import Path
 from rsrl_bringup.launch_graph import Launcher, NodeSpec, apply_overrides
 
 DEFAULT_LENGTHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+SPIN_TIMEOUT = 0.1  # s: how soon the watcher's spin thread notices close()
 
 
 def demo_graph(args) -> list[NodeSpec]:
@@ -57,11 +58,21 @@ class Watcher:
         self.start_sweep = self.node.create_client(Trigger, "eval/start_sweep")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, name="rsrl_demo_spin", daemon=True)
         self.sweep_requested = False
         self.eval_seen = 0
         self.train_returns: list[float] = []
         self.started = time.monotonic()
+
+    def _spin(self) -> None:
+        # Not executor.spin(): rclpy 7.1's Executor.shutdown() does not wait for a spin running in
+        # another thread (its wait is skipped once _is_shutdown is set) and destroys the guard
+        # condition that spin is waiting on; the node and the context then go while that thread
+        # is inside rcl_wait, and the process aborts at exit ("terminate called without an
+        # active exception", exit 134). A loop we can stop and join is shut down in order.
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=SPIN_TIMEOUT)
 
     def on_summary(self, msg) -> None:
         if msg.mode == "train":
@@ -93,8 +104,12 @@ class Watcher:
         return f"{time.monotonic() - self.started:.0f} s elapsed"
 
     def close(self) -> None:
+        """Stop the spin thread and wait for it, then executor, node and context, in that order."""
         import rclpy
 
+        self._stop.set()
+        if self.thread.is_alive():
+            self.thread.join()
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
@@ -156,6 +171,13 @@ def main(args) -> int:
     log_path = bag_dir / f"demo_{time.strftime('%Y%m%d-%H%M%S')}.log"
     launcher = Launcher(graph, episodes=args.train_episodes, echo=_worth_showing, log_path=log_path)
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    stopped_by = {}
+
+    def on_sigterm(signum, frame):  # SIGTERM stops the graph exactly like Ctrl-C does
+        stopped_by["signal"] = signum
+        raise KeyboardInterrupt
+
+    previous_sigterm = signal.signal(signal.SIGTERM, on_sigterm)
     watcher = None
     code = 130
     try:
@@ -168,12 +190,15 @@ def main(args) -> int:
         watcher.thread.start()
         code = launcher.wait("eval")
     except KeyboardInterrupt:
+        code = 128 + stopped_by.get("signal", signal.SIGINT)  # 130 Ctrl-C, 143 SIGTERM
         launcher.say("[rsrl] interrupted: stopping every node")
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second signal must not cut the cleanup
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         launcher.stop()
         if watcher is not None:
             watcher.close()
+        signal.signal(signal.SIGTERM, previous_sigterm)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if code != 0:
         launcher.say(f"[rsrl] demo failed (exit code {code})")

@@ -2,7 +2,8 @@
 
 rclpy's own signal handler shuts the context down before our code runs, so a node could no
 longer log its final summary. We take SIGINT/SIGTERM ourselves: the node gets `on_shutdown()`
-while its context is still valid, then it is destroyed and rclpy shut down; the exit code is 0.
+while its context is still valid, then the executor, the node and rclpy are shut down in that
+order; the exit code is 0 (a node that stops itself with SystemExit(code) exits with that code).
 Python only raises KeyboardInterrupt between bytecodes, so the executor is spun with a short
 timeout: a node with nothing to do still notices Ctrl-C within SPIN_TIMEOUT seconds.
 """
@@ -25,6 +26,7 @@ def run(node_factory, args=None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     node = None
+    executor = None
     code = 0
     try:
         node = node_factory()
@@ -44,6 +46,13 @@ def run(node_factory, args=None) -> int:
             shutdown = getattr(node, "on_shutdown", None)
             if shutdown is not None:
                 shutdown()
+        # Teardown in order, each before what it uses: the executor (its guard conditions live
+        # in the context), the node (its DDS entities), then the context. Leaving the executor
+        # to the garbage collector at interpreter exit can destroy its guard conditions after
+        # the context is gone.
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
