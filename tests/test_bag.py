@@ -177,14 +177,14 @@ def test_acrobot_joint_state_and_object_messages(tmp_path):
 def test_own_reader_episodes(run_bag):
     c = read_bag(run_bag)
     assert not c.truncated and c.truncation_error is None
-    assert list(c.episodes) == [(0, 0), (0, 1), (0, 2), (0, 3)]
+    assert list(c.episodes) == [(0, 0, 0), (0, 0, 1), (0, 0, 2), (0, 0, 3)]  # no run id: run 0
     for ep, n in enumerate(LENGTHS):
-        e = c.episodes[(0, ep)]
+        e = c.episodes[(0, 0, ep)]
         assert e.steps == list(range(n + 1)) and e.episode_return == float(n)
         assert e.actions == [t % 2 for t in range(n)] and e.action_steps == list(range(n))
         assert e.pole_length == POLES[ep] and e.finished and e.summary["episode"] == ep
         assert e.env_kind == "CartPole" and len(e.observations[0]) == 4
-    assert c.episodes[(0, 2)].truncated and not c.episodes[(0, 2)].terminated
+    assert c.episodes[(0, 0, 2)].truncated and not c.episodes[(0, 0, 2)].terminated
     assert c.returns_by_pole_length("eval") == {0.5: [3.0, 7.0], 1.0: [200.0, 5.0]}
     assert c.metadata["rsrl"]["algorithm"] == "r_reinforce"
     assert len(c.risk_reports) == 1 and c.risk_reports[0]["rows"][0]["num_episodes"] == 2
@@ -229,11 +229,11 @@ def test_flushed_episodes_visible_while_writing(tmp_path):
     for t in range(3):  # half an episode, still in memory
         w.write_env_step(env_step(1, t, 10))
     c = read_bag(path)  # the writer is still open: no footer yet
-    assert c.truncated and [k for k, e in c.episodes.items() if e.finished] == [(0, 0)]
-    assert c.episodes[(0, 0)].summary is not None
+    assert c.truncated and [k for k, e in c.episodes.items() if e.finished] == [(0, 0, 0)]
+    assert c.episodes[(0, 0, 0)].summary is not None
     with pytest.raises(TruncatedBagError) as info:
         read_bag(path, strict=True)
-    assert info.value.contents.episodes[(0, 0)].steps == [0, 1, 2, 3, 4]
+    assert info.value.contents.episodes[(0, 0, 0)].steps == [0, 1, 2, 3, 4]
     w.close()
     assert not read_bag(path).truncated
 
@@ -278,16 +278,16 @@ def test_sigkill_mid_episode(tmp_path, chunk_size):
     c = read_bag(path)
     assert c.truncated and "truncated" in c.truncation_error
     for ep, n in enumerate([3, 6, 9]):
-        e = c.episodes[(0, ep)]
+        e = c.episodes[(0, 0, ep)]
         assert e.finished and e.steps == list(range(n + 1)) and e.episode_return == float(n)
         assert e.summary is not None and e.summary["episode_return"] == float(n)
         assert e.actions == [t % 2 for t in range(n)]
     if chunk_size == 300:
-        partial = c.episodes[(0, 3)]
+        partial = c.episodes[(0, 0, 3)]
         assert not partial.finished and 0 < len(partial.steps) < 100
         assert partial.steps == list(range(len(partial.steps)))
     else:
-        assert (0, 3) not in c.episodes
+        assert (0, 0, 3) not in c.episodes
     assert [e.episode for e in c.finished_episodes()] == [0, 1, 2]
 
     # mcap's own streaming reader gets the same finished episodes out of the cut file
@@ -341,3 +341,81 @@ def test_foreign_mcap(tmp_path):
         w.finish()
     with pytest.raises(NotRsrlBagError, match=r"not an rsrl bag.*/chatter \[std_msgs/msg/String\]"):
         read_bag(path)
+
+
+def with_run(msg, run_id):
+    return {**msg, "run_id": run_id}
+
+
+def test_two_runs_of_the_env_node_stay_apart(tmp_path):
+    """Episode counters restart with each env node run; (run_id, env_id, episode) keeps the two
+    runs' episode 0 apart, and each run is listed in the bag's metadata."""
+    path = tmp_path / "two_runs.mcap"
+    runs = [(0x0123456789ABCDEF, 1_700_000_000_000_000_000, 3),
+            (0xFEDCBA9876543210, 1_700_000_100_000_000_000, 5)]
+    with BagWriter(path) as w:
+        for run_id, started_ns, length in runs:
+            w.write_run(run_id, started_ns, env_kind="CartPole", num_envs=1)
+            for t in range(length + 1):
+                w.write_env_step(with_run(env_step(0, t, length), run_id))
+                if t < length:
+                    w.write_action(with_run(action(0, t), run_id))
+            w.write_episode_summary(with_run(summary(0, length), run_id))
+    c = read_bag(path)
+    assert not c.problems, c.problems
+    assert list(c.episodes) == [(runs[0][0], 0, 0), (runs[1][0], 0, 0)]
+    assert c.run_ids == [runs[0][0], runs[1][0]]
+    assert [int(r["run_id"]) for r in c.runs] == c.run_ids
+    assert c.runs[1]["run_id_hex"] == "fedcba9876543210"
+    assert c.runs[0]["started"].startswith("2023-11-14T22:13:20") and c.runs[0]["env_kind"] == "CartPole"
+    for (run_id, _, length), ep in zip(runs, c.episodes.values()):
+        assert ep.run_id == run_id and ep.steps == list(range(length + 1))
+        assert ep.action_steps == list(range(length)) and ep.summary["episode_return"] == length
+    assert [ep.run_id for ep in c.episodes_of(0, 0)] == c.run_ids
+    assert c.returns_by_pole_length("eval") == {0.5: [3.0, 5.0]}
+
+
+def test_a_bag_without_run_ids_reads_as_run_0_and_reports_a_reused_key(tmp_path):
+    path = tmp_path / "old_style.mcap"
+    with BagWriter(path) as w:   # the env node restarted, without run ids: episode 0 twice
+        write_episode(w, 0, 3)
+        write_episode(w, 0, 4)
+    c = read_bag(path)
+    assert list(c.episodes) == [(0, 0, 0)] and c.runs == []
+    assert any("seen again after it ended" in p for p in c.problems)
+
+
+def test_unfinished_episodes_are_told_apart_abandoned_or_cut_off(tmp_path):
+    path = tmp_path / "abandoned.mcap"
+    w = BagWriter(path)
+    for t in range(3):                    # episode 0 abandoned at step 2 (an /env/reset)
+        w.write_env_step(env_step(0, t, 10))
+    write_episode(w, 1, 4)
+    for t in range(3):                    # episode 2 in progress when the bag is read
+        w.write_env_step(env_step(2, t, 10))
+    w.end_episode()
+    c = read_bag(path)
+    assert c.truncated and not c.still_being_written
+    assert c.unfinished_episodes() == {(0, 0, 0): "abandoned", (0, 0, 2): "cut off"}
+    assert f"of {c.file_size}" in c.truncation_error and c.readable_bytes <= c.file_size
+    w.close()
+
+
+def test_a_bag_growing_while_it_is_read_is_reported_as_still_being_written(tmp_path, monkeypatch):
+    import rsrl_eval_node.bag_reader as bag_reader
+
+    path = tmp_path / "growing.mcap"
+    w = BagWriter(path)
+    write_episode(w, 0, 3)
+    real_stream_reader = bag_reader.StreamReader
+
+    def reader_while_the_recorder_goes_on(*args, **kwargs):
+        write_episode(w, 1, 50)           # the recorder appends while we read
+        return real_stream_reader(*args, **kwargs)
+
+    monkeypatch.setattr(bag_reader, "StreamReader", reader_while_the_recorder_goes_on)
+    c = read_bag(path)
+    assert c.truncated and c.still_being_written
+    assert "still being written" in c.truncation_error and "reading stopped" not in c.truncation_error
+    assert c.episodes[(0, 0, 0)].finished
+    w.close()

@@ -101,6 +101,7 @@ class ScriptedAgent:
         action.episode = [k[1] for k, _ in answers]
         action.step = [k[2] for k, _ in answers]
         action.action = [a for _, a in answers]
+        action.run_id = msg.run_id  # as the agent node does: the run of the step answered
         for _ in range(repeat):
             self.action_pub.publish(action)
 
@@ -120,7 +121,7 @@ class ScriptedAgent:
     def _summarise(self, msg, i, ep_key, length, terminated):
         with self.lock:
             mode = self.mode_of(len(self.summaries))
-            summary = dict(env_id=ep_key[0], episode=ep_key[1], mode=mode,
+            summary = dict(run_id=int(msg.run_id), env_id=ep_key[0], episode=ep_key[1], mode=mode,
                            episode_return=self.returns[ep_key],
                            discounted_return=self.discounted[ep_key], length=length,
                            terminated=terminated, pole_length=float(msg.pole_length[i]),
@@ -326,7 +327,7 @@ def test_sigkill_loses_only_the_episode_in_progress_and_restart_writes_a_new_bag
             [first] = bag_files(bag_dir)
             # The evaluator may lag the loop a little; wait until it has flushed every finished
             # episode (it does so at each episode end: no close, no chunk size limit needed).
-            wait_for(lambda: finished_on_disk(first) >= {(s["env_id"], s["episode"]) for s in summaries},
+            wait_for(lambda: finished_on_disk(first) >= {(s["run_id"], s["env_id"], s["episode"]) for s in summaries},
                      30, "every finished episode on disk", process=ev)
             ev.kill()
             first_bytes = first.read_bytes()
@@ -334,13 +335,13 @@ def test_sigkill_loses_only_the_episode_in_progress_and_restart_writes_a_new_bag
             contents = read_bag(first)
             assert contents.truncated  # no footer: the writer never closed it
             for s in summaries:
-                ep = contents.episodes[(s["env_id"], s["episode"])]
+                ep = contents.episodes[(s["run_id"], s["env_id"], s["episode"])]
                 assert ep.finished and ep.summary is not None
                 assert ep.steps == list(range(s["length"] + 1))
                 assert ep.episode_return == pytest.approx(s["episode_return"], abs=1e-12)
                 assert ep.summary["episode_return"] == s["episode_return"]
             assert {k for k, ep in contents.episodes.items() if ep.finished} == {
-                (s["env_id"], s["episode"]) for s in summaries}
+                (s["run_id"], s["env_id"], s["episode"]) for s in summaries}
             # mcap's own streaming reader gets the same finished episodes up to the cut.
             try:
                 messages = read_with_mcap(first, seeking=False)
@@ -377,11 +378,11 @@ def test_sigkill_loses_only_the_episode_in_progress_and_restart_writes_a_new_bag
     assert len(second) == 1
     later = read_bag(second[0])
     assert not later.truncated
-    assert set(later.episodes).isdisjoint({(s["env_id"], s["episode"]) for s in summaries})
+    assert set(later.episodes).isdisjoint({(s["run_id"], s["env_id"], s["episode"]) for s in summaries})
     assert {k for k, ep in later.episodes.items() if ep.finished} == {
-        (s["env_id"], s["episode"]) for s in new}
+        (s["run_id"], s["env_id"], s["episode"]) for s in new}
     # The episode held at the kill continues in the new bag from where the new evaluator joined.
-    held = (0, summaries[-1]["episode"] + 1)
+    held = (summaries[-1]["run_id"], 0, summaries[-1]["episode"] + 1)
     assert later.episodes[held].steps[0] == 5 and later.episodes[held].finished
 
 
@@ -414,10 +415,17 @@ def test_sweep_reports_one_row_per_length_from_episodes_that_ran_with_it(tmp_pat
     assert row_counts == sorted(row_counts) and {1, 2, 3} <= set(row_counts)
 
     [bag] = bag_files(bag_dir)
-    report = json.loads(bag.with_suffix(".json").read_text())
-    assert report["sweep"]["status"] == "done"
+    report = json.loads(bag.with_name(bag.stem + ".sweep-1.json").read_text())
+    assert report["sweep"]["status"] == "done" and report["sweep"]["number"] == 1
     assert [(r["pole_length"], r["num_episodes"]) for r in report["rows"]] == [
         (0.3, 4), (0.5, 4), (0.7, 4)]
+    # The cumulative table keeps every eval episode, the ones outside the sweep too (0.45 m).
+    everything = json.loads(bag.with_suffix(".json").read_text())
+    counts = {r["pole_length"]: r["num_episodes"] for r in everything["rows"]}
+    assert counts.get(0.45, 0) >= 1 and all(counts[length] >= 4 for length in lengths)
+    assert everything["num_episodes"] == everything["eval_episodes_seen"] > report["num_episodes"]
+    assert [s["status"] for s in everything["sweeps"]] == ["done"]
+    assert (bag.stat().st_mode & 0o777) == (bag.with_suffix(".json").stat().st_mode & 0o777)
     for row, msg_row in zip(report["rows"], final.rows):
         assert row["mean"] == pytest.approx(msg_row.mean)
         assert row["cvar"] == pytest.approx(list(msg_row.cvar))
@@ -425,12 +433,12 @@ def test_sweep_reports_one_row_per_length_from_episodes_that_ran_with_it(tmp_pat
     episodes = episodes_from(read_with_mcap(bag))
     for row in report["rows"]:
         assert len(row["episodes"]) == 4
-        for env_id, episode in row["episodes"]:
+        for _run_id, env_id, episode in row["episodes"]:  # (run_id, env_id, episode)
             assert episodes[(env_id, episode)]["lengths"] == {row["pole_length"]}
     # Episodes at the start length 0.45 (before the sweep reached the env) and the one in
     # flight at each change are in the bag but in no row.
     assert any(ep["lengths"] == {0.45} and ep["done"] for ep in episodes.values())
-    assert "sweep done" in ev.output and "| pole length |" in ev.output
+    assert "sweep 1 done" in ev.output and "| pole length |" in ev.output
 
 
 def test_start_sweep_service_and_a_refused_length(tmp_path):
@@ -465,6 +473,6 @@ def test_start_sweep_service_and_a_refused_length(tmp_path):
     assert "refused pole_length 99 m" in ev.output
     assert "range" in ev.output.split("refused pole_length 99 m", 1)[1]  # the env's reason
     [bag] = bag_files(bag_dir)
-    report = json.loads(bag.with_suffix(".json").read_text())
+    report = json.loads(bag.with_name(bag.stem + ".sweep-1.json").read_text())
     assert report["sweep"]["status"] == "failed" and "99" in report["sweep"]["error"]
     assert [(r["pole_length"], r["num_episodes"]) for r in report["rows"]] == [(0.4, 2)]

@@ -147,7 +147,7 @@ def _bag_summaries(path, tolerant=False):
                     continue
                 decode = decoders.setdefault(schema.id, factory.decoder_for(channel.message_encoding, schema))
                 msg = decode(record.data)
-                keys.append((int(msg.env_id), int(msg.episode)))
+                keys.append((int(msg.run_id), int(msg.env_id), int(msg.episode)))
     return keys
 
 
@@ -242,7 +242,7 @@ def test_agent_sigkill_mid_episode_resumes_and_the_bag_has_no_half_episode(tmp_p
               {e for log in logged for e in log[:2]}}
     check_summaries_are_whole_episodes(contents, keys, actions_may_lag=window)
     for episode in held_episodes:   # played to its end under the next agent, not summarised
-        ep = contents.episodes[(0, episode)]
+        [ep] = contents.episodes_of(0, episode)   # one env run: the key is in the bag once
         assert ep.summary is None and ep.finished and ep.steps == list(range(len(ep.steps)))
 
 
@@ -265,8 +265,9 @@ def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
                 c = read_bag(first)
                 return {k for k, ep in c.episodes.items() if ep.finished and ep.summary is not None}
             # the agent's first summaries can go out before discovery has matched the evaluator
-            start_episode = min(wait_for(on_disk, 30, "a summary on disk", process=ev))[1]
-            recorded = lambda: {(s.env_id, s.episode) for s in watch.summary_list() if s.episode >= start_episode}
+            start_episode = min(wait_for(on_disk, 30, "a summary on disk", process=ev))[2]
+            recorded = lambda: {(s.run_id, s.env_id, s.episode) for s in watch.summary_list()
+                                if s.episode >= start_episode}
             finished = wait_for(lambda: len(recorded()) >= 5 and recorded(), 60, "5 recorded episodes", process=ev)
             wait_for(lambda: on_disk() >= finished, 30, "the evaluator to flush those episodes", process=ev)
             ev.kill()                                    # the loop is running: mid-episode
@@ -307,7 +308,7 @@ def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
     later = read_bag(second)
     assert not later.truncated
     assert set(later.episodes).isdisjoint(finished)
-    by_key = {(s.env_id, s.episode): s for s in summaries}
+    by_key = {(s.run_id, s.env_id, s.episode): s for s in summaries}
     whole = [k for k, ep in later.episodes.items() if ep.summary is not None and ep.steps[:1] == [0]]
     assert len(whole) >= 2
     # the new evaluator's three subscriptions are matched by discovery one by one: the actions of
@@ -324,9 +325,8 @@ def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
 
 
 def test_env_restart_resynchronises_the_agent(tmp_path):
-    """Episode ids start again at 0 when the env node restarts: a bag recorded across the restart
-    holds the same (env_id, episode) key twice, which read_bag reports in `problems` (open point:
-    a run id in EnvStep would keep the keys apart)."""
+    """Episode ids start again at 0 when the env node restarts; each start is a new run id, so a
+    bag recorded across the restarts keeps the three runs' episodes apart."""
     from rsrl_eval_node.bag_reader import read_bag
     ns, bags = "/fault_env", tmp_path / "bags"
     procs = []
@@ -368,7 +368,16 @@ def test_env_restart_resynchronises_the_agent(tmp_path):
     assert "'restart': 2" in unexpected and "'restart': 2" in abandoned, shutdown
     [bag] = sorted(bags.glob("*.mcap"))
     contents = read_bag(bag)
-    assert any("seen again after it ended" in p for p in contents.problems)
+    assert not contents.problems, contents.problems   # no episode key seen again
+    run_ids = [int(r["run_id"]) for r in contents.runs]
+    assert len(run_ids) == 3 and len(set(run_ids)) == 3 and 0 not in run_ids, contents.runs
+    assert contents.run_ids == run_ids                # the bag's episodes come from those runs
+    for run_id in run_ids:                            # each run's episodes count from 0 again
+        assert (run_id, 0, 0) in contents.episodes and (run_id, 0, 1) in contents.episodes
+    summaries = [ep.summary for ep in contents.episodes.values() if ep.summary is not None]
+    assert all(s["run_id"] == key[0] for key, s in
+               ((k, ep.summary) for k, ep in contents.episodes.items() if ep.summary is not None))
+    assert len(summaries) == len({(s["run_id"], s["env_id"], s["episode"]) for s in summaries})
 
 
 SAVER = textwrap.dedent("""

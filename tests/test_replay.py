@@ -421,7 +421,7 @@ def test_rerun_opens_the_bag_itself(cartpole, tmp_path):
     position = rrd.temporal["/env_state/env_0/position"]
     assert len(position["Scalars:scalars"]) == contents.message_counts["/env_step"]
     assert position["SeriesLines:names"][0] == ["cart", "pole"]
-    first = contents.episodes[(0, 0)].observations[0]
+    first = contents.episodes_of(0, 0)[0].observations[0]
     assert position["Scalars:scalars"][0] == pytest.approx([first[0], first[2]])
     # custom rsrl types arrive only as raw struct columns
     assert "rsrl_msgs.msg.EnvStep:message" in rrd.temporal["/env_step"]

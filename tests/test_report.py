@@ -113,6 +113,35 @@ def test_report_files_beside_the_bag(known, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in paths.values())
 
 
+def test_each_sweep_gets_files_of_its_own_beside_the_cumulative_ones(known, tmp_path):
+    bag = tmp_path / "rsrl_20250101-120000_000000.mcap"
+    first = reports.write_report_files(known, bag, "sweep-1")
+    second = reports.write_report_files(reports.build_report({0.5: [1.0]}), bag, "sweep-2")
+    cumulative = reports.write_report_files(known, bag)
+    assert first["json"].name == "rsrl_20250101-120000_000000.sweep-1.json"
+    assert second["md"].name == "rsrl_20250101-120000_000000.sweep-2.md"
+    assert json.loads(first["json"].read_text())["num_episodes"] == 9      # not overwritten
+    assert json.loads(second["json"].read_text())["num_episodes"] == 1
+    assert len({p for paths in (first, second, cumulative) for p in paths.values()}) == 9
+    for bad in ("", "../x", ".hidden", "a/b"):
+        with pytest.raises(ValueError, match="plain name"):
+            reports.report_paths(bag, bad)
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_report_files_follow_the_umask_like_a_plain_open(known, tmp_path, umask):
+    old = os.umask(umask)
+    try:
+        plain = tmp_path / "plain.mcap"
+        open(plain, "xb").close()              # how BagWriter creates the bag
+        paths = reports.write_report_files(known, plain)
+    finally:
+        os.umask(old)
+    assert (plain.stat().st_mode & 0o777) == 0o666 & ~umask
+    for path in paths.values():
+        assert (path.stat().st_mode & 0o777) == 0o666 & ~umask, path
+
+
 def test_atomic_write_replaces_whole_file_and_keeps_old_one_on_failure(tmp_path, monkeypatch):
     target = tmp_path / "report.json"
     reports.atomic_write_text(target, "old content that is longer\n")

@@ -16,3 +16,6 @@ uint32[] step
 # Discrete action index: CartPole 0 = push left, 1 = push right;
 # Acrobot 0 = torque -1, 1 = torque 0, 2 = torque +1.
 int32[] action
+
+# EnvStep.run_id of the step this action answers.
+uint64 run_id

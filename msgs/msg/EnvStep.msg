@@ -43,3 +43,9 @@ bool[] truncated
 # Pole length in force for this episode [m]: CartPole's half pole length `length`
 # (nominal 0.5), Acrobot's first link LINK_LENGTH_1 (nominal 1.0).
 float64[] pole_length
+
+# The run this step belongs to: a random nonzero 64-bit id the environment node draws when it
+# starts, and the wall-clock time of that start. Episode counters restart at 0 with every run,
+# so (run_id, env_id, episode) is the key of an episode across restarts of the node.
+uint64 run_id
+builtin_interfaces/Time run_started

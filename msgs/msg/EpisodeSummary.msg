@@ -35,3 +35,6 @@ float64 beta
 # Number of training episodes the agent had completed when this episode ended
 # (counts across restarts from a checkpoint).
 uint32 training_episodes
+
+# EnvStep.run_id of the episode's steps: (run_id, env_id, episode) is the episode's key.
+uint64 run_id

@@ -230,15 +230,16 @@ class AgentNode(Node):
             return
         mode = self.online.mode
         answers = self.online.answer_all(entries)   # eval: one batched forward pass for all envs
-        self.publish_actions(entries, [a for a, _ in answers])
+        self.publish_actions(entries, [a for a, _ in answers], msg.run_id)
         self.progress.add_steps(len(entries))
         for record in (r for _, r in answers if r is not None):
-            self.publish_summary(record, mode)
+            self.publish_summary(record, mode, msg.run_id)  # an episode ends in its run's last step
             if mode == "train":
                 self.after_training_episode(record)
 
-    def publish_actions(self, entries, actions):
+    def publish_actions(self, entries, actions, run_id: int):
         msg = Action()
+        msg.run_id = run_id
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.env_id = arrays.uint32s([e.env_id for e in entries])
         msg.episode = arrays.uint32s([e.episode for e in entries])
@@ -246,8 +247,9 @@ class AgentNode(Node):
         msg.action = arrays.int32s(actions)
         self.action_publisher.publish(msg)
 
-    def publish_summary(self, record, mode: str):
+    def publish_summary(self, record, mode: str, run_id: int):
         msg = EpisodeSummary()
+        msg.run_id = run_id
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.env_id, msg.episode, msg.mode = record.env_id, record.episode, mode
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return

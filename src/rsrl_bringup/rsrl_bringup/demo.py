@@ -116,9 +116,10 @@ class Watcher:
 
 
 def print_report(bag_dir: Path, started_at: float, out) -> int:
-    """Find the report the evaluator wrote for this run and print its table."""
-    reports = sorted((p for p in bag_dir.glob("*.json") if p.stat().st_mtime >= started_at),
-                     key=lambda p: p.stat().st_mtime)
+    """Find the sweep report the evaluator wrote for this run and print its table."""
+    fresh = [p for p in bag_dir.glob("*.json") if p.stat().st_mtime >= started_at]
+    sweeps = [p for p in fresh if ".sweep-" in p.name]
+    reports = sorted(sweeps or fresh, key=lambda p: p.stat().st_mtime)
     if not reports:
         out(f"[rsrl] no report was written in {bag_dir}")
         return 1
@@ -133,11 +134,12 @@ def print_report(bag_dir: Path, started_at: float, out) -> int:
         cvar = dict(zip(report["alphas"], row["cvar"]))
         out(f"{row['pole_length']:>15.2f} {row['num_episodes']:>9d} {row['mean']:>8.1f} "
             f"{cvar.get(0.1, float('nan')):>9.1f} {cvar.get(0.9, float('nan')):>9.1f}")
-    bag = report_path.with_suffix(".mcap")
+    bag = Path(report.get("bag") or report_path.with_suffix(".mcap"))
     out("")
     out(f"bag:    {bag}")
     out(f"report: {report_path} (also {report_path.with_suffix('.csv').name}, "
-        f"{report_path.with_suffix('.md').name})")
+        f"{report_path.with_suffix('.md').name}; every eval episode of the bag: "
+        f"{bag.with_suffix('.json').name})")
     out(f"replay: rsrl replay {bag} -o {bag.with_suffix('.rrd')}   (or: rerun {bag})")
     return 0
 

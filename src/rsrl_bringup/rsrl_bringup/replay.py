@@ -118,10 +118,11 @@ class EpisodeTrack:
     finished: bool
     episode_return: float
     frames: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    run_id: int = 0  # the env node's run (rsrl_common.run_id); episode counters restart per run
 
     @property
-    def key(self) -> Tuple[int, int]:
-        return self.env_id, self.episode
+    def key(self) -> Tuple[int, int, int]:
+        return self.run_id, self.env_id, self.episode
 
 
 def episode_track(ep) -> EpisodeTrack:
@@ -154,7 +155,8 @@ def episode_track(ep) -> EpisodeTrack:
     return EpisodeTrack(
         env_id=ep.env_id, episode=ep.episode, kind=kind, pole_length=float(length),
         mode=str(summary.get("mode", "")), steps=steps, observations=obs, rewards=rewards,
-        log_times_ns=times, actions=actions, finished=ep.finished, episode_return=ret)
+        log_times_ns=times, actions=actions, finished=ep.finished, episode_return=ret,
+        run_id=ep.run_id)
 
 
 def select_episodes(contents, episodes: Optional[Sequence[int]], env_ids: Optional[Sequence[int]],
@@ -581,13 +583,17 @@ def _run(args: argparse.Namespace) -> int:
 
 def _notes(contents, bag: Path, tracks, drawn, args) -> List[str]:
     notes = []
+    ending = contents.unfinished_episodes()  # key -> "abandoned" (reset) or "cut off"
     if contents.truncated:
-        partial = [t for t in tracks if not t.finished]
+        partial = [t for t in tracks if not t.finished and ending.get(t.key) == "cut off"]
+        abandoned = [t for t in tracks if not t.finished and ending.get(t.key) == "abandoned"]
         notes.append(
             f"warning: {contents.truncation_error} Replaying it as far as it goes: "
-            f"{len(tracks) - len(partial)} complete episode(s)"
+            f"{len(tracks) - len(partial) - len(abandoned)} complete episode(s)"
             + (f", {len(partial)} cut off ({', '.join(f'env {t.env_id} episode {t.episode}: {len(t.steps)} steps' for t in partial)})"
-               if partial else "") + ".")
+               if partial else "")
+            + (f", {len(abandoned)} abandoned before their end (a reset or restart began the next one)"
+               if abandoned else "") + ".")
         if args.recover:
             from rsrl_eval_node.bag_reader import recover_bag
             try:
@@ -600,9 +606,13 @@ def _notes(contents, bag: Path, tracks, drawn, args) -> List[str]:
             notes.append("note: Rerun cannot open this bag itself (no MCAP summary); use --recover "
                          f"for a finished copy, or `rerun mcap convert --recover {bag} -o x.rrd`.")
     unfinished = [t for t in tracks if not t.finished and not contents.truncated]
-    if unfinished:
-        notes.append(f"note: {len(unfinished)} episode(s) have no last step in the bag "
+    stopped = [t for t in unfinished if ending.get(t.key) == "cut off"]
+    if stopped:
+        notes.append(f"note: {len(stopped)} episode(s) have no last step in the bag "
                      "(recording stopped mid-episode); drawn as far as recorded.")
+    if len(unfinished) > len(stopped):
+        notes.append(f"note: {len(unfinished) - len(stopped)} episode(s) were abandoned before "
+                     "their end (a reset or restart began the next one); drawn as far as played.")
     if tracks and not drawn:
         notes.append("note: no EnvStep messages in the selection: only the returns and risk are shown.")
     for p in contents.problems[:5]:

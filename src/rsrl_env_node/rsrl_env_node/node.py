@@ -28,6 +28,7 @@ from rclpy.parameter import Parameter
 
 from rsrl_common import arrays
 from rsrl_common.lifecycle import run
+from rsrl_common.run_id import new_run_id, run_id_text
 from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
                                     describe, validate_changes)
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_QOS
@@ -51,6 +52,9 @@ class EnvNode(Node):
             length_convention=self.get_parameter("length_convention").value,
             seed=self.seed, length_range=self._length_range(self.get_parameter("pole_length_range").value))
         n = self.num_envs
+        # Episode counters restart at 0 with every start of the node: the run id tells runs apart.
+        self.run_id = new_run_id()
+        self.run_started = self.get_clock().now().to_msg()
         self.episode = np.zeros(n, dtype=np.int64)
         self.observation = np.zeros((n, self.env.observation_size), dtype=np.float32)
         self.reward = np.zeros(n)
@@ -74,7 +78,8 @@ class EnvNode(Node):
         self.get_logger().info(
             f"{self.kind} x{n}, {self.mode}, pole_length {self.env.pole_length[0]:g} m "
             f"({self.get_parameter('length_convention').value}), max_episode_steps "
-            f"{self.max_episode_steps}, seed {self.seed}; publishing '{self.step_publisher.topic_name}'")
+            f"{self.max_episode_steps}, seed {self.seed}; run id {run_id_text(self.run_id)}; "
+            f"publishing '{self.step_publisher.topic_name}'")
 
     # --- parameters ---------------------------------------------------------------------------
     def _declare_parameters(self):
@@ -199,6 +204,7 @@ class EnvNode(Node):
         msg.terminated = arrays.bools(self.terminated)
         msg.truncated = arrays.bools(self.truncated)
         msg.pole_length = arrays.float64s(self.env.pole_length)
+        msg.run_id, msg.run_started = self.run_id, self.run_started
         self.step_publisher.publish(msg)
         self.last_publish = time.monotonic()
 

@@ -4,7 +4,8 @@
 
     contents = read_bag("bags/rsrl_20250101-120000_000000.mcap")
     contents.truncated            # True if the file has no footer (writer killed)
-    for (env_id, episode), ep in contents.episodes.items():
+    contents.runs                 # the env node runs recorded (rsrl_run metadata records)
+    for (run_id, env_id, episode), ep in contents.episodes.items():
         ep.steps, ep.rewards, ep.actions, ep.pole_length, ep.summary, ep.finished
     contents.returns_by_pole_length(mode="eval")   # {pole_length: [returns]}
 
@@ -39,7 +40,7 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from . import ros2_schemas as schemas
-from .bag_writer import LIBRARY, RSRL_METADATA_NAME, to_plain
+from .bag_writer import LIBRARY, RSRL_METADATA_NAME, RUN_METADATA_NAME, to_plain
 
 try:  # the tail of a cut-off zstd chunk
     from zstandard import ZstdError as _ZstdError
@@ -79,10 +80,14 @@ class TruncatedBagError(BagReadError):
 
 @dataclass
 class EpisodeRecord:
-    """Everything recorded about one (env_id, episode)."""
+    """Everything recorded about one (run_id, env_id, episode).
+
+    ``run_id`` is the env node's run (rsrl_common.run_id); 0 in bags recorded before run ids.
+    """
 
     env_id: int
     episode: int
+    run_id: int = 0
     env_kind: str = ""
     steps: List[int] = field(default_factory=list)  # EnvStep.step, in file order
     observations: List[List[float]] = field(default_factory=list)
@@ -113,10 +118,12 @@ class EpisodeRecord:
 
 @dataclass
 class BagContents:
-    """A bag read back. ``episodes`` is keyed by (env_id, episode) in order of first appearance."""
+    """A bag read back. ``episodes`` is keyed by (run_id, env_id, episode) in order of first
+    appearance; ``runs`` lists the env node runs the bag recorded (``rsrl_run`` metadata)."""
 
     path: str
-    episodes: Dict[Tuple[int, int], EpisodeRecord] = field(default_factory=dict)
+    episodes: Dict[Tuple[int, int, int], EpisodeRecord] = field(default_factory=dict)
+    runs: List[Dict[str, str]] = field(default_factory=list)
     risk_reports: List[Dict[str, Any]] = field(default_factory=list)
     topics: Dict[str, str] = field(default_factory=dict)  # topic -> schema name
     channel_metadata: Dict[str, Dict[str, str]] = field(default_factory=dict)  # topic -> metadata
@@ -127,12 +134,33 @@ class BagContents:
     truncated: bool = False
     truncation_error: Optional[str] = None
     readable_bytes: int = 0  # offset just after the last complete record read
-    file_size: int = 0
+    file_size: int = 0  # when the reading started
+    still_being_written: bool = False  # the file grew while it was read (a recorder is on it)
     problems: List[str] = field(default_factory=list)  # undecodable messages, reused keys, ...
 
     @property
     def message_count(self) -> int:
         return sum(self.message_counts.values())
+
+    @property
+    def run_ids(self) -> List[int]:
+        """The run ids of the recorded episodes, in order of first appearance."""
+        return list(dict.fromkeys(key[0] for key in self.episodes))
+
+    def unfinished_episodes(self) -> Dict[Tuple[int, int, int], str]:
+        """Episodes without a recorded last step, each with why: ``"abandoned"`` when a later
+        episode of the same (run, env) follows in the bag (an /env/reset, or the agent's
+        restart, ended it early), else ``"cut off"`` (the recording ended during it: a
+        truncated bag, a stop mid-episode, or a bag still being written)."""
+        latest: Dict[Tuple[int, int], int] = {}
+        for run_id, env_id, episode in self.episodes:
+            latest[(run_id, env_id)] = max(episode, latest.get((run_id, env_id), episode))
+        return {key: ("abandoned" if key[2] < latest[key[:2]] else "cut off")
+                for key, ep in self.episodes.items() if not ep.finished}
+
+    def episodes_of(self, env_id: int, episode: int) -> List[EpisodeRecord]:
+        """Every recorded (env_id, episode), one per run that has it, in bag order."""
+        return [ep for (_, e, k), ep in self.episodes.items() if (e, k) == (env_id, episode)]
 
     def finished_episodes(self, mode: Optional[str] = None) -> List[EpisodeRecord]:
         """Episodes with a recorded last step (and, if ``mode`` is given, a summary of that mode)."""
@@ -160,25 +188,31 @@ class BagContents:
         return dict(sorted(groups.items()))
 
 
-def _episode(contents: BagContents, env_id: int, episode: int) -> EpisodeRecord:
-    key = (int(env_id), int(episode))
+def _episode(contents: BagContents, run_id: int, env_id: int, episode: int) -> EpisodeRecord:
+    key = (int(run_id), int(env_id), int(episode))
     ep = contents.episodes.get(key)
     if ep is None:
-        ep = contents.episodes[key] = EpisodeRecord(env_id=key[0], episode=key[1])
+        ep = contents.episodes[key] = EpisodeRecord(run_id=key[0], env_id=key[1], episode=key[2])
     return ep
+
+
+def _run_id(msg: Dict[str, Any]) -> int:
+    return int(msg.get("run_id", 0) or 0)  # bags recorded before run ids: run 0
 
 
 def _add_env_step(contents: BagContents, msg: Dict[str, Any], log_time: int) -> None:
     dim = int(msg.get("observation_size") or 0)
     obs = msg.get("observation") or []
     kind = (msg.get("header") or {}).get("frame_id", "")
+    run_id = _run_id(msg)
     for i, env_id in enumerate(msg.get("env_id") or []):
-        ep = _episode(contents, env_id, msg["episode"][i])
+        ep = _episode(contents, run_id, env_id, msg["episode"][i])
         step = int(msg["step"][i])
         if ep.finished and step == 0:
             contents.problems.append(
-                f"episode key {(ep.env_id, ep.episode)} seen again after it ended "
-                "(environment node restarted?); steps appended to the same record"
+                f"episode key {(ep.run_id, ep.env_id, ep.episode)} seen again after it ended "
+                + ("(a bag from before run ids: environment node restarted?)" if not run_id
+                   else "(two env nodes with one run id?)") + "; steps appended to the same record"
             )
         ep.env_kind = ep.env_kind or kind
         ep.steps.append(step)
@@ -192,14 +226,15 @@ def _add_env_step(contents: BagContents, msg: Dict[str, Any], log_time: int) -> 
 
 
 def _add_action(contents: BagContents, msg: Dict[str, Any]) -> None:
+    run_id = _run_id(msg)
     for i, env_id in enumerate(msg.get("env_id") or []):
-        ep = _episode(contents, env_id, msg["episode"][i])
+        ep = _episode(contents, run_id, env_id, msg["episode"][i])
         ep.action_steps.append(int(msg["step"][i]))
         ep.actions.append(int(msg["action"][i]))
 
 
 def _add_summary(contents: BagContents, msg: Dict[str, Any]) -> None:
-    ep = _episode(contents, msg["env_id"], msg["episode"])
+    ep = _episode(contents, _run_id(msg), msg["env_id"], msg["episode"])
     ep.summary = msg
     if ep.pole_length is None:
         ep.pole_length = float(msg["pole_length"])
@@ -236,6 +271,8 @@ def read_bag(path: PathLike, *, strict: bool = False,
                 contents.readable_bytes = f.tell()
                 if isinstance(record, Header):
                     contents.profile, contents.library = record.profile, record.library
+                elif isinstance(record, Metadata) and record.name == RUN_METADATA_NAME:
+                    contents.runs.append(dict(record.metadata))
                 elif isinstance(record, Metadata):
                     contents.metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, Schema):
@@ -252,13 +289,25 @@ def read_bag(path: PathLike, *, strict: bool = False,
             contents.readable_bytes = f.tell()
         except _READ_ERRORS as exc:
             contents.truncated = True
-            what = type(exc).__name__ + (f": {exc}" if str(exc) else "")
-            contents.truncation_error = (
-                f"{str(p)!r} is truncated or damaged: reading stopped at byte "
-                f"{contents.readable_bytes} of {size} ({what}); no MCAP footer, so the writer did "
-                f"not close the bag (killed?). Kept the {contents.message_count} messages before "
-                "that point; an episode still in progress there is incomplete."
-            )
+            size_now = p.stat().st_size
+            if size_now != size or contents.readable_bytes > size:
+                # A recorder is still appending: what looks like a cut is just where we caught up.
+                contents.still_being_written = True
+                contents.truncation_error = (
+                    f"{str(p)!r} is still being written (it grew from {size} to {size_now} "
+                    f"bytes while being read): read its first {contents.readable_bytes} bytes, "
+                    f"{contents.message_count} messages; the episodes in progress at that point "
+                    "are incomplete. Read it again once the recorder has closed it."
+                )
+            else:
+                what = type(exc).__name__ + (f": {exc}" if str(exc) else "")
+                contents.truncation_error = (
+                    f"{str(p)!r} is truncated or damaged: reading stopped at byte "
+                    f"{contents.readable_bytes} of {size} ({what}); no MCAP footer, so the writer "
+                    f"did not close the bag (killed, or still recording?). Kept the "
+                    f"{contents.message_count} messages before that point; an episode still in "
+                    "progress there is incomplete."
+                )
     if not footer_seen and not contents.truncated:  # cannot happen with StreamReader, but be sure
         contents.truncated = True
         contents.truncation_error = f"{str(p)!r} has no MCAP footer"

@@ -57,6 +57,7 @@ PathLike = Union[str, os.PathLike]
 BAG_FORMAT_VERSION = "1"
 LIBRARY = "rsrl_eval_node.bag_writer"
 RSRL_METADATA_NAME = "rsrl"
+RUN_METADATA_NAME = "rsrl_run"  # one metadata record per run of the env node in the bag
 
 DEFAULT_TOPICS: Dict[str, str] = {
     "env_step": "/env_step",
@@ -360,6 +361,20 @@ class BagWriter:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    def write_run(self, run_id: int, started_ns: int, **info: Any) -> None:
+        """Note a run of the env node (rsrl_common.run_id) in a ``rsrl_run`` metadata record.
+
+        Called when the first step of a run is recorded: the bag then lists every run it holds
+        (run id as 16 hex digits and as a decimal, start time in ns and ISO 8601, ``info``).
+        """
+        started = _dt.datetime.fromtimestamp(int(started_ns) / 1e9, _dt.timezone.utc)
+        record = {"run_id": str(int(run_id)), "run_id_hex": f"{int(run_id):016x}",
+                  "started_ns": str(int(started_ns)), "started": started.isoformat()}
+        record.update({str(k): str(v) for k, v in info.items()})
+        with self._lock:
+            self._check_open()
+            self._mcap.add_metadata(RUN_METADATA_NAME, record)
 
     def write_env_step(self, msg: Any, log_time_ns: Optional[int] = None,
                        topic: Optional[str] = None) -> List[Tuple[int, int]]:

@@ -4,25 +4,28 @@ Subscribes `env/step` (rsrl_msgs/EnvStep), `agent/action` (rsrl_msgs/Action) and
 `agent/episode` (rsrl_msgs/EpisodeSummary) and records them, plus the state as
 sensor_msgs/JointState, to a new MCAP file in `bag_dir` (bag_writer: never overwrites; each
 finished episode is flushed to disk, so a SIGKILL loses at most the episodes in progress).
-The env node republishes an unanswered step (resend) and the agent answers it again: entries
-whose (env_id, episode, step) equals the last one recorded for that env_id are left out of the
-bag and counted; steps that never arrived (the recorder fell further behind than the queues
-hold) are counted as missed and warned about. Ctrl-C (or exit_when_done) first records what is
+Episodes are keyed by (run_id, env_id, episode): the env node draws a new run id at each start
+(its episode counters restart at 0), and each new run is noted in the bag's metadata. The env
+node republishes an unanswered step (resend) and the agent answers it again: such duplicates are
+left out of the bag and counted; steps that never arrived are counted as missed and warned about
+(stream_keys holds that logic, without ROS). Ctrl-C (or exit_when_done) first records what is
 still queued, then closes the bag with its summary and writes the final report.
 
 Finished evaluation episodes (EpisodeSummary.mode == "eval") feed the risk metrics per pole
 length (risk_metrics via report.py); training episodes are recorded only. The node publishes an
 rsrl_msgs/RiskReport on `eval/risk_report` (at most every `report_period` seconds while eval
-episodes arrive, and at the end of each sweep level) and writes <bag>.json/.csv/.md at the end
-of a sweep and on shutdown.
+episodes arrive, and at the end of each sweep level). Files beside the bag: each sweep n gets
+<bag>.sweep-<n>.json/.csv/.md with its counted episodes (written when it ends, or at shutdown
+if it is still running); <bag>.json/.csv/.md is the cumulative table of every eval episode
+(sweeps and episodes evaluated by hand alike), rewritten at the end of each sweep and on shutdown.
 
 Sweep (`sweep_pole_lengths`, `sweep_episodes`): for each length the node sets the env node's
 `pole_length` through its parameter service (what `ros2 param set` does), checks the answer,
 then waits until `sweep_episodes` eval episodes that ran with that length have finished
 (sweep_plan.SweepPlan). Start it with the Trigger service `eval/start_sweep` or
 `sweep_autostart`; `exit_when_done` ends the node afterwards (exit code 1 if the sweep failed).
-Once a sweep has started, the report covers the sweep's counted episodes only; without one it
-covers every eval episode, grouped by whatever lengths the episodes carry.
+Once a sweep has started, the RiskReport topic shows the latest sweep's counted episodes;
+before that, every eval episode grouped by whatever lengths the episodes carry.
 
 Everything is asynchronous on one single-threaded executor: service calls return futures whose
 done-callbacks continue the sweep; no callback waits.
@@ -45,6 +48,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
 from rsrl_eval_node import report as reports
 from rsrl_eval_node.bag_writer import BagWriter, to_plain
+from rsrl_eval_node.stream_keys import EpisodeKey, HeldSummaries, KeyTracker
+from rsrl_common.run_id import run_id_text
 from rsrl_eval_node.sweep_plan import (LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally,
                                        SweepPlan, check_sweep_lengths)
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport, RiskRow
@@ -82,35 +87,6 @@ def check_node_name(value) -> str | None:
     return None
 
 
-class LastKeys:
-    """Remembers the last recorded (episode, step) per env_id to spot republished entries, and
-    counts the gaps (steps that never arrived: the recorder lagged more than the QoS depth)."""
-
-    def __init__(self):
-        self.last: dict[int, tuple[int, int]] = {}
-        self.dropped = 0
-        self.missed = 0
-
-    def fresh(self, env_ids, episodes, steps) -> list[int]:
-        """Indices of the entries not equal to their env's last recorded key (and record them)."""
-        keep = []
-        for i, (env_id, episode, step) in enumerate(zip(env_ids, episodes, steps)):
-            key = (int(episode), int(step))
-            last = self.last.get(int(env_id))
-            if last == key:
-                self.dropped += 1
-                continue
-            if last is not None:
-                expected = last[1] + 1 if key[0] == last[0] else 0
-                if key[0] == last[0] and key[1] > expected:
-                    self.missed += key[1] - expected
-                elif key[0] > last[0] and key[1] > 0:
-                    self.missed += key[1]  # the start of this episode (at least) is missing
-            self.last[int(env_id)] = key
-            keep.append(i)
-        return keep
-
-
 def subset_entries(msg, keep: list[int], per_env_fields, observation_size: int = 0):
     """The message as a plain dict with only the entries `keep` of its per-env arrays."""
     plain = to_plain(msg)
@@ -129,11 +105,12 @@ class EvalNode(Node):
         self._declare_parameters()
         self.follow_tally = ReturnTally()   # every eval episode (the report without a sweep)
         self.sweep: SweepPlan | None = None
+        self.sweeps: list[SweepPlan] = []   # every sweep started, in order (sweep n = sweeps[n-1])
         self.algorithm, self.beta = "", 0.0
         self.episodes_seen = {mode: 0 for mode in MODES}
-        self.step_keys, self.action_keys = LastKeys(), LastKeys()
+        self.step_keys, self.action_keys = KeyTracker(), KeyTracker()
         # summaries held back until their episode's last step is recorded (see on_episode)
-        self.pending_summaries: dict[tuple[int, int], EpisodeSummary] = {}
+        self.pending_summaries: HeldSummaries[EpisodeSummary] = HeldSummaries()
         self.malformed = 0
         self.report_dirty = False
         self._set_client = None
@@ -287,8 +264,10 @@ class EvalNode(Node):
                 len(msg.observation) != n * msg.observation_size:
             self._malformed("EnvStep", "per-environment arrays of different lengths")
             return
-        missed = self.step_keys.missed
-        keep = self.step_keys.fresh(msg.env_id, msg.episode, msg.step)
+        missed, runs = self.step_keys.missed, len(self.step_keys.runs)
+        keep = self.step_keys.fresh(msg.run_id, msg.env_id, msg.episode, msg.step)
+        if len(self.step_keys.runs) > runs:
+            self._new_run(msg)
         if self.step_keys.missed > missed:
             self.get_logger().warning(
                 f"{self.step_keys.missed} env steps never reached the recorder so far (it fell "
@@ -307,15 +286,24 @@ class EvalNode(Node):
             self.bag.write_env_step(msg, topic=self.step_sub.topic_name)
         except ValueError as error:  # inconsistent arrays: nothing sensible to record
             self._malformed("EnvStep", error)
-        for key in [k for k, m in self.pending_summaries.items() if self._steps_recorded(m)]:
-            self.bag.write_episode_summary(self.pending_summaries.pop(key), topic=self.episode_sub.topic_name)
+        for summary in self.pending_summaries.release(self.step_keys):
+            self.bag.write_episode_summary(summary, topic=self.episode_sub.topic_name)
+
+    def _new_run(self, msg: EnvStep):
+        """A run of the env node not seen before: note it in the bag's metadata and the log."""
+        started = msg.run_started.sec * 1_000_000_000 + msg.run_started.nanosec
+        self.bag.write_run(msg.run_id, started, env_kind=msg.header.frame_id,
+                           num_envs=len(msg.env_id))
+        self.get_logger().info(
+            f"recording run {run_id_text(msg.run_id)} of the env node ({msg.header.frame_id} "
+            f"x{len(msg.env_id)}; run {len(self.step_keys.runs)} of this bag)")
 
     def on_action(self, msg: Action):
         self.messages_received += 1
         if not (len(msg.env_id) == len(msg.episode) == len(msg.step) == len(msg.action)):
             self._malformed("Action", "arrays of different lengths")
             return
-        keep = self.action_keys.fresh(msg.env_id, msg.episode, msg.step)
+        keep = self.action_keys.fresh(msg.run_id, msg.env_id, msg.episode, msg.step)
         if not keep:
             return
         if len(keep) < len(msg.env_id):
@@ -327,21 +315,22 @@ class EvalNode(Node):
         self.get_logger().warning(f"not recorded: malformed {what} ({error}); "
                                   f"{self.malformed} so far", throttle_duration_sec=2.0)
 
-    def _steps_recorded(self, msg: EpisodeSummary) -> bool:
-        """The episode's last step (or a later episode of that env) has been recorded."""
-        last = self.step_keys.last.get(int(msg.env_id))
-        return last is not None and (last[0] > msg.episode or
-                                     (last[0] == msg.episode and last[1] >= msg.length))
+    @staticmethod
+    def episode_key(msg: EpisodeSummary) -> EpisodeKey:
+        return EpisodeKey(int(msg.run_id), int(msg.env_id), int(msg.episode))
 
     def on_episode(self, msg: EpisodeSummary):
         self.messages_received += 1
         # A lagging recorder can take a summary before the last steps of its episode (one
         # queue per topic); writing it only after them keeps a cut bag free of summaries of
         # episodes whose steps are not in it (the write also flushes the episode to disk).
-        if self._steps_recorded(msg):
+        key = self.episode_key(msg)
+        if self.step_keys.episode_recorded(key, msg.length):
             self.bag.write_episode_summary(msg, topic=self.episode_sub.topic_name)
         else:
-            self.pending_summaries[(int(msg.env_id), int(msg.episode))] = msg
+            self.pending_summaries.hold(key, msg.length, msg)
+        if msg.algorithm:  # the agent's, also when no eval episode ever comes
+            self.algorithm, self.beta = msg.algorithm, msg.beta
         if msg.mode not in MODES:
             self.get_logger().warning(
                 f"episode {msg.env_id}/{msg.episode} has mode {msg.mode!r}, not one of {MODES}: "
@@ -355,8 +344,6 @@ class EvalNode(Node):
                 f"eval episode {msg.env_id}/{msg.episode} has return {msg.episode_return} and "
                 f"pole_length {msg.pole_length}: recorded, not counted")
             return
-        self.algorithm, self.beta = msg.algorithm, msg.beta
-        key = (msg.env_id, msg.episode)
         self.follow_tally.add(msg.pole_length, msg.episode_return, key)
         self.report_dirty = True
         if self.sweep is not None:
@@ -372,13 +359,11 @@ class EvalNode(Node):
                     f"eval episode {key} at {msg.pole_length:g} m not counted ({self.sweep.progress()})")
 
     # --- reports ------------------------------------------------------------------------------
-    def current_report(self) -> reports.Report:
-        tally = self.sweep.tally if self.sweep is not None else self.follow_tally
-        info = {
+    def _counts(self, tally: ReturnTally) -> dict:
+        return {
             "bag": str(self.bag.path),
             "node": self.get_fully_qualified_name(),
-            "source": "sweep" if self.sweep is not None else "all eval episodes",
-            "sweep": self.sweep.as_dict() if self.sweep is not None else None,
+            "runs": [run_id_text(r) for r in self.step_keys.runs],
             "eval_episodes_seen": self.episodes_seen["eval"],
             "train_episodes_seen": self.episodes_seen["train"],
             "eval_episodes_not_in_report": self.episodes_seen["eval"] - len(tally),
@@ -386,9 +371,34 @@ class EvalNode(Node):
             "duplicate_actions_dropped": self.action_keys.dropped,
             "env_steps_missed": self.step_keys.missed,
         }
-        return reports.build_report(tally.returns_by_length(), self.alphas,
+
+    def cumulative_report(self) -> reports.Report:
+        """Every eval episode of the recording by pole length: the sweeps' and those run by hand
+        (a pole length set with `ros2 param set`); written to <bag>.json/.csv/.md."""
+        info = {"source": "all eval episodes",
+                "sweep": self.sweep_info(len(self.sweeps)) if self.sweeps else None,
+                "sweeps": [self.sweep_info(n) for n in range(1, len(self.sweeps) + 1)],
+                **self._counts(self.follow_tally)}
+        return reports.build_report(self.follow_tally.returns_by_length(), self.alphas,
                                     algorithm=self.algorithm, beta=self.beta,
-                                    episodes_by_length=tally.episodes_by_length(), info=info)
+                                    episodes_by_length=self.follow_tally.episodes_by_length(), info=info)
+
+    def sweep_report(self, number: int) -> reports.Report:
+        """The counted episodes of sweep `number` (1-based); written to <bag>.sweep-<n>.*."""
+        plan = self.sweeps[number - 1]
+        info = {"source": f"sweep {number}", "sweep": self.sweep_info(number),
+                **self._counts(plan.tally)}
+        return reports.build_report(plan.tally.returns_by_length(), self.alphas,
+                                    algorithm=self.algorithm, beta=self.beta,
+                                    episodes_by_length=plan.tally.episodes_by_length(), info=info)
+
+    def sweep_info(self, number: int) -> dict:
+        return {"number": number, **self.sweeps[number - 1].as_dict()}
+
+    def current_report(self) -> reports.Report:
+        """What the RiskReport topic shows: the latest sweep's rows once a sweep has started,
+        every eval episode before that."""
+        return self.sweep_report(len(self.sweeps)) if self.sweeps else self.cumulative_report()
 
     def publish_report(self, report: reports.Report | None = None) -> reports.Report:
         report = report or self.current_report()
@@ -407,12 +417,20 @@ class EvalNode(Node):
         if self.report_dirty:
             self.publish_report()
 
-    def write_files(self, report: reports.Report) -> dict:
+    def write_files(self, report: reports.Report, label: str | None = None) -> dict:
         try:
-            return reports.write_report_files(report, self.bag.path)
+            return reports.write_report_files(report, self.bag.path, label)
         except OSError as error:
             self.get_logger().error(f"could not write the report beside {self.bag.path}: {error}")
             return {}
+
+    def write_sweep_and_cumulative_files(self) -> dict:
+        """<bag>.sweep-<n>.* for the latest sweep (never overwritten by a later one) and the
+        cumulative <bag>.*; returns the sweep's paths."""
+        number = len(self.sweeps)
+        paths = self.write_files(self.sweep_report(number), f"sweep-{number}")
+        self.write_files(self.cumulative_report())
+        return paths
 
     # --- sweep --------------------------------------------------------------------------------
     def on_start_sweep(self, request: Trigger.Request, response: Trigger.Response):
@@ -433,6 +451,7 @@ class EvalNode(Node):
         if not lengths:
             return False, "no sweep lengths: set the parameter sweep_pole_lengths first"
         self.sweep = SweepPlan(lengths, self.get_parameter("sweep_episodes").value)
+        self.sweeps.append(self.sweep)
         service = self.resolve_service_name(
             self.get_parameter("env_node").value.rstrip("/") + "/set_parameters")
         if self._set_client is None or self._set_client.service_name != service:
@@ -505,18 +524,18 @@ class EvalNode(Node):
             f"{mean}); {self.sweep.progress()}")
 
     def _sweep_done(self):
-        report = self.current_report()
-        paths = self.write_files(report)
+        paths = self.write_sweep_and_cumulative_files()
         self.get_logger().info(
-            f"sweep done; report in {', '.join(str(p) for p in paths.values())}\n"
-            + reports.to_markdown(report))
+            f"sweep {len(self.sweeps)} done; report in {', '.join(str(p) for p in paths.values())} "
+            f"(all eval episodes so far: {self.bag.path.with_suffix('.json').name})\n"
+            + reports.to_markdown(self.sweep_report(len(self.sweeps))))
         self._finish_after_sweep(failed=False)
 
     def _sweep_failed(self, reason: str):
         self.sweep.fail(reason)
         self.get_logger().error(f"sweep stopped: {reason}")
-        report = self.publish_report()
-        self.write_files(report)
+        self.publish_report()
+        self.write_sweep_and_cumulative_files()
         self._finish_after_sweep(failed=True)
 
     def _finish_after_sweep(self, failed: bool):
@@ -565,10 +584,12 @@ class EvalNode(Node):
         except Exception as error:  # the context may already be gone (e.g. ExternalShutdown)
             self.get_logger().warning(f"could not record the queued messages: {error}")
         try:
-            for held in self.pending_summaries.values():  # their steps never came: record anyway
+            for held in self.pending_summaries.release_all():  # their steps never came
                 self.bag.write_episode_summary(held, topic=self.episode_sub.topic_name)
-            self.pending_summaries.clear()
-            report = self.publish_report()
+            self.publish_report()
+            if self.sweep is not None and self.sweep.running:  # stopped mid-sweep: its part so far
+                self.write_files(self.sweep_report(len(self.sweeps)), f"sweep-{len(self.sweeps)}")
+            report = self.cumulative_report()
             paths = self.write_files(report)
         finally:
             self.bag.close()

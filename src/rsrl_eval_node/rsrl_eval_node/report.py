@@ -30,7 +30,7 @@ from rsrl_common.atomic_file import atomic_write_bytes
 from .risk_metrics import RiskSummary, risk_summary
 
 PathLike = Union[str, os.PathLike]
-EpisodeKey = Tuple[int, int]  # (env_id, episode)
+EpisodeKey = Tuple[int, ...]  # (run_id, env_id, episode); (env_id, episode) in old reports
 
 REPORT_SUFFIXES = (".json", ".csv", ".md")
 MARKDOWN_NOTE = ("CVaR_a: mean of the worst a-fraction of the returns (Acerbi-Tasche, ties at VaR_a "
@@ -72,7 +72,7 @@ def build_report(
 ) -> Report:
     """A report with one row per pole length that has at least one return.
 
-    ``episodes_by_length`` (same keys) names the (env_id, episode) behind each return, for
+    ``episodes_by_length`` (same keys) names the (run_id, env_id, episode) behind each return, for
     traceability from a row back to the bag. Invalid returns or alphas raise ValueError
     (risk_metrics' checks).
     """
@@ -82,7 +82,7 @@ def build_report(
         returns = list(returns_by_length[length])
         if not returns:
             continue
-        episodes = tuple((int(e), int(k)) for e, k in (episodes_by_length or {}).get(length, ()))
+        episodes = tuple(tuple(int(v) for v in key) for key in (episodes_by_length or {}).get(length, ()))
         rows.append(ReportRow(float(length), risk_summary(returns, alphas), episodes))
     return Report(alphas=alphas, rows=tuple(rows), algorithm=str(algorithm), beta=float(beta),
                   info=dict(info or {}))
@@ -190,15 +190,28 @@ def atomic_write_text(path: PathLike, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def report_paths(stem: PathLike) -> Dict[str, Path]:
-    """{'json': <stem>.json, 'csv': <stem>.csv, 'md': <stem>.md}; a suffix on ``stem`` is replaced."""
+def report_paths(stem: PathLike, label: Optional[str] = None) -> Dict[str, Path]:
+    """{'json': <stem>.json, 'csv': <stem>.csv, 'md': <stem>.md}; a suffix on ``stem`` is replaced.
+
+    With ``label`` (e.g. ``sweep-2``): <stem>.<label>.json etc., so each sweep's report has a
+    name of its own beside the cumulative one.
+    """
     base = Path(stem)
-    return {suffix[1:]: base.with_suffix(suffix) for suffix in REPORT_SUFFIXES}
+    if label is None:
+        return {suffix[1:]: base.with_suffix(suffix) for suffix in REPORT_SUFFIXES}
+    if not label or any(c in label for c in "/\\") or label.startswith("."):
+        raise ValueError(f"a report label must be a plain name such as 'sweep-1', got {label!r}")
+    stem_name = base.with_suffix("").name
+    return {suffix[1:]: base.with_name(f"{stem_name}.{label}{suffix}") for suffix in REPORT_SUFFIXES}
 
 
-def write_report_files(report: Report, stem: PathLike) -> Dict[str, Path]:
-    """Write the JSON, CSV and Markdown files of ``report`` beside ``stem`` (e.g. the bag path)."""
-    paths = report_paths(stem)
+def write_report_files(report: Report, stem: PathLike, label: Optional[str] = None) -> Dict[str, Path]:
+    """Write the JSON, CSV and Markdown files of ``report`` beside ``stem`` (e.g. the bag path).
+
+    The files get the mode a plain open() would give them under the process umask (as the bag
+    has), not the 0600 of a temporary file.
+    """
+    paths = report_paths(stem, label)
     atomic_write_text(paths["json"], to_json(report))
     atomic_write_text(paths["csv"], to_csv(report))
     atomic_write_text(paths["md"], to_markdown(report))

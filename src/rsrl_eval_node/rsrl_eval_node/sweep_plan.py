@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
-EpisodeKey = Tuple[int, int]  # (env_id, episode)
+EpisodeKey = Tuple[int, ...]  # (run_id, env_id, episode), as stream_keys.EpisodeKey
 
 # Pole lengths are equal when they agree to 1e-9 m; the env stamps the exact double it was
 # given, so this only absorbs text round trips (e.g. "0.30000000000000004").
@@ -64,7 +64,7 @@ class ReturnTally:
             raise ValueError(f"episode return must be finite, got {episode_return}")
         key = length_key(pole_length)
         self._returns.setdefault(key, []).append(float(episode_return))
-        self._episodes.setdefault(key, []).append((int(episode[0]), int(episode[1])))
+        self._episodes.setdefault(key, []).append(tuple(int(v) for v in episode))
 
     def returns_by_length(self) -> Dict[float, List[float]]:
         return {k: list(self._returns[k]) for k in sorted(self._returns)}

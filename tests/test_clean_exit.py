@@ -1,0 +1,71 @@
+"""Every stop path ends with the right exit code and no abort at interpreter exit.
+
+`rsrl demo` used to end with "terminate called without an active exception" (exit 134) in about
+one run in four: its watcher thread was still inside rcl_wait when the node and the context were
+destroyed. The demo is run RSRL_DEMO_EXIT_RUNS times (default 2 here, 7-20 s each; the issue's
+check is RSRL_DEMO_EXIT_RUNS=20, about 2.5 min on an idle 2-core machine).
+"""
+import os
+import signal
+
+import psutil
+import pytest
+
+from ros_support import Process, node_executable, start_node, wait_for
+
+DEMO_RUNS = int(os.environ.get("RSRL_DEMO_EXIT_RUNS", "2"))
+TINY_DEMO = ["--train-episodes", "3", "--eval-episodes", "2", "--pole-lengths", "0.5"]
+ABORT = "terminate called"
+
+
+def demo(tmp_path, name, *extra):
+    return Process([node_executable("rsrl_bringup", "rsrl"), "demo", *TINY_DEMO,
+                    "--bag-dir", str(tmp_path / "bags"), *extra], tmp_path / f"{name}.log")
+
+
+def test_a_finished_demo_exits_0_every_time(tmp_path):
+    codes = []
+    for i in range(DEMO_RUNS):
+        run = demo(tmp_path, f"demo{i}")
+        try:
+            run.popen.wait(180)
+        finally:
+            run.kill()
+        out = run.output
+        codes.append(run.popen.returncode)
+        assert ABORT not in out, out[-2000:]
+        assert run.popen.returncode == 0, (codes, out[-3000:])
+        assert "CVaR_0.1" in out and "eval finished with exit code 0" in out
+    assert codes == [0] * DEMO_RUNS
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_stopped_demo_stops_every_node_and_does_not_abort(tmp_path, signum, code):
+    run = demo(tmp_path, "demo_stopped", "-p", "agent:max_episodes:=1000000")
+    try:
+        wait_for(lambda: "training 2/" in run.output, 120, "training to be under way", poll=0.2)
+        children = psutil.Process(run.popen.pid).children(recursive=True)
+        assert len(children) >= 3, [c.cmdline() for c in children]
+        os.kill(run.popen.pid, signum)
+        run.popen.wait(60)
+        out = run.output
+        assert run.popen.returncode == code, out[-3000:]
+        assert ABORT not in out and "SIGKILL" not in out, out[-3000:]
+        gone, alive = psutil.wait_procs(children, timeout=5)
+        assert not alive, [p.cmdline() for p in alive]
+        [log] = (tmp_path / "bags").glob("demo_*.log")   # every node's full output
+        assert "closed " in log.read_text()  # the evaluator closed its bag on the way out
+    finally:
+        run.kill()
+
+
+def test_a_node_stopped_by_sigterm_exits_0(tmp_path):
+    env = start_node("rsrl_env_node", "env_node", tmp_path, ["-p", "env:=CartPole"], name="env_term")
+    try:
+        wait_for(lambda: "run id" in env.output, 60, "the env node to start", process=env)
+        os.killpg(env.popen.pid, signal.SIGTERM)
+        env.popen.wait(30)
+        assert env.popen.returncode == 0, env.output[-2000:]
+        assert "shutting down after" in env.output and ABORT not in env.output
+    finally:
+        env.kill()
