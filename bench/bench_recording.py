@@ -10,7 +10,12 @@ and measures, in the same run (2 shared cores: compare the ratios, not the figur
   - peak RSS of each node (sampled every 0.5 s) and its growth: RSS at the end vs after the first
     20 % of the steps (target flat: warm / end >= 0.95). The 1M-step growth is
     bench/bench_long_run.py's; this is the per-step cost at 100,000 steps.
-Usage: source env.sh; python bench/bench_recording.py [--steps 100000] [--num-envs 8] [--json bench/out/recording.json]
+  - lossless recording: the bag's distinct step entries, action entries and summaries against
+    the env's and the agent's own counts (their shutdown log lines); lost and duplicated must
+    be 0. --hog N runs N busy-loop processes (same priority) during the run: CPU starvation,
+    the condition under which reliable KEEP_LAST queues used to lose messages.
+Usage: source env.sh; python bench/bench_recording.py [--steps 100000] [--num-envs 8] [--hog 2]
+       [--json bench/out/recording.json]
 DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID (default 62).
 """
 from __future__ import annotations
@@ -34,11 +39,48 @@ def _exe(pkg, name):
     return str(Path(get_package_prefix(pkg)) / "lib" / pkg / name)
 
 
-def _start(pkg, exe, ns, params):
+LOGS: dict = {}
+
+
+def _start(pkg, exe, ns, params, log_dir=None):
     args = [_exe(pkg, exe), "--ros-args", "-r", f"__ns:={ns}"]
     for k, v in params.items():
         args += ["-p", f"{k}:={v}"]
-    return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    out = subprocess.DEVNULL
+    if log_dir is not None:
+        LOGS[exe] = Path(log_dir) / f"{exe}.log"
+        out = open(LOGS[exe], "wb")
+    return subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT)
+
+
+HOG = "import itertools\nfor _ in itertools.count(): pass\n"
+
+
+def recorded_counts(bag_dir: Path) -> dict:
+    """Distinct step entries, action entries and summaries in the bag(s), and repeats of them."""
+    from rsrl_eval_node.bag_reader import read_bag
+    steps = actions = summaries = repeated = 0
+    for bag in sorted(bag_dir.glob("*.mcap")):
+        contents = read_bag(bag)
+        for ep in contents.episodes.values():
+            steps += len(set(ep.steps))
+            actions += len(set(ep.action_steps))
+            repeated += (len(ep.steps) - len(set(ep.steps))) + (len(ep.action_steps) - len(set(ep.action_steps)))
+            summaries += ep.summary is not None
+    return {"step_entries": steps, "action_entries": actions, "summaries": summaries, "repeated": repeated}
+
+
+def own_counts(num_envs: int) -> dict:
+    """What the env and the agent say they published (their shutdown lines)."""
+    import re
+    env_log = LOGS["env_node"].read_text(errors="replace")
+    agent_log = LOGS["agent_node"].read_text(errors="replace")
+    steps = int(re.search(r"shutting down after (\d+) steps", env_log).group(1))
+    retries = int(re.search(r"retried while a recorder was behind: (\d+)", env_log).group(1))
+    m = re.search(r"published: (\d+) action entries, (\d+) summaries", agent_log)
+    return {"step_entries": (steps + 1) * num_envs,  # the first observation, then one per step
+            "action_entries": int(m.group(1)), "summaries": int(m.group(2)),
+            "env_publish_retries": retries}
 
 
 def _stop(process):
@@ -56,7 +98,7 @@ def _cpu(p):
     return t.user + t.system
 
 
-def run(steps: int, num_envs: int, bag_dir: Path) -> dict:
+def run(steps: int, num_envs: int, bag_dir: Path, hogs: int = 0) -> dict:
     import psutil
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -64,8 +106,11 @@ def run(steps: int, num_envs: int, bag_dir: Path) -> dict:
     from rsrl_msgs.msg import EpisodeSummary
 
     ns = "/bench_recording"
-    procs = {"eval": _start("rsrl_eval_node", "eval_node", ns, {"bag_dir": str(bag_dir)}),
-             "env": _start("rsrl_env_node", "env_node", ns, {"max_episode_steps": 200, "num_envs": num_envs, "seed": 0})}
+    log_dir = bag_dir / "logs"
+    log_dir.mkdir()
+    procs = {"eval": _start("rsrl_eval_node", "eval_node", ns, {"bag_dir": str(bag_dir)}, log_dir),
+             "env": _start("rsrl_env_node", "env_node", ns, {"max_episode_steps": 200, "num_envs": num_envs, "seed": 0},
+                           log_dir)}
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("bench_recording_listener", context=context)
@@ -75,7 +120,9 @@ def run(steps: int, num_envs: int, bag_dir: Path) -> dict:
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     time.sleep(2.0)                                   # the recorder subscribes before the loop starts
-    procs["agent"] = _start("rsrl_agent_node", "agent_node", ns, {"mode": "eval", "seed": 0, "log_every": 1000000})
+    procs["agent"] = _start("rsrl_agent_node", "agent_node", ns, {"mode": "eval", "seed": 0, "log_every": 1000000},
+                            log_dir)
+    hog_procs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(hogs)]
     ps = {k: psutil.Process(p.pid) for k, p in procs.items()}
     rss = {k: [] for k in procs}
     try:
@@ -100,6 +147,9 @@ def run(steps: int, num_envs: int, bag_dir: Path) -> dict:
         cpu = {k: _cpu(p) - cpu0[k] for k, p in ps.items()}
         end = {k: p.memory_info().rss for k, p in ps.items()}
     finally:
+        for hog in hog_procs if "hog_procs" in locals() else []:
+            hog.kill()
+            hog.wait()
         for k in ("agent", "env", "eval"):
             if k in procs:
                 _stop(procs[k])
@@ -107,7 +157,10 @@ def run(steps: int, num_envs: int, bag_dir: Path) -> dict:
         node.destroy_node()
         rclpy.shutdown(context=context)
     bag_bytes = sum(f.stat().st_size for f in bag_dir.rglob("*.mcap"))
-    return {"num_envs": num_envs, "env_steps": done, "seconds": seconds, "env_steps_per_s": done / seconds,
+    recorded, published = recorded_counts(bag_dir), own_counts(num_envs)
+    lost = {k: published[k] - recorded[k] for k in ("step_entries", "action_entries", "summaries")}
+    return {"hogs": hogs, "recorded": recorded, "published": published, "lost": lost,
+            "duplicated": recorded["repeated"], "num_envs": num_envs, "env_steps": done, "seconds": seconds, "env_steps_per_s": done / seconds,
             "cpu_seconds": cpu, "cpu_us_per_step": {k: 1e6 * v / done for k, v in cpu.items()},
             "bag_bytes": bag_bytes, "bag_bytes_per_step": bag_bytes / done,
             "rss_peak_mb": {k: max(v + [end[k]]) / 2**20 for k, v in rss.items()},
@@ -119,14 +172,17 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=100_000, help="env-steps to record")
     parser.add_argument("--num-envs", type=int, default=8)
+    parser.add_argument("--hog", type=int, default=0, help="busy-loop processes to run meanwhile")
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "recording.json"))
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="rsrl_bench_bags_") as tmp:
-        r = run(args.steps, args.num_envs, Path(tmp))
+        r = run(args.steps, args.num_envs, Path(tmp), args.hog)
     us = r["cpu_us_per_step"]
     print(f"{r['env_steps']} env-steps (num_envs {r['num_envs']}) in {r['seconds']:.1f} s = {r['env_steps_per_s']:.0f}/s")
     print("CPU per env-step: " + ", ".join(f"{k} {v:.0f} us" for k, v in us.items()))
     print(f"bag: {r['bag_bytes'] / 2**20:.1f} MB = {r['bag_bytes_per_step']:.0f} bytes per env-step")
+    print(f"with {r['hogs']} busy-loop processes: published {r['published']}; recorded {r['recorded']}; "
+          f"lost {r['lost']}, duplicated {r['duplicated']}")
     for k in r["rss_end_mb"]:
         print(f"RSS {k:5s}: peak {r['rss_peak_mb'][k]:.0f} MB, after 20 % {r['rss_warm_mb'].get(k, float('nan')):.0f} MB, "
               f"end {r['rss_end_mb'][k]:.0f} MB")
@@ -138,6 +194,9 @@ def main() -> int:
             ratio = r["rss_warm_mb"][k] / r["rss_end_mb"][k]
             targets.append({"name": f"recording: {k} RSS flat (after 20 % / end)", "ratio": ratio,
                             "target": 0.95, "met": bool(ratio >= 0.95)})
+    targets.append({"name": f"recording lossless under {r['hogs']} CPU hogs: lost + duplicated",
+                    "value": sum(r["lost"].values()) + r["duplicated"], "target": 0,
+                    "met": bool(sum(r["lost"].values()) == 0 and r["duplicated"] == 0)})
     r["targets"] = targets
     r["machine_note"] = "2 shared cores; figures vary with load, ratios are the point"
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -31,7 +31,8 @@ from rsrl_common import arrays
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
                                     describe, validate_changes)
-from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_QOS
+from rsrl_common.reliable_publish import publish_reliably
+from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
 
 MODES = ("train", "eval")
@@ -61,11 +62,12 @@ class AgentNode(Node):
         self.progress = Progress(window=20)
         self.malformed = 0
         self.refused_vectorised = 0
+        self.published = {"action entries": 0, "summaries": 0}   # what a recording must hold
         self.saved_at = None          # training_episodes of the last checkpoint written
         self.finished = False         # max_episodes reached
 
-        self.action_publisher = self.create_publisher(Action, ACTION, STREAM_QOS)
-        self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_QOS)
+        self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
+        self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS)
         self.get_logger().info(
             f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
@@ -245,7 +247,8 @@ class AgentNode(Node):
         msg.episode = arrays.uint32s([e.episode for e in entries])
         msg.step = arrays.uint32s([e.step for e in entries])
         msg.action = arrays.int32s(actions)
-        self.action_publisher.publish(msg)
+        publish_reliably(self.action_publisher, msg, self.get_logger(), self.context)
+        self.published["action entries"] += len(entries)
 
     def publish_summary(self, record, mode: str, run_id: int):
         msg = EpisodeSummary()
@@ -255,7 +258,8 @@ class AgentNode(Node):
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
         msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
         msg.algorithm, msg.beta, msg.training_episodes = self.algorithm, self.beta, record.training_episodes
-        self.summary_publisher.publish(msg)
+        publish_reliably(self.summary_publisher, msg, self.get_logger(), self.context)
+        self.published["summaries"] += 1
         if mode == "eval":
             self.get_logger().debug(
                 f"eval env {record.env_id} episode {record.episode}: return {record.episode_return:g} "
@@ -297,7 +301,8 @@ class AgentNode(Node):
             f"shutting down: {self.online.training_episodes} training episodes, "
             f"{int(self.agents.updates_done[0])} updates; unexpected entries: "
             f"{dict(self.online.counts) or 'none'}; abandoned episodes: {dict(self.online.abandoned) or 'none'}; "
-            f"malformed messages: {self.malformed}; refused multi-env messages: {self.refused_vectorised}")
+            f"malformed messages: {self.malformed}; refused multi-env messages: {self.refused_vectorised}; "
+            f"published: {self.published['action entries']} action entries, {self.published['summaries']} summaries")
 
 
 def main(args=None):

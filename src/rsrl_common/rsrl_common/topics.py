@@ -11,8 +11,17 @@ EPISODE_SUMMARY = "agent/episode"  # rsrl_msgs/msg/EpisodeSummary, agent -> eval
 RISK_REPORT = "eval/risk_report"   # rsrl_msgs/msg/RiskReport, evaluator -> anyone
 RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
 
-# Reliable, keep-last: in lockstep every step message must arrive; a deep queue (1000 steps,
-# about half a second of a lockstep loop) lets a recorder that is briefly busy (fsyncing a
-# finished episode) catch up without the writer overwriting samples it has not delivered.
+# What subscribers use: reliable, keep-last 1000. A KEEP_LAST reader acknowledges a sample when
+# DDS delivers it to its queue, so a reader that falls behind (a live view, a test's listener)
+# loses its own oldest samples but never slows the loop down.
 STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
+# What the env and agent publish step, action and summary with: reliable, keep-all. The writer
+# keeps every sample until each reliable reader has acknowledged it, so a KEEP_ALL reader -- the
+# evaluator's recorder -- that falls behind holds the loop back instead of having samples
+# overwritten under it (KEEP_LAST 1000 lost 79 % of a 30,000-message burst to a slow reader here;
+# KEEP_ALL none). When the writer's history is full, publish() blocks up to Fast DDS's
+# max_blocking_time (100 ms) and then fails: publish with `publish_reliably`, which tries again.
+# Compatible with STREAM_QOS subscribers (history is not part of QoS matching).
+STREAM_PUBLISH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_ALL)

@@ -56,11 +56,13 @@ from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport, RiskRow
 
 START_SWEEP_SERVICE = "eval/start_sweep"
 MODES = ("train", "eval")
-# The recorder is not in the lockstep loop: when it is briefly slower (a busy core, an fsync)
-# its subscriptions must buffer what arrives meanwhile. A deep reader queue keeps everything
-# the DDS layer has delivered (rsrl_common's STREAM_QOS keeps 100); compatible with it.
+# The recorder is not in the lockstep loop, so it can fall behind it (a starved core, an fsync).
+# KEEP_ALL: the reader acknowledges a sample only once it has room for it, so the env's and the
+# agent's KEEP_ALL writers (topics.STREAM_PUBLISH_QOS) hold the loop back instead of losing
+# samples; the bag then records every step, action and summary (bench/bench_recording.py
+# --hog measures it and what the waiting costs the loop).
 RECORD_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE,
-                        history=HistoryPolicy.KEEP_LAST)
+                        history=HistoryPolicy.KEEP_ALL)
 ENV_STEP_ARRAYS = ("env_id", "episode", "step", "reward", "terminated", "truncated", "pole_length")
 DOUBLES = ("report_period", "env_timeout")
 DOUBLE_ARRAYS = ("alphas", "sweep_pole_lengths")
