@@ -62,3 +62,16 @@ def test_a_summary_is_held_until_its_episodes_last_step_is_recorded():
     keys.fresh(RUN_A, [0], [2], [0])                      # a later episode: episode 1 is over
     assert held.release(keys) == ["summary 1"]
     assert held.release_all() == ["other run"] and len(held) == 0
+
+
+def test_a_summary_also_waits_for_the_answer_to_the_last_step():
+    steps, actions, held = KeyTracker(), KeyTracker(), HeldSummaries()
+    for t in range(3):
+        steps.fresh(RUN_A, [0], [0], [t])
+    for t in range(2):
+        actions.fresh(RUN_A, [0], [0], [t])
+    assert steps.episode_recorded(EpisodeKey(RUN_A, 0, 0), 2)   # the steps alone are complete,
+    held.hold(EpisodeKey(RUN_A, 0, 0), 2, "summary")
+    assert held.release(steps, actions) == []                  # but the answer to step 2 is missing
+    actions.fresh(RUN_A, [0], [0], [2])
+    assert held.release(steps, actions) == ["summary"]

@@ -288,7 +288,10 @@ class EvalNode(Node):
             self.bag.write_env_step(msg, topic=self.step_sub.topic_name)
         except ValueError as error:  # inconsistent arrays: nothing sensible to record
             self._malformed("EnvStep", error)
-        for summary in self.pending_summaries.release(self.step_keys):
+        self._write_released_summaries()
+
+    def _write_released_summaries(self):
+        for summary in self.pending_summaries.release(self.step_keys, self.action_keys):
             self.bag.write_episode_summary(summary, topic=self.episode_sub.topic_name)
 
     def _new_run(self, msg: EnvStep):
@@ -311,6 +314,8 @@ class EvalNode(Node):
         if len(keep) < len(msg.env_id):
             msg = subset_entries(msg, keep, ("env_id", "episode", "step", "action"))
         self.bag.write_action(msg, topic=self.action_sub.topic_name)
+        if len(self.pending_summaries):
+            self._write_released_summaries()
 
     def _malformed(self, what, error):
         self.malformed += 1
@@ -323,11 +328,12 @@ class EvalNode(Node):
 
     def on_episode(self, msg: EpisodeSummary):
         self.messages_received += 1
-        # A lagging recorder can take a summary before the last steps of its episode (one
-        # queue per topic); writing it only after them keeps a cut bag free of summaries of
-        # episodes whose steps are not in it (the write also flushes the episode to disk).
+        # A recorder can take a summary before the last steps of its episode or the answer to
+        # the last one (one queue per topic); writing it only after them keeps a cut bag free of
+        # summaries of episodes whose steps or actions are not in it (the write flushes to disk).
         key = self.episode_key(msg)
-        if self.step_keys.episode_recorded(key, msg.length):
+        if self.step_keys.episode_recorded(key, msg.length) and \
+                self.action_keys.episode_recorded(key, msg.length):
             self.bag.write_episode_summary(msg, topic=self.episode_sub.topic_name)
         else:
             self.pending_summaries.hold(key, msg.length, msg)

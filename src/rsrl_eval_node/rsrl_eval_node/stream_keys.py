@@ -14,9 +14,10 @@ the env node, so (env_id, episode) alone repeats across restarts.
   means the steps between never reached the recorder (counted as missed). The first entry of a
   (run_id, env_id) is never a gap: the recorder may have joined the run late, and DDS discovery
   routinely swallows the first message a new publisher sends.
-- Held-back summaries: one queue per topic, so a lagging recorder can take an episode's
-  EpisodeSummary before its last EnvStep; the summary is held until that step is recorded, so a
-  cut bag never holds a summary of an episode whose steps it lacks.
+- Held-back summaries: one queue per topic, so a recorder can take an episode's EpisodeSummary
+  before its last EnvStep or before the agent's answer to that step (the Action topic); the
+  summary is held until both are recorded, and writing it flushes the episode to disk, so a cut
+  bag never holds a summary of an episode whose steps or actions it lacks.
 """
 from __future__ import annotations
 
@@ -98,9 +99,11 @@ class HeldSummaries(Generic[Summary]):
     def hold(self, key: EpisodeKey, length: int, summary: Summary) -> None:
         self._held[key] = (int(length), summary)
 
-    def release(self, steps: KeyTracker) -> List[Summary]:
-        """The held summaries whose episode is now recorded, in the order they were held."""
-        ready = [k for k, (length, _) in self._held.items() if steps.episode_recorded(k, length)]
+    def release(self, *trackers: KeyTracker) -> List[Summary]:
+        """The held summaries whose episode is now recorded in every tracker given (the steps,
+        and the actions: the answer to the last step comes on its own topic), in holding order."""
+        ready = [k for k, (length, _) in self._held.items()
+                 if all(t.episode_recorded(k, length) for t in trackers)]
         return [self._held.pop(k)[1] for k in ready]
 
     def release_all(self) -> List[Summary]:
