@@ -4,8 +4,10 @@ env_node (CartPole, lockstep, 200-step cap) + agent_node (default: training, R-R
 eval`: frozen fresh weights) + eval_node (recording every message to MCAP) run as processes for
 N steps (actions applied; default 1,000,000). Every `--sample-every` seconds the RSS of each node
 is sampled (psutil). Reported per node: RSS after warm-up (the first sample past `--warmup` of
-the steps), final RSS, peak, and ratio = final / after warm-up with target 1.05 -- an upper
-bound: met when ratio <= 1.05. At the end the bag is read back (bag_reader.read_bag): every
+the steps), final RSS, peak, and ratio = final / after warm-up with target 1/0.98 = 1.0204 (flat:
+after warm-up / final >= 0.98) -- an upper bound. The evaluator splits its recording into parts
+(`--max-bag-episodes`, the node's max_bag_episodes): the MCAP writer's index grows with every
+episode, a part's is freed when it is finished; the bag check reads all parts as one. At the end the bag is read back (bag_reader.read_bag): every
 (env_id, episode, step) of episodes 0..last must be there exactly once, in order, every finished
 episode summarised once with a return equal to its recorded rewards (the first episodes, before
 discovery matched the evaluator with the agent, may lack their summary/actions: counted apart).
@@ -35,7 +37,7 @@ for pkg in ("rsrl_agent_node", "rsrl_env_node", "rsrl_eval_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 
 NS = "/long_run"
-TARGET = 1.05
+TARGET = 1 / 0.98   # flat: RSS after warm-up / final RSS >= 0.98
 
 
 def parse_args(argv=None):
@@ -47,6 +49,8 @@ def parse_args(argv=None):
     p.add_argument("--max-episode-steps", type=int, default=200)
     p.add_argument("--json", type=Path, default=REPO / "bench" / "out" / "long_run.json")
     p.add_argument("--keep-bag", type=Path, default=None, help="copy the bag there (else deleted)")
+    p.add_argument("--max-bag-episodes", type=int, default=None,
+                   help="episodes per part of the recording (default: the eval node's, 5000)")
     return p.parse_args(argv)
 
 
@@ -75,9 +79,9 @@ def check_bag(path: Path) -> dict:
     """Lost / duplicated entries and summaries of the bag."""
     from rsrl_eval_node.bag_reader import read_bag
     contents = read_bag(path)
-    keys = sorted(contents.episodes)
-    episodes = [k[1] for k in keys]
-    out = {"bag_bytes": path.stat().st_size, "truncated": contents.truncated, "problems": contents.problems[:5],
+    keys = sorted(contents.episodes)   # (run_id, env_id, episode): one run here
+    episodes = [k[2] for k in keys]
+    out = {"bag_bytes": sum(Path(p).stat().st_size for p in contents.parts), "runs": len(contents.run_ids), "truncated": contents.truncated, "problems": contents.problems[:5],
            "episodes": len(keys), "episode_ids_contiguous": episodes == list(range(len(episodes))),
            "steps_recorded": 0, "steps_lost": 0, "steps_duplicated": 0, "actions_lost": 0,
            "actions_duplicated": 0, "finished_without_summary": 0, "summary_return_mismatch": 0,
@@ -136,7 +140,8 @@ def main(argv=None) -> int:
         with spinning_node("long_run_watch") as node:
             progress = Progress(node)
             procs["eval"] = start_node("rsrl_eval_node", "eval_node", work, name="eval", ros_args=[
-                "-p", f"bag_dir:={bags}", "-p", "report_period:=5.0", "-r", f"__ns:={NS}"])
+                "-p", f"bag_dir:={bags}", "-p", "report_period:=5.0", "-r", f"__ns:={NS}"]
+                + (["-p", f"max_bag_episodes:={args.max_bag_episodes}"] if args.max_bag_episodes is not None else []))
             wait_for(lambda: "recording to" in procs["eval"].output, 60, "the evaluator", process=procs["eval"])
             procs["env"] = start_node("rsrl_env_node", "env_node", work, name="env", ros_args=[
                 "-p", f"max_episode_steps:={args.max_episode_steps}", "-p", "seed:=0", "-r", f"__ns:={NS}"])
@@ -189,14 +194,17 @@ def main(argv=None) -> int:
                        "rss_first_mb": samples[0][2][name] / 2**20}
         targets.append({"name": f"{name}_rss_growth_after_warmup", "ratio": ratio, "target": TARGET,
                         "met": ratio <= TARGET, "bound": "upper"})
-    [bag] = sorted(bags.glob("*.mcap"))
-    bag_check = check_bag(bag)
+    [bag] = [p for p in sorted(bags.glob("*.mcap")) if ".part-" not in p.name]   # the first part
+    parts = sorted(bags.glob("*.mcap"))
+    bag_check = check_bag(bag)   # read_bag reads every part
+    bag_check["parts"] = len(parts)
     bag_check["summaries_received_by_bench"] = len(received)
     targets.append({"name": "bag_lossless", "ratio": 1.0 if bag_check["lossless"] else 0.0, "target": 1.0,
                     "met": bool(bag_check["lossless"]), "bound": "lower"})
     if args.keep_bag:
         args.keep_bag.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(bag, args.keep_bag / bag.name)
+        for part in parts:
+            shutil.copy2(part, args.keep_bag / part.name)
     shutil.rmtree(work, ignore_errors=True)
 
     result = {"steps": s1, "mode": args.mode, "algorithm": "r_reinforce" if args.mode == "train" else "frozen",
@@ -204,10 +212,10 @@ def main(argv=None) -> int:
               "predicted_seconds_for_1M_steps": 1e6 / rate if rate > 0 else None,
               "warmup_steps": ref[1], "samples": len(samples), "nodes": nodes, "bag": bag_check,
               "targets": targets,
-              "note": "ratio = final RSS / RSS after warm-up; target 1.05 is an upper bound (met if ratio <= 1.05)"}
+              "note": "ratio = final RSS / RSS after warm-up; target 1/0.98 = 1.0204 is an upper bound (flat: warm / final >= 0.98)"}
     print(f"\n{s1} steps in {t1 - t0:.0f} s: {rate:.0f} steps/s (mode {args.mode}); "
           f"1,000,000 steps would take ~{1e6 / rate / 60:.0f} min")
-    print(f"{'node':6} {'first MB':>9} {'warm MB':>9} {'final MB':>9} {'peak MB':>9} {'ratio':>7}  target <= {TARGET}")
+    print(f"{'node':6} {'first MB':>9} {'warm MB':>9} {'final MB':>9} {'peak MB':>9} {'ratio':>7}  target <= {TARGET:.4f}")
     for name, n in nodes.items():
         print(f"{name:6} {n['rss_first_mb']:9.1f} {n['rss_after_warmup_mb']:9.1f} {n['rss_final_mb']:9.1f} "
               f"{n['rss_peak_mb']:9.1f} {n['ratio']:7.3f}  {'met' if n['ratio'] <= TARGET else 'NOT met'}")

@@ -419,3 +419,34 @@ def test_a_bag_growing_while_it_is_read_is_reported_as_still_being_written(tmp_p
     assert "still being written" in c.truncation_error and "reading stopped" not in c.truncation_error
     assert c.episodes[(0, 0, 0)].finished
     w.close()
+
+
+def test_a_split_recording_reads_as_one(tmp_path):
+    from rsrl_eval_node.bag_writer import SplitBagWriter, part_path
+
+    first = tmp_path / "split.mcap"
+    run_id = 0x00000000DEADBEEF
+    w = SplitBagWriter(BagWriter(first), max_episodes=2)
+    w.write_run(run_id, 1_700_000_000_000_000_000)
+    for ep, length in enumerate([3, 4, 5, 6, 7]):
+        for t in range(length + 1):
+            if not (ep == 4 and t == 0):  # (written early, below)
+                w.write_env_step(with_run(env_step(ep, t, length), run_id))
+            if t < length:
+                w.write_action(with_run(action(ep, t), run_id))
+        if ep == 3:   # the next episode's first steps land before episode 3's summary is written
+            w.write_env_step(with_run(env_step(4, 0, 7), run_id))
+        w.write_episode_summary(with_run(summary(ep, length), run_id))
+    w.close()
+    assert w.parts == [first, part_path(first, 2), part_path(first, 3)]
+    assert part_path(first, 2).name == "split.part-2.mcap"
+    c = read_bag(first)
+    assert c.parts == [str(p) for p in w.parts] and not c.truncated and not c.problems, c.problems
+    assert [k[2] for k in c.episodes] == [0, 1, 2, 3, 4]
+    assert c.returns_by_pole_length("eval") == {0.5: [3.0, 4.0, 5.0, 6.0, 7.0]}
+    assert c.episodes[(run_id, 0, 4)].steps == list(range(8))   # joined across parts 2 and 3
+    assert [int(r["run_id"]) for r in c.runs] == [run_id]        # each part repeats it: listed once
+    assert w.message_count == sum(c.message_counts.values())
+    alone = read_bag(part_path(first, 3), whole_set=False)       # every part is a valid bag alone
+    assert [k[2] for k in alone.episodes] == [4] and alone.runs[0]["run_id"] == str(run_id)
+    assert read_bag(first, whole_set=False).parts == [str(first)]

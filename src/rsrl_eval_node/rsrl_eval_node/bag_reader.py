@@ -40,7 +40,7 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from . import ros2_schemas as schemas
-from .bag_writer import LIBRARY, RSRL_METADATA_NAME, RUN_METADATA_NAME, to_plain
+from .bag_writer import LIBRARY, RSRL_METADATA_NAME, RUN_METADATA_NAME, split_set_files, to_plain
 
 try:  # the tail of a cut-off zstd chunk
     from zstandard import ZstdError as _ZstdError
@@ -134,7 +134,8 @@ class BagContents:
     truncated: bool = False
     truncation_error: Optional[str] = None
     readable_bytes: int = 0  # offset just after the last complete record read
-    file_size: int = 0  # when the reading started
+    file_size: int = 0  # of the (last) file read, when its reading started
+    parts: List[str] = field(default_factory=list)  # the files of a split recording, in order
     still_being_written: bool = False  # the file grew while it was read (a recorder is on it)
     problems: List[str] = field(default_factory=list)  # undecodable messages, reused keys, ...
 
@@ -241,16 +242,36 @@ def _add_summary(contents: BagContents, msg: Dict[str, Any]) -> None:
 
 
 def read_bag(path: PathLike, *, strict: bool = False,
-             topics: Optional[Collection[str]] = None) -> BagContents:
+             topics: Optional[Collection[str]] = None, whole_set: bool = True) -> BagContents:
     """Read an rsrl bag; see the module docstring. ``strict`` raises on a truncated file.
 
     ``topics``: decode only the messages on these topics (exact names); the others are still
     counted in ``message_counts`` and listed in ``topics``. None reads every topic.
+    ``whole_set``: a recording split into parts (bag_writer.SplitBagWriter: ``<stem>.mcap``,
+    ``<stem>.part-2.mcap``, ...) is read as one, given its first file; ``contents.parts`` lists
+    the files read. An episode split across two parts is joined by its key.
     """
+    files = split_set_files(path) if whole_set else [Path(path)]
+    contents: Optional[BagContents] = None
+    for file in files:
+        contents = _read_file(file, topics, contents)
+    assert contents is not None
+    contents.parts = [str(f) for f in files]
+    if contents.truncated and strict:
+        raise TruncatedBagError(contents.truncation_error or "truncated", files[-1], contents)
+    return contents
+
+
+def _read_file(path: PathLike, topics: Optional[Collection[str]],
+               contents: Optional[BagContents]) -> BagContents:
+    """Read one file into ``contents`` (a new BagContents if None)."""
     only = None if topics is None else frozenset(topics)
     p = Path(path)
     size = p.stat().st_size
-    contents = BagContents(path=str(p), file_size=size)
+    if contents is None:
+        contents = BagContents(path=str(p), file_size=size)
+    else:
+        contents.file_size = size
     factory = DecoderFactory()
     schemas_by_id: Dict[int, Schema] = {}
     channels: Dict[int, Channel] = {}
@@ -272,7 +293,8 @@ def read_bag(path: PathLike, *, strict: bool = False,
                 if isinstance(record, Header):
                     contents.profile, contents.library = record.profile, record.library
                 elif isinstance(record, Metadata) and record.name == RUN_METADATA_NAME:
-                    contents.runs.append(dict(record.metadata))
+                    if record.metadata.get("run_id") not in {r.get("run_id") for r in contents.runs}:
+                        contents.runs.append(dict(record.metadata))  # each part repeats them
                 elif isinstance(record, Metadata):
                     contents.metadata[record.name] = dict(record.metadata)
                 elif isinstance(record, Schema):
@@ -323,8 +345,6 @@ def read_bag(path: PathLike, *, strict: bool = False,
             + (f"; also {contents.truncation_error}" if contents.truncated else ""),
             p,
         )
-    if contents.truncated and strict:
-        raise TruncatedBagError(contents.truncation_error or "truncated", p, contents)
     return contents
 
 

@@ -516,3 +516,105 @@ class BagWriter:
         self._mcap.add_message(channel_id=cid, log_time=log_time, data=data,
                                publish_time=publish, sequence=self._sequence[cid])
         self.message_count += 1
+
+
+# ----------------------------------------------------------------------------- split recordings
+PART_INFIX = ".part-"  # <stem>.mcap, then <stem>.part-2.mcap, <stem>.part-3.mcap, ...
+
+
+def part_path(first: PathLike, number: int) -> Path:
+    """Part ``number`` (1-based) of the recording whose first file is ``first``."""
+    first = Path(first)
+    return first if number == 1 else first.with_name(f"{first.stem}{PART_INFIX}{number}{first.suffix}")
+
+
+def split_set_files(first: PathLike) -> List[Path]:
+    """The files of a split recording, in order: ``first`` and its existing parts 2, 3, ..."""
+    files = [Path(first)]
+    while part_path(first, len(files) + 1).exists():
+        files.append(part_path(first, len(files) + 1))
+    return files
+
+
+class SplitBagWriter:
+    """A recording split into several MCAP files, as rosbag2's --max-bag-size does.
+
+    An MCAP writer keeps the index of every chunk it wrote (for the summary at the end), so its
+    memory grows with the recording (~1.2 KB per episode: one chunk per episode). After
+    ``max_episodes`` episode summaries or ``max_bytes`` bytes (0: no limit) the current file is
+    finished (summary, footer) and the next part is started, so memory stays bounded. Parts are
+    named ``<first stem>.part-<n>.mcap`` and carry metadata ``part``/``first_part``; each part
+    repeats the ``rsrl_run`` records of the runs seen so far, so every file is readable alone.
+    :func:`rsrl_eval_node.bag_reader.read_bag` reads the whole set as one recording. The split
+    happens after a summary is written (an episode boundary); an episode in progress then has its
+    first steps in one part and the rest in the next, and the reader joins them by key.
+
+    ``path`` is the first part's path: the name of the recording (the reports go beside it).
+    """
+
+    def __init__(self, first: BagWriter, *, max_episodes: int = 0, max_bytes: int = 0,
+                 **writer_kwargs: Any):
+        if max_episodes < 0 or max_bytes < 0:
+            raise ValueError("max_episodes and max_bytes must be >= 0 (0: no limit)")
+        self.current = first
+        self.path = first.path
+        self.parts: List[Path] = [first.path]
+        self.max_episodes, self.max_bytes = int(max_episodes), int(max_bytes)
+        self._kwargs = writer_kwargs
+        self._runs: List[Tuple[int, int, Dict[str, Any]]] = []
+        self._summaries_in_part = 0
+        self._closed_messages = 0
+
+    @classmethod
+    def create_fresh(cls, directory: PathLike = "bags", prefix: str = "rsrl", *, max_episodes: int = 0,
+                     max_bytes: int = 0, **writer_kwargs: Any) -> "SplitBagWriter":
+        first = BagWriter.create_fresh(directory, prefix, **writer_kwargs)
+        return cls(first, max_episodes=max_episodes, max_bytes=max_bytes, **writer_kwargs)
+
+    @property
+    def closed(self) -> bool:
+        return self.current.closed
+
+    @property
+    def message_count(self) -> int:
+        return self._closed_messages + self.current.message_count
+
+    def write_run(self, run_id: int, started_ns: int, **info: Any) -> None:
+        self._runs.append((int(run_id), int(started_ns), dict(info)))
+        self.current.write_run(run_id, started_ns, **info)
+
+    def write_env_step(self, msg: Any, **kwargs: Any):
+        return self.current.write_env_step(msg, **kwargs)
+
+    def write_action(self, msg: Any, **kwargs: Any) -> None:
+        self.current.write_action(msg, **kwargs)
+
+    def write_risk_report(self, msg: Any, **kwargs: Any) -> None:
+        self.current.write_risk_report(msg, **kwargs)
+
+    def write_episode_summary(self, msg: Any, **kwargs: Any) -> None:
+        self.current.write_episode_summary(msg, **kwargs)
+        self._summaries_in_part += 1
+        if self._split_due():
+            self._next_part()
+
+    def close(self) -> None:
+        self.current.close()
+
+    def _split_due(self) -> bool:
+        if self.max_episodes and self._summaries_in_part >= self.max_episodes:
+            return True
+        return bool(self.max_bytes) and self.current.path.stat().st_size >= self.max_bytes
+
+    def _next_part(self) -> None:
+        number = len(self.parts) + 1
+        metadata = dict(self._kwargs.get("metadata") or {})
+        metadata.update(part=str(number), first_part=self.path.name)
+        successor = BagWriter(part_path(self.path, number), **{**self._kwargs, "metadata": metadata})
+        for run_id, started_ns, info in self._runs:
+            successor.write_run(run_id, started_ns, **info)
+        self._closed_messages += self.current.message_count
+        self.current.close()
+        self.current = successor
+        self.parts.append(successor.path)
+        self._summaries_in_part = 0

@@ -47,7 +47,7 @@ from rsrl_common.parameters import check_finite_in_range, declare, describe, val
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
 from rsrl_eval_node import report as reports
-from rsrl_eval_node.bag_writer import BagWriter, to_plain
+from rsrl_eval_node.bag_writer import SplitBagWriter, to_plain
 from rsrl_eval_node.stream_keys import EpisodeKey, HeldSummaries, KeyTracker
 from rsrl_common.run_id import run_id_text
 from rsrl_eval_node.sweep_plan import (LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally,
@@ -133,8 +133,10 @@ class EvalNode(Node):
         namespace = self.get_namespace().rstrip("/")
         bag_dir = self.get_parameter("bag_dir").value
         try:
-            self.bag = BagWriter.create_fresh(
+            self.bag = SplitBagWriter.create_fresh(
                 bag_dir,
+                max_episodes=self.get_parameter("max_bag_episodes").value,
+                max_bytes=self.get_parameter("max_bag_size_mb").value * 1024 * 1024,
                 topics={"env_step": self.step_sub.topic_name, "action": self.action_sub.topic_name,
                         "episode_summary": self.episode_sub.topic_name,
                         "risk_report": self.report_pub.topic_name},
@@ -181,6 +183,14 @@ class EvalNode(Node):
         declare(self, "env_timeout", 30.0, describe(
             "Seconds a sweep waits for the env node's parameter service before it stops with "
             "an error.", float_range=(0.1, 3600.0)))
+        declare(self, "max_bag_episodes", 5000, describe(
+            "Start a new part of the recording (<bag>.part-<n>.mcap) after this many episode "
+            "summaries, like rosbag2's --max-bag-size: the MCAP writer's index grows with every "
+            "episode, so a bounded part keeps the evaluator's memory flat. 0: one file.",
+            int_range=(0, 100_000_000), read_only=True))
+        declare(self, "max_bag_size_mb", 0, describe(
+            "Also start a new part once the current one reaches this size in MiB (checked at "
+            "episode ends). 0: no size limit.", int_range=(0, 1_000_000), read_only=True))
         declare(self, "sweep_autostart", False, describe(
             "Start the sweep when the node starts.", read_only=True))
         declare(self, "exit_when_done", False, describe(
@@ -601,8 +611,9 @@ class EvalNode(Node):
             paths = self.write_files(report)
         finally:
             self.bag.close()
+        parts = f" and {len(self.bag.parts) - 1} more part(s)" if len(self.bag.parts) > 1 else ""
         self.get_logger().info(
-            f"closed {self.bag.path} ({self.bag.message_count} messages; "
+            f"closed {self.bag.path}{parts} ({self.bag.message_count} messages; "
             f"{self.episodes_seen['eval']} eval and {self.episodes_seen['train']} train episodes; "
             f"dropped duplicates: {self.step_keys.dropped} steps, {self.action_keys.dropped} "
             f"actions); report in {', '.join(str(p) for p in paths.values()) or '(not written)'}\n"
