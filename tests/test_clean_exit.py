@@ -5,6 +5,7 @@ one run in four: its watcher thread was still inside rcl_wait when the node and 
 destroyed. The demo is run RSRL_DEMO_EXIT_RUNS times (default 2 here, 7-20 s each; the issue's
 check is RSRL_DEMO_EXIT_RUNS=20, about 2.5 min on an idle 2-core machine).
 """
+import json
 import os
 import signal
 
@@ -55,6 +56,11 @@ def test_a_stopped_demo_stops_every_node_and_does_not_abort(tmp_path, signum, co
         assert not alive, [p.cmdline() for p in alive]
         [log] = (tmp_path / "bags").glob("demo_*.log")   # every node's full output
         assert "closed " in log.read_text()  # the evaluator closed its bag on the way out
+        # stopped during training: no eval episode, yet the report names the agent's algorithm
+        [report] = (tmp_path / "bags").glob("*.json")
+        written = json.loads(report.read_text())
+        assert written["num_episodes"] == 0 and written["train_episodes_seen"] >= 2
+        assert (written["algorithm"], written["beta"]) == ("r_reinforce", -0.1)
     finally:
         run.kill()
 
