@@ -76,11 +76,9 @@ def own_counts(num_envs: int) -> dict:
     env_log = LOGS["env_node"].read_text(errors="replace")
     agent_log = LOGS["agent_node"].read_text(errors="replace")
     steps = int(re.search(r"shutting down after (\d+) steps", env_log).group(1))
-    retries = int(re.search(r"retried while a recorder was behind: (\d+)", env_log).group(1))
     m = re.search(r"published: (\d+) action entries, (\d+) summaries", agent_log)
     return {"step_entries": (steps + 1) * num_envs,  # the first observation, then one per step
-            "action_entries": int(m.group(1)), "summaries": int(m.group(2)),
-            "env_publish_retries": retries}
+            "action_entries": int(m.group(1)), "summaries": int(m.group(2))}
 
 
 def _stop(process):

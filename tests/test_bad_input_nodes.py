@@ -114,7 +114,7 @@ def _double_array(value):
 
 
 def _eval_rules(name, value, current):
-    if name in ("bag_dir", "sweep_autostart"):   # read-only
+    if name in ("bag_dir", "sweep_autostart", "max_bag_episodes", "max_bag_size_mb"):   # read-only
         return None
     if name == "alphas":   # "each in (0, 1]", at least one level
         values = _double_array(value)
@@ -142,7 +142,8 @@ def _eval_rules(name, value, current):
 
 def test_eval_node_parameter_fuzz(tmp_path):
     names = ["bag_dir", "alphas", "report_period", "sweep_pole_lengths", "sweep_episodes",
-             "env_node", "env_timeout", "sweep_autostart", "exit_when_done"]
+             "env_node", "env_timeout", "sweep_autostart", "exit_when_done", "max_bag_episodes",
+             "max_bag_size_mb"]
     ev = start_node("rsrl_eval_node", "eval_node", tmp_path,
                     ros_args=["-p", f"bag_dir:={tmp_path / 'bags'}"])
     try:

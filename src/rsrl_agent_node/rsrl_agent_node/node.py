@@ -31,7 +31,6 @@ from rsrl_common import arrays
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
                                     describe, validate_changes)
-from rsrl_common.reliable_publish import publish_reliably
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
 
@@ -247,7 +246,7 @@ class AgentNode(Node):
         msg.episode = arrays.uint32s([e.episode for e in entries])
         msg.step = arrays.uint32s([e.step for e in entries])
         msg.action = arrays.int32s(actions)
-        publish_reliably(self.action_publisher, msg, self.get_logger(), self.context)
+        self.action_publisher.publish(msg)
         self.published["action entries"] += len(entries)
 
     def publish_summary(self, record, mode: str, run_id: int):
@@ -258,7 +257,7 @@ class AgentNode(Node):
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
         msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
         msg.algorithm, msg.beta, msg.training_episodes = self.algorithm, self.beta, record.training_episodes
-        publish_reliably(self.summary_publisher, msg, self.get_logger(), self.context)
+        self.summary_publisher.publish(msg)
         self.published["summaries"] += 1
         if mode == "eval":
             self.get_logger().debug(

@@ -16,12 +16,13 @@ RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
 # loses its own oldest samples but never slows the loop down.
 STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
-# What the env and agent publish step, action and summary with: reliable, keep-all. The writer
-# keeps every sample until each reliable reader has acknowledged it, so a KEEP_ALL reader -- the
-# evaluator's recorder -- that falls behind holds the loop back instead of having samples
-# overwritten under it (KEEP_LAST 1000 lost 79 % of a 30,000-message burst to a slow reader here;
-# KEEP_ALL none). When the writer's history is full, publish() blocks up to Fast DDS's
-# max_blocking_time (100 ms) and then fails: publish with `publish_reliably`, which tries again.
-# Compatible with STREAM_QOS subscribers (history is not part of QoS matching).
-STREAM_PUBLISH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                history=HistoryPolicy.KEEP_ALL)
+# What the env and agent publish step, action and summary with: reliable, keep-last 10,000. A
+# reliable KEEP_LAST writer overwrites the oldest sample once `depth` samples are unacknowledged
+# by some reader, so the depth is how far the recorder may fall behind the loop before it loses
+# messages: 10,000 steps is 20-60 s of a lockstep loop on a starved 2-core machine (the recorder
+# costs less CPU per step than the loop, so it catches up once it gets the CPU). Measured with
+# bench/bench_recording.py --hog 2. KEEP_ALL would make a lagging recorder hold the loop back
+# instead, but then a recorder killed with SIGKILL stalls the loop until DDS times it out
+# (Fast DDS lease: 20 s) and a full writer makes publish() fail after 100 ms; not chosen.
+STREAM_PUBLISH_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST)

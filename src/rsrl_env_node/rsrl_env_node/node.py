@@ -31,7 +31,6 @@ from rsrl_common.lifecycle import run
 from rsrl_common.run_id import new_run_id, run_id_text
 from rsrl_common.parameters import (accept_integers_for_doubles, check_finite_in_range, declare,
                                     describe, validate_changes)
-from rsrl_common.reliable_publish import publish_reliably
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_env_node.vector_env import (DEFAULT_MAX_EPISODE_STEPS, LENGTH_CONVENTIONS, MODELS,
                                       check_pole_length, make_vector_env, pole_length_range)
@@ -69,7 +68,6 @@ class EnvNode(Node):
 
         self._env_ids = arrays.uint32s(np.arange(n))   # the same in every message
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_PUBLISH_QOS)
-        self.publish_retries = 0   # publish attempts refused while a recorder was behind
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS)
         self.create_service(Reset, RESET_SERVICE, self.on_reset_request)
 
@@ -207,7 +205,7 @@ class EnvNode(Node):
         msg.truncated = arrays.bools(self.truncated)
         msg.pole_length = arrays.float64s(self.env.pole_length)
         msg.run_id, msg.run_started = self.run_id, self.run_started
-        self.publish_retries += publish_reliably(self.step_publisher, msg, self.get_logger(), self.context)
+        self.step_publisher.publish(msg)
         self.last_publish = time.monotonic()
 
     def resend(self):
@@ -303,8 +301,7 @@ class EnvNode(Node):
     def on_shutdown(self):
         self.get_logger().info(
             f"shutting down after {self.steps_taken} steps, {int(self.episode.sum())} finished "
-            f"episodes; dropped actions: {dict(self.dropped) or 'none'}; step publishes retried "
-            f"while a recorder was behind: {self.publish_retries}")
+            f"episodes; dropped actions: {dict(self.dropped) or 'none'}")
 
 
 def main(args=None):

@@ -57,12 +57,10 @@ from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport, RiskRow
 START_SWEEP_SERVICE = "eval/start_sweep"
 MODES = ("train", "eval")
 # The recorder is not in the lockstep loop, so it can fall behind it (a starved core, an fsync).
-# KEEP_ALL: the reader acknowledges a sample only once it has room for it, so the env's and the
-# agent's KEEP_ALL writers (topics.STREAM_PUBLISH_QOS) hold the loop back instead of losing
-# samples; the bag then records every step, action and summary (bench/bench_recording.py
-# --hog measures it and what the waiting costs the loop).
+# Its queue is as deep as the writers' (topics.STREAM_PUBLISH_QOS, KEEP_LAST 10,000): what DDS
+# has delivered waits here until the recorder gets the CPU (bench/bench_recording.py --hog).
 RECORD_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE,
-                        history=HistoryPolicy.KEEP_ALL)
+                        history=HistoryPolicy.KEEP_LAST)
 ENV_STEP_ARRAYS = ("env_id", "episode", "step", "reward", "terminated", "truncated", "pole_length")
 DOUBLES = ("report_period", "env_timeout")
 DOUBLE_ARRAYS = ("alphas", "sweep_pole_lengths")
