@@ -16,13 +16,15 @@ RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
 # loses its own oldest samples but never slows the loop down.
 STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
-# What the env and agent publish step, action and summary with: reliable, keep-last 10,000. A
+# What the env and agent publish step, action and summary with: reliable, keep-last 5,000. A
 # reliable KEEP_LAST writer overwrites the oldest sample once `depth` samples are unacknowledged
 # by some reader, so the depth is how far the recorder may fall behind the loop before it loses
-# messages: 10,000 steps is 20-60 s of a lockstep loop on a starved 2-core machine (the recorder
+# messages: 5,000 steps is 10-30 s of a lockstep loop on a starved 2-core machine (the recorder
 # costs less CPU per step than the loop, so it catches up once it gets the CPU). Measured with
-# bench/bench_recording.py --hog 2. KEEP_ALL would make a lagging recorder hold the loop back
-# instead, but then a recorder killed with SIGKILL stalls the loop until DDS times it out
-# (Fast DDS lease: 20 s) and a full writer makes publish() fail after 100 ms; not chosen.
-STREAM_PUBLISH_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE,
+# bench/bench_recording.py --hog 2. Not deeper: with depth 10,000 (above Fast DDS's default
+# max_samples of 5,000, our guess at the cause) an agent's last summaries did not reach a test's
+# listener. KEEP_ALL would make a lagging recorder hold the loop back instead, but a recorder
+# killed with SIGKILL then stalls the loop until DDS times it out (Fast DDS lease: 20 s), and a
+# full writer makes publish() fail after 100 ms; not chosen.
+STREAM_PUBLISH_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE,
                                 history=HistoryPolicy.KEEP_LAST)

@@ -57,7 +57,7 @@ from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport, RiskRow
 START_SWEEP_SERVICE = "eval/start_sweep"
 MODES = ("train", "eval")
 # The recorder is not in the lockstep loop, so it can fall behind it (a starved core, an fsync).
-# Its queue is as deep as the writers' (topics.STREAM_PUBLISH_QOS, KEEP_LAST 10,000): what DDS
+# Its queue is deeper than the writers' (topics.STREAM_PUBLISH_QOS, KEEP_LAST 5,000): what DDS
 # has delivered waits here until the recorder gets the CPU (bench/bench_recording.py --hog).
 RECORD_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
