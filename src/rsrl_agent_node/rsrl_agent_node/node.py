@@ -33,7 +33,7 @@ from rsrl_common.lifecycle import run
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, declare, describe,
                                     validate_changes)
-from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_QOS
+from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
 
 MODES = ("train", "eval")
@@ -61,11 +61,12 @@ class AgentNode(Node):
         self.malformed = 0
         self.other_kind = 0           # messages from an environment of another kind (dropped)
         self.refused_vectorised = 0
+        self.published = {"action entries": 0, "summaries": 0}   # what a recording must hold
         self.saved_at = None          # training_episodes of the last checkpoint written
         self.finished = False         # max_episodes reached
 
-        self.action_publisher = self.create_publisher(Action, ACTION, STREAM_QOS)
-        self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_QOS)
+        self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
+        self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS)
         self.get_logger().info(
             f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
@@ -244,30 +245,34 @@ class AgentNode(Node):
             return
         mode = self.online.mode
         answers = self.online.answer_all(entries)   # eval: one batched forward pass for all envs
-        self.publish_actions(entries, [a for a, _ in answers])
+        self.publish_actions(entries, [a for a, _ in answers], msg.run_id)
         self.progress.add_steps(len(entries))
         for record in (r for _, r in answers if r is not None):
-            self.publish_summary(record, mode)
+            self.publish_summary(record, mode, msg.run_id)  # an episode ends in its run's last step
             if mode == "train":
                 self.after_training_episode(record)
 
-    def publish_actions(self, entries, actions):
+    def publish_actions(self, entries, actions, run_id: int):
         msg = Action()
+        msg.run_id = run_id
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.env_id = arrays.uint32s([e.env_id for e in entries])
         msg.episode = arrays.uint32s([e.episode for e in entries])
         msg.step = arrays.uint32s([e.step for e in entries])
         msg.action = arrays.int32s(actions)
         self.action_publisher.publish(msg)
+        self.published["action entries"] += len(entries)
 
-    def publish_summary(self, record, mode: str):
+    def publish_summary(self, record, mode: str, run_id: int):
         msg = EpisodeSummary()
+        msg.run_id = run_id
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.env_id, msg.episode, msg.mode = record.env_id, record.episode, mode
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
         msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
         msg.algorithm, msg.beta, msg.training_episodes = self.algorithm, self.beta, record.training_episodes
         self.summary_publisher.publish(msg)
+        self.published["summaries"] += 1
         if mode == "eval":
             self.get_logger().debug(
                 f"eval env {record.env_id} episode {record.episode}: return {record.episode_return:g} "
@@ -310,7 +315,8 @@ class AgentNode(Node):
             f"{int(self.agents.updates_done[0])} updates; unexpected entries: "
             f"{dict(self.online.counts) or 'none'}; abandoned episodes: {dict(self.online.abandoned) or 'none'}; "
             f"malformed messages: {self.malformed}; refused multi-env messages: {self.refused_vectorised}; "
-            f"messages from another environment kind: {self.other_kind}")
+            f"messages from another environment kind: {self.other_kind}; "
+            f"published: {self.published['action entries']} action entries, {self.published['summaries']} summaries")
 
 
 def main(args=None):

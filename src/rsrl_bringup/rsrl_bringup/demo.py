@@ -21,6 +21,7 @@ from pathlib import Path
 from rsrl_bringup.launch_graph import ALGORITHMS, Launcher, NodeSpec, apply_overrides
 
 DEFAULT_LENGTHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+SPIN_TIMEOUT = 0.1  # s: how soon the watcher's spin thread notices close()
 
 
 def demo_graph(args) -> list[NodeSpec]:
@@ -58,11 +59,21 @@ class Watcher:
         self.start_sweep = self.node.create_client(Trigger, "eval/start_sweep")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, name="rsrl_demo_spin", daemon=True)
         self.sweep_requested = False
         self.eval_seen = 0
         self.train_returns: list[float] = []
         self.started = time.monotonic()
+
+    def _spin(self) -> None:
+        # Not executor.spin(): rclpy 7.1's Executor.shutdown() does not wait for a spin running in
+        # another thread (its wait is skipped once _is_shutdown is set) and destroys the guard
+        # condition that spin is waiting on; the node and the context then go while that thread
+        # is inside rcl_wait, and the process aborts at exit ("terminate called without an
+        # active exception", exit 134). A loop we can stop and join is shut down in order.
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=SPIN_TIMEOUT)
 
     def on_summary(self, msg) -> None:
         if msg.mode == "train":
@@ -94,17 +105,22 @@ class Watcher:
         return f"{time.monotonic() - self.started:.0f} s elapsed"
 
     def close(self) -> None:
+        """Stop the spin thread and wait for it, then executor, node and context, in that order."""
         import rclpy
 
+        self._stop.set()
+        if self.thread.is_alive():
+            self.thread.join()
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
 
 def print_report(bag_dir: Path, started_at: float, out) -> int:
-    """Find the report the evaluator wrote for this run and print its table."""
-    reports = sorted((p for p in bag_dir.glob("*.json") if p.stat().st_mtime >= started_at),
-                     key=lambda p: p.stat().st_mtime)
+    """Find the sweep report the evaluator wrote for this run and print its table."""
+    fresh = [p for p in bag_dir.glob("*.json") if p.stat().st_mtime >= started_at]
+    sweeps = [p for p in fresh if ".sweep-" in p.name]
+    reports = sorted(sweeps or fresh, key=lambda p: p.stat().st_mtime)
     if not reports:
         out(f"[rsrl] no report was written in {bag_dir}")
         return 1
@@ -119,11 +135,12 @@ def print_report(bag_dir: Path, started_at: float, out) -> int:
         cvar = dict(zip(report["alphas"], row["cvar"]))
         out(f"{row['pole_length']:>15.2f} {row['num_episodes']:>9d} {row['mean']:>8.1f} "
             f"{cvar.get(0.1, float('nan')):>9.1f} {cvar.get(0.9, float('nan')):>9.1f}")
-    bag = report_path.with_suffix(".mcap")
+    bag = Path(report.get("bag") or report_path.with_suffix(".mcap"))
     out("")
     out(f"bag:    {bag}")
     out(f"report: {report_path} (also {report_path.with_suffix('.csv').name}, "
-        f"{report_path.with_suffix('.md').name})")
+        f"{report_path.with_suffix('.md').name}; every eval episode of the bag: "
+        f"{bag.with_suffix('.json').name})")
     out(f"replay: rsrl replay {bag} -o {bag.with_suffix('.rrd')}   (or: rerun {bag})")
     return 0
 
@@ -158,6 +175,13 @@ def main(args) -> int:
     log_path = bag_dir / f"demo_{time.strftime('%Y%m%d-%H%M%S')}.log"
     launcher = Launcher(graph, episodes=args.train_episodes, echo=_worth_showing, log_path=log_path)
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    stopped_by = {}
+
+    def on_sigterm(signum, frame):  # SIGTERM stops the graph exactly like Ctrl-C does
+        stopped_by["signal"] = signum
+        raise KeyboardInterrupt
+
+    previous_sigterm = signal.signal(signal.SIGTERM, on_sigterm)
     watcher = None
     code = 130
     try:
@@ -170,12 +194,15 @@ def main(args) -> int:
         watcher.thread.start()
         code = launcher.wait("eval")
     except KeyboardInterrupt:
+        code = 128 + stopped_by.get("signal", signal.SIGINT)  # 130 Ctrl-C, 143 SIGTERM
         launcher.say("[rsrl] interrupted: stopping every node")
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second signal must not cut the cleanup
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         launcher.stop()
         if watcher is not None:
             watcher.close()
+        signal.signal(signal.SIGTERM, previous_sigterm)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if code != 0:
         launcher.say(f"[rsrl] demo failed (exit code {code})")

@@ -4,9 +4,10 @@ rclpy's own signal handler shuts the context down before our code runs, so a nod
 longer log its final summary. We take SIGINT/SIGTERM ourselves: the handler only records the
 request (an exception raised from it could land inside rclpy's C++ calls, e.g. while a message
 is taken, and surface there as a RuntimeError), the spin loop sees it within SPIN_TIMEOUT seconds,
-the node gets `on_shutdown()` while its context is still valid, then it is destroyed and rclpy
-shut down; the exit code is 0. The handler is installed even if SIGINT was inherited as ignored
-(a background job of a non-interactive shell), as rclpy's own would be.
+the node gets `on_shutdown()` while its context is still valid, then the executor, the node and
+rclpy are shut down in that order; the exit code is 0 (a node that stops itself with
+SystemExit(code) exits with that code). The handler is installed even if SIGINT was inherited as
+ignored (a background job of a non-interactive shell), as rclpy's own would be.
 """
 from __future__ import annotations
 
@@ -34,6 +35,7 @@ def run(node_factory, args=None) -> int:
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
     node = None
+    executor = None
     code = 0
     try:
         node = node_factory()
@@ -53,6 +55,13 @@ def run(node_factory, args=None) -> int:
             shutdown = getattr(node, "on_shutdown", None)
             if shutdown is not None:
                 shutdown()
+        # Teardown in order, each before what it uses: the executor (its guard conditions live
+        # in the context), the node (its DDS entities), then the context. Leaving the executor
+        # to the garbage collector at interpreter exit can destroy its guard conditions after
+        # the context is gone.
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code

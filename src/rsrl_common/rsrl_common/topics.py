@@ -11,8 +11,20 @@ EPISODE_SUMMARY = "agent/episode"  # rsrl_msgs/msg/EpisodeSummary, agent -> eval
 RISK_REPORT = "eval/risk_report"   # rsrl_msgs/msg/RiskReport, evaluator -> anyone
 RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
 
-# Reliable, keep-last: in lockstep every step message must arrive; a deep queue (1000 steps,
-# about half a second of a lockstep loop) lets a recorder that is briefly busy (fsyncing a
-# finished episode) catch up without the writer overwriting samples it has not delivered.
+# What subscribers use: reliable, keep-last 1000. A KEEP_LAST reader acknowledges a sample when
+# DDS delivers it to its queue, so a reader that falls behind (a live view, a test's listener)
+# loses its own oldest samples but never slows the loop down.
 STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
+# What the env and agent publish step, action and summary with: reliable, keep-last 5,000. A
+# reliable KEEP_LAST writer overwrites the oldest sample once `depth` samples are unacknowledged
+# by some reader, so the depth is how far the recorder may fall behind the loop before it loses
+# messages: 5,000 steps is 10-30 s of a lockstep loop on a starved 2-core machine (the recorder
+# costs less CPU per step than the loop, so it catches up once it gets the CPU). Measured with
+# bench/bench_recording.py --hog 2. Not deeper: with depth 10,000 (above Fast DDS's default
+# max_samples of 5,000, our guess at the cause) an agent's last summaries did not reach a test's
+# listener. KEEP_ALL would make a lagging recorder hold the loop back instead, but a recorder
+# killed with SIGKILL then stalls the loop until DDS times it out (Fast DDS lease: 20 s), and a
+# full writer makes publish() fail after 100 ms; not chosen.
+STREAM_PUBLISH_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST)
