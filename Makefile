@@ -7,11 +7,13 @@ SHELL := /bin/bash
 # domain id of its own so it cannot meet a graph a user has running.
 RUN = source env.sh && export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST &&
 
-.PHONY: help setup build demo test test-fast bench clean
+.PHONY: help setup build demo test test-fast lint bench clean
 
 help:
 	@echo "make demo    train an agent over ROS topics, evaluate it at pole lengths 0.2..0.8, print the risk table"
 	@echo "make test    run the test suite (sets up first)"
+	@echo "make lint    ruff (whole repo) and mypy (the pure cores)"
+	@echo "make test-fast  the tests that need no ROS graph (seconds to a minute)"
 	@echo "make setup   create .venv, install pinned packages, colcon-build ros_ws/ (idempotent)"
 	@echo "make bench   run every benchmark in bench/ and write bench/out/bench.json"
 	@echo "make clean   remove ros_ws build outputs (keeps .venv and bags/)"
@@ -26,6 +28,22 @@ demo: setup
 
 test: setup
 	@$(RUN) export RSRL_TEST_DOMAIN_ID=$${RSRL_TEST_DOMAIN_ID:-44} && python -m pytest tests $(PYTEST_ARGS)
+
+# mypy checks these pure modules (no rclpy); the rest of the cores is checked by ruff only for now.
+MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
+	src/rsrl_agent_node/rsrl_agent_node/algorithms/defaults.py src/rsrl_agent_node/rsrl_agent_node/algorithms/rng.py \
+	src/rsrl_agent_node/rsrl_agent_node/algorithms/checkpoint.py src/rsrl_agent_node/rsrl_agent_node/stop_rule.py \
+	src/rsrl_agent_node/rsrl_agent_node/episode_stats.py src/rsrl_env_node/rsrl_env_node/vector_env.py \
+	src/rsrl_env_node/rsrl_env_node/cartpole.py src/rsrl_env_node/rsrl_env_node/acrobot.py \
+	src/rsrl_env_node/rsrl_env_node/lockstep.py src/rsrl_eval_node/rsrl_eval_node/stream_keys.py \
+	src/rsrl_common/rsrl_common/env_spec.py src/rsrl_research/rsrl_research/compare.py \
+	src/rsrl_research/rsrl_research/presets.py src/rsrl_research/rsrl_research/figures.py
+
+lint: setup
+	@$(RUN) ruff check . && mypy $(MYPY_FILES)
+
+test-fast: setup
+	@$(RUN) python -m pytest tests -m "not ros" $(PYTEST_ARGS)
 
 bench: setup
 	@$(RUN) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID_BENCH:-45} && python bench/run_all.py $(ARGS)

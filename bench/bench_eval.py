@@ -58,6 +58,7 @@ def vectorised(agents, episodes: int) -> dict:
 
 def one_at_a_time(agents, episodes_per_length: int) -> dict:
     import gymnasium as gym
+
     from rsrl_agent_node.algorithms import agents_from_state
     state = agents.state_dict()
     state["hyper"] = dict(state["hyper"], num_agents=1, **{k: state["hyper"][k][:1] for k in ("beta", "lr_actor", "lr_critic", "seed")})

@@ -35,6 +35,7 @@ def loop_rate(ns: str, seconds: float, watch_log: Path | None) -> dict:
     """Round trips/s of the eval loop in ns, with `rsrl watch` attached if watch_log is given."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+
     from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
     from rsrl_msgs.msg import EpisodeSummary
 

@@ -100,6 +100,7 @@ def run(steps: int, num_envs: int, bag_dir: Path, hogs: int = 0) -> dict:
     import psutil
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+
     from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
     from rsrl_msgs.msg import EpisodeSummary
 

@@ -38,6 +38,7 @@ CONFIGS = {"r_reinforce": dict(beta=-0.1, lr_actor=0.01),
 
 def _step_message(n: int):
     import numpy as np
+
     from rsrl_common import arrays
     from rsrl_msgs.msg import EnvStep
     msg = EnvStep()
@@ -61,9 +62,10 @@ def _executor(kind: str, context=None):
 def pong(kind: str) -> None:
     """Child: answer every EnvStep with an Action of as many entries (as thin as an agent can be)."""
     import rclpy
+    from rclpy.executors import ExternalShutdownException
+
     from rsrl_common import arrays
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
-    from rclpy.executors import ExternalShutdownException
     from rsrl_msgs.msg import Action, EnvStep
     rclpy.init()
     node = rclpy.create_node("bench_pong")
@@ -84,7 +86,7 @@ def pong(kind: str) -> None:
 
 def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+
     from rsrl_common import arrays
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
     from rsrl_msgs.msg import Action, EnvStep
@@ -151,6 +153,7 @@ def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
     """Start env + agent under ns, collect (time, EpisodeSummary) until until(summaries) is true."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+
     from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
     from rsrl_msgs.msg import EpisodeSummary
 
@@ -224,6 +227,7 @@ def ros_training(algorithm: str, episodes: int, params: dict, seed: int) -> dict
 
 def in_process(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
     import torch
+
     from rsrl_agent_node.algorithms import make_agents
     from rsrl_agent_node.local_loop import run_episodes
     from rsrl_env_node.vector_env import make_vector_env

@@ -30,8 +30,9 @@ REPO = Path(__file__).resolve().parents[1]
 for pkg in ("rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_research", "rsrl_bringup"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 from rsrl_agent_node.algorithms import make_agents  # noqa: E402
-from rsrl_research import engine as sweep_runner, presets as sweep_presets  # noqa: E402
 from rsrl_env_node.vector_env import make_vector_env  # noqa: E402
+from rsrl_research import engine as sweep_runner  # noqa: E402
+from rsrl_research import presets as sweep_presets
 
 
 def sequential_train(spec, beta, lr, seed, episodes):

@@ -38,7 +38,7 @@ def main(argv: list[str]) -> int:
     (OUT / "bench.json").write_text(json.dumps(merged, indent=2))
 
     print("\n=== targets (each a ratio measured against its reference in the same run) ===")
-    for name, result in merged.items():
+    for result in merged.values():
         for t in result.get("targets", []):
             mark = "met" if t.get("met") else "NOT met"
             print(f"{t['name']:64s} {t['ratio']:8.2f}x  target {t['target']:g}x  {mark}")

@@ -42,7 +42,7 @@ def _plain(parameter_value):
     from rclpy.parameter import parameter_value_to_python
 
     value = parameter_value_to_python(parameter_value)
-    return list(value) if isinstance(value, (list, tuple)) or type(value).__name__ == "array" else value
+    return list(value) if isinstance(value, list | tuple) or type(value).__name__ == "array" else value
 
 
 def same(a, b) -> bool:
@@ -99,7 +99,7 @@ def fuzz_parameters(node, target: str, names: list[str], accept, count: int, see
 
 
 def is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def finite_in(value, low, high):

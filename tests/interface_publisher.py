@@ -8,6 +8,7 @@ from rclpy.executors import ExternalShutdownException
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from interface_samples import SAMPLES  # noqa: E402
+
 from rsrl_msgs.srv import Reset  # noqa: E402
 
 

@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import re
 import threading
-from pathlib import Path
 
 import numpy as np
 import pytest
-
 from ros_support import spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros
@@ -89,6 +87,7 @@ def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CA
 
 def train_in_process(algorithm, episodes, seed, **hyper):
     import torch
+
     from rsrl_agent_node.algorithms import make_agents
     from rsrl_agent_node.local_loop import run_episodes
     from rsrl_env_node.vector_env import make_vector_env
@@ -190,6 +189,7 @@ def test_resumes_from_checkpoint_after_sigkill(tmp_path):
 
 def test_refuses_a_checkpoint_with_other_hyperparameters(tmp_path):
     import torch
+
     from rsrl_agent_node.algorithms import make_agents, save
     save(make_agents("r_reinforce", 4, 2, 16, beta=-0.5, lr_actor=0.01, seed=0), tmp_path / "ckpt" / "agent_000000001.pt")
     agent = start_agent(tmp_path, "/refuse", **dict(REINFORCE, checkpoint_dir=str(tmp_path / "ckpt")))

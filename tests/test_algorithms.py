@@ -10,8 +10,7 @@ import pytest
 import torch
 from torch import nn
 
-from rsrl_agent_node.algorithms import (BatchedAdam, CheckpointError, latest_checkpoint, load,
-                                        make_agents, phi, save)
+from rsrl_agent_node.algorithms import BatchedAdam, CheckpointError, latest_checkpoint, load, make_agents, phi, save
 from rsrl_agent_node.algorithms import checkpoint as ckpt_mod
 
 torch.set_num_threads(1)
@@ -273,8 +272,7 @@ def test_closed_form_gradients_equal_autograd(algorithm):
     """The hot path differentiates the MLPs in closed form; here every update's gradients are
     recomputed with torch.autograd on the same losses (K = 3, mixed beta) and must be bit-identical
     (the closed form runs autograd's own backward kernels in its order)."""
-    from rsrl_agent_node.algorithms.weights import (r_reinforce_unit, r_reinforce_weights, reward_to_go,
-                                                    td_error)
+    from rsrl_agent_node.algorithms.weights import r_reinforce_unit, r_reinforce_weights, reward_to_go, td_error
     betas = [0.0, 0.0, 0.0] if algorithm == "reinforce_baseline" else [-0.6, 0.0, 0.6]
     extra = {"weight_form": "centred"} if algorithm == "r_reinforce" else {}  # alg1: see the Alg. 1 tests
     ag = make_agents(algorithm, D, A, H, beta=betas, gamma=0.9, lr_actor=0.05, lr_critic=0.05, seed=[41, 42, 43],
@@ -526,7 +524,8 @@ def test_checkpoint_corrupt_truncated_and_weights_only(tmp_path, monkeypatch):
     load(p)
     assert seen.get("weights_only") is True
     assert not list(tmp_path.glob("*.tmp"))
-    import os, time
+    import os
+    import time
     later = save(ag, tmp_path / "later.pt")
     os.utime(later, ns=(time.time_ns() + 10**9, time.time_ns() + 10**9))
     assert latest_checkpoint(tmp_path) == later

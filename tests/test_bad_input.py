@@ -5,7 +5,6 @@ import random
 
 import numpy as np
 import pytest
-
 from fuzz_support import finite_in, fuzz_parameters, is_number
 from ros_support import spinning_node, start_node, wait_for
 

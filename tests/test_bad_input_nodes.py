@@ -27,12 +27,10 @@ import subprocess
 import sys
 import threading
 import tokenize
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-from fuzz_support import finite_in, fuzz_parameters, is_number
+from fuzz_support import finite_in, fuzz_parameters
 from ros_support import REPO, spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros

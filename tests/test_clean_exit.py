@@ -11,7 +11,6 @@ import signal
 
 import psutil
 import pytest
-
 from ros_support import Process, node_executable, start_node, wait_for
 
 DEMO_RUNS = int(os.environ.get("RSRL_DEMO_EXIT_RUNS", "2"))

@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import os
 import socket
-import struct
 import threading
 import time
 from pathlib import Path
 
 import pytest
-
 from ros_support import spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros
@@ -62,7 +60,7 @@ class RtpsCapture:
         while not self.stop.is_set():
             try:
                 frame = self.sock.recv(65535)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             if _rtps_payload(frame, cooked=False):
                 self.count += 1

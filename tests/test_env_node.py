@@ -5,7 +5,6 @@ import threading
 
 import numpy as np
 import pytest
-
 from ros_support import spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros

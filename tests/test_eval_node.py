@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from ros_support import spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros

@@ -32,7 +32,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from ros_support import spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros
@@ -119,8 +118,8 @@ def bag_summaries(path, cut=False):
 
 
 def _bag_summaries(path, tolerant=False):
-    from mcap.stream_reader import StreamReader
     from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
     from mcap_ros2.decoder import DecoderFactory
     keys, channels, decoders = [], {}, {}
     factory = DecoderFactory()

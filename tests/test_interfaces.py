@@ -2,7 +2,6 @@
 from pathlib import Path
 
 import pytest
-
 from ros_support import spinning_node, start_python, wait_for
 
 pytestmark = pytest.mark.ros
@@ -13,7 +12,7 @@ def _as_plain(msg):
     """Message -> nested plain Python (lists for arrays) so equality is value equality."""
     if hasattr(msg, "get_fields_and_field_types"):
         return {name: _as_plain(getattr(msg, name)) for name in msg.get_fields_and_field_types()}
-    if isinstance(msg, (list, tuple)) or type(msg).__name__ in ("array", "ndarray"):
+    if isinstance(msg, list | tuple) or type(msg).__name__ in ("array", "ndarray"):
         return [_as_plain(x) for x in msg]
     return msg
 
@@ -46,6 +45,7 @@ def test_every_message_type_crosses_dds_intact(tmp_path):
 
 def test_reset_service_round_trip(tmp_path):
     import interface_samples
+
     from rsrl_msgs.srv import Reset
 
     publisher = start_python(HERE / "interface_publisher.py", tmp_path)

@@ -9,7 +9,6 @@ import signal
 
 import psutil
 import pytest
-
 from ros_support import Process, node_executable, wait_for
 
 pytestmark = pytest.mark.ros

@@ -632,6 +632,7 @@ def test_live_view_draws_the_newest_step_and_drops_the_rest(tmp_path):
     """The live view never queues: a step replaced before it was drawn is dropped, counted."""
     import rerun as rr
     import rerun.blueprint as rrb
+
     from rsrl_bringup.watch import LiveView
 
     rec = rr.RecordingStream("rsrl_watch_test")
@@ -670,6 +671,7 @@ def test_rsrl_watch_follows_a_graph(tmp_path):
     import time
 
     from ros_support import Process, spinning_node, wait_for
+
     from rsrl_msgs.msg import EnvStep, EpisodeSummary
 
     out = tmp_path / "watch.rrd"

@@ -11,8 +11,7 @@ import os
 import pytest
 
 from rsrl_eval_node import report as reports
-from rsrl_eval_node.sweep_plan import (COUNTED, LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally,
-                                       SweepPlan)
+from rsrl_eval_node.sweep_plan import COUNTED, LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally, SweepPlan
 
 # Pole length 0.3: returns 10, 20, 30, 40 (n 4). mean 25; std sqrt(500/3) = 12.9099...
 #   VaR_0.1 = x_(ceil 0.4 = 1) = 10, VaR_0.9 = x_(ceil 3.6 = 4) = 40

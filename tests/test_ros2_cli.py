@@ -74,7 +74,7 @@ class Typed:
             except subprocess.TimeoutExpired:
                 os.killpg(self.popen.pid, signal.SIGKILL)
                 self.popen.wait(5)
-                raise AssertionError(f"{' '.join(self.args)} ignored Ctrl-C:\n{self.output[-3000:]}")
+                raise AssertionError(f"{' '.join(self.args)} ignored Ctrl-C:\n{self.output[-3000:]}") from None
         self._log.close()
         return self.popen.returncode
 

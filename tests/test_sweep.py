@@ -13,8 +13,11 @@ import pytest
 import torch
 
 from rsrl_agent_node.algorithms import make_agents
-from rsrl_research import claims as claims_report, engine as sweep_runner, figures, presets as sweep_presets, sweep
 from rsrl_env_node.vector_env import make_vector_env
+from rsrl_research import claims as claims_report
+from rsrl_research import engine as sweep_runner
+from rsrl_research import figures, sweep
+from rsrl_research import presets as sweep_presets
 
 torch.set_num_threads(1)
 

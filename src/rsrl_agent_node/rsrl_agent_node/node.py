@@ -29,10 +29,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rsrl_common import arrays
-from rsrl_common.lifecycle import run
 from rsrl_common.env_spec import ENV_SPECS
-from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, declare, describe,
-                                    validate_changes)
+from rsrl_common.lifecycle import run
+from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
 
@@ -124,7 +123,7 @@ class AgentNode(Node):
             "Environment the agent acts in; fixes the observation size and action count "
             "(CartPole 4/2, Acrobot 6/3). Messages from another kind are dropped." + fixed,
             read_only=True, choices=tuple(ENV_SPACES)), check=check_choice(ENV_SPACES))
-        mode = declare(self, "mode", "train", describe(
+        declare(self, "mode", "train", describe(
             "'train': learn online (needs num_envs = 1); 'eval': frozen policy for any number of "
             "environments. Changeable at runtime; a switch abandons the partial episode.", choices=MODES),
             check=check_choice(MODES))
@@ -179,7 +178,7 @@ class AgentNode(Node):
                                      gamma=self.gamma, lr_actor=self.lr_actor, lr_critic=self.lr_critic,
                                      seed=self.seed, **form)
         except ValueError as e:
-            raise SystemExit(f"invalid hyperparameters: {e}")
+            raise SystemExit(f"invalid hyperparameters: {e}") from None
         directory = self.get_parameter("checkpoint_dir").value
         start_file = self.get_parameter("checkpoint").value
         path = alg.latest_checkpoint(directory) if directory else None
@@ -191,7 +190,7 @@ class AgentNode(Node):
         try:
             agents = alg.load(path)
         except alg.CheckpointError as e:
-            raise SystemExit(f"cannot load checkpoint: {e}")
+            raise SystemExit(f"cannot load checkpoint: {e}") from None
         have, want = agents.hyperparameters(), wanted.hyperparameters()
         differ = [f"{k}: checkpoint {have.get(k)!r}, parameters {want[k]!r}" for k in want if have.get(k) != want[k]]
         if differ:

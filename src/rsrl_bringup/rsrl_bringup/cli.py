@@ -32,7 +32,7 @@ class DefaultsHelpFormatter(argparse.HelpFormatter):
         default = action.default
         if (action.option_strings and "default" not in text and default is not argparse.SUPPRESS
                 and default is not None and default is not False and default != [] and default != ""):
-            shown = " ".join(map(str, default)) if isinstance(default, (list, tuple)) else default
+            shown = " ".join(map(str, default)) if isinstance(default, list | tuple) else default
             text += f" (default: {shown})"
         return text
 

@@ -47,9 +47,10 @@ class Watcher:
     def __init__(self, launcher: Launcher, train_episodes: int, eval_total: int):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from std_srvs.srv import Trigger
+
         from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
         from rsrl_msgs.msg import EpisodeSummary
-        from std_srvs.srv import Trigger
 
         self.launcher, self.train_episodes, self.eval_total = launcher, train_episodes, eval_total
         self.context = rclpy.Context()

@@ -78,7 +78,7 @@ def executable_path(package: str, executable: str) -> str:
         prefix = get_package_prefix(package)
     except PackageNotFoundError:
         raise SystemExit(f"package {package!r} not found in the ament index (AMENT_PREFIX_PATH): "
-                         "is the workspace built and `source env.sh` done?")
+                         "is the workspace built and `source env.sh` done?") from None
     path = os.path.join(prefix, "lib", package, executable)
     if not (os.path.isfile(path) and os.access(path, os.X_OK)):
         raise SystemExit(f"{path} is not an executable: is the workspace built?")

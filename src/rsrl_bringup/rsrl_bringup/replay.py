@@ -766,6 +766,7 @@ def read_episodes_indexed(path: Path, episodes: Sequence[int], env_ids: Optional
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+
     from rsrl_eval_node import bag_reader
     from rsrl_eval_node import ros2_schemas as schemas
     from rsrl_eval_node.bag_writer import to_plain

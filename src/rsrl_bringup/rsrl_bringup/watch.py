@@ -111,7 +111,7 @@ class LiveView:
         self.drawn += 1
         return True
 
-    def _log_state(self, rows: "replay.StepRows") -> None:
+    def _log_state(self, rows: replay.StepRows) -> None:
         rr, rec = self.rr, self.rec
         root = f"/system/env_{rows.env_id}"
         if rows.kind == "CartPole":
@@ -206,9 +206,9 @@ class LiveView:
 
 # ----------------------------------------------------------------------------- the node
 def make_node(view: LiveView, max_rate: float):
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
     from rclpy.node import Node
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
     from rsrl_common.topics import ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
     from rsrl_eval_node.bag_writer import to_plain

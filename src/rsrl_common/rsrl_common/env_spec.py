@@ -21,7 +21,7 @@ class EnvSpec:
         """None if value is a pole length this kind accepts, else the reason (one phrase)."""
         import math
         low, high = self.length_range
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, int | float):
             return f"pole length must be a number in metres, got {type(value).__name__} {value!r}"
         if math.isnan(value):
             return "pole length must be a number in metres, got NaN"

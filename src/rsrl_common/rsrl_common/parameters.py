@@ -18,8 +18,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Iterable
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -60,7 +59,7 @@ def _range_text(descriptor: ParameterDescriptor) -> str:
 
 
 def declare(node: Node, name: str, default, descriptor: ParameterDescriptor,
-            check: "Validator | None" = None):
+            check: Validator | None = None):
     """Declare a parameter and return its value; an integer override of a double is converted.
 
     A start-up value of the wrong type, outside the descriptor's range, or refused by `check`
@@ -79,10 +78,10 @@ def declare(node: Node, name: str, default, descriptor: ParameterDescriptor,
             value = node.declare_parameter(name, [float(v) for v in given], descriptor,
                                            ignore_override=True).value
         else:
-            raise SystemExit(f"parameter {name} must be {_type_text(default)}, got {given!r}")
+            raise SystemExit(f"parameter {name} must be {_type_text(default)}, got {given!r}") from None
     except InvalidParameterValueException:
         given = override.value if override is not None else None
-        raise SystemExit(f"parameter {name} must be {_range_text(descriptor)}, got {given!r}")
+        raise SystemExit(f"parameter {name} must be {_range_text(descriptor)}, got {given!r}") from None
     if check is not None:
         reason = check(value)
         if reason is not None:
@@ -90,7 +89,7 @@ def declare(node: Node, name: str, default, descriptor: ParameterDescriptor,
     return value
 
 
-def check_choice(choices: Iterable[str]) -> "Validator":
+def check_choice(choices: Iterable[str]) -> Validator:
     allowed = tuple(choices)
     return lambda v: None if v in allowed else f"must be one of {list(allowed)}, got {v!r}"
 
@@ -120,7 +119,7 @@ def accept_integers_for_doubles(node: Node, double_names: Iterable[str],
 
 def check_finite_in_range(value, low: float, high: float, unit: str = "") -> str | None:
     """None if value is a finite number inside [low, high]; otherwise the reason it is not."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, int | float):
         return f"must be a number, got {type(value).__name__} {value!r}"
     if not math.isfinite(value):
         return f"must be finite, got {value}"
@@ -132,7 +131,7 @@ def check_finite_in_range(value, low: float, high: float, unit: str = "") -> str
 Validator = Callable[[object], "str | None"]
 
 
-def range_validator(descriptor: ParameterDescriptor) -> "Validator | None":
+def range_validator(descriptor: ParameterDescriptor) -> Validator | None:
     """The validator of a descriptor's numeric range: the numbers are written once, in the
     descriptor (rclpy checks the range too; this adds the NaN/inf/type reasons in one wording)."""
     if descriptor.floating_point_range:
@@ -146,7 +145,7 @@ def range_validator(descriptor: ParameterDescriptor) -> "Validator | None":
 
 
 def _same(a, b) -> bool:
-    if isinstance(a, (list, tuple)) or hasattr(a, "tolist"):
+    if isinstance(a, list | tuple) or hasattr(a, "tolist"):
         return list(a) == list(b) if b is not None else False
     return type(a) is type(b) and a == b
 

@@ -27,15 +27,20 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rsrl_common import arrays
-from rsrl_common.lifecycle import run
 from rsrl_common.env_spec import ENV_SPECS
-from rsrl_common.parameters import (accept_integers_for_doubles, check_choice, declare, describe,
-                                    validate_changes)
+from rsrl_common.lifecycle import run
+from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.run_id import new_run_id, run_id_text
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_env_node import lockstep
-from rsrl_env_node.vector_env import (DEFAULT_MAX_EPISODE_STEPS, LENGTH_CONVENTIONS, MODELS,
-                                      check_pole_length, make_vector_env, pole_length_range)
+from rsrl_env_node.vector_env import (
+    DEFAULT_MAX_EPISODE_STEPS,
+    LENGTH_CONVENTIONS,
+    MODELS,
+    check_pole_length,
+    make_vector_env,
+    pole_length_range,
+)
 from rsrl_msgs.msg import Action, EnvStep
 from rsrl_msgs.srv import Reset
 

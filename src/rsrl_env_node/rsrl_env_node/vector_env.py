@@ -47,7 +47,7 @@ def check_pole_length(kind, value):
     strings and other non-numbers, NaN, inf, non-positive and out-of-range values are not.
     """
     lo, hi = pole_length_range(kind)
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
         return f"pole length must be a number in metres, got {type(value).__name__} {value!r}"
     value = float(value)
     if math.isnan(value):

@@ -73,7 +73,7 @@ class NotRsrlBagError(BagReadError):
 class TruncatedBagError(BagReadError):
     """The bag ends without its footer (strict mode); ``contents`` holds the readable prefix."""
 
-    def __init__(self, message: str, path: PathLike, contents: "BagContents"):
+    def __init__(self, message: str, path: PathLike, contents: BagContents):
         super().__init__(message, path)
         self.contents = contents
 

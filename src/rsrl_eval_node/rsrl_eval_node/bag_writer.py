@@ -152,7 +152,7 @@ def to_plain(obj: Any) -> Any:
     numpy arrays/scalars and array.array become lists/Python numbers (mcap_ros2's encoder
     rejects numpy arrays).
     """
-    if obj is None or isinstance(obj, (bool, int, float, str)):
+    if obj is None or isinstance(obj, bool | int | float | str):
         return obj
     if isinstance(obj, np.generic):
         return obj.item()
@@ -160,11 +160,11 @@ def to_plain(obj: Any) -> Any:
         return obj.tolist()
     if isinstance(obj, array.array):
         return obj.tolist()
-    if isinstance(obj, (bytes, bytearray, memoryview)):
+    if isinstance(obj, bytes | bytearray | memoryview):
         return list(bytes(obj))
     if isinstance(obj, Mapping):
         return {str(k): to_plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
+    if isinstance(obj, list | tuple):
         return [to_plain(v) for v in obj]
     get_fields = getattr(obj, "get_fields_and_field_types", None)
     if callable(get_fields):  # rclpy generated message
@@ -295,7 +295,7 @@ class BagWriter:
             comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                     "none": CompressionType.NONE, "": CompressionType.NONE}[compression]
         except KeyError:
-            raise ValueError(f"compression must be 'zstd', 'lz4' or 'none', got {compression!r}")
+            raise ValueError(f"compression must be 'zstd', 'lz4' or 'none', got {compression!r}") from None
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -325,7 +325,7 @@ class BagWriter:
             info = {
                 "bag_format_version": BAG_FORMAT_VERSION,
                 "writer": LIBRARY,
-                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+                "created": _dt.datetime.now(_dt.UTC).isoformat(),
             }
             info.update({str(k): str(v) for k, v in (metadata or {}).items()})
             # Outside any chunk, so even a bag killed before its first episode ends is
@@ -348,7 +348,7 @@ class BagWriter:
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
-    def create_fresh(cls, directory: PathLike = "bags", prefix: str = "rsrl", **kwargs: Any) -> "BagWriter":
+    def create_fresh(cls, directory: PathLike = "bags", prefix: str = "rsrl", **kwargs: Any) -> BagWriter:
         """A writer on a new timestamped file in ``directory`` (see :func:`fresh_bag_path`)."""
         for _ in range(100):
             try:
@@ -368,7 +368,7 @@ class BagWriter:
         Called when the first step of a run is recorded: the bag then lists every run it holds
         (run id as 16 hex digits and as a decimal, start time in ns and ISO 8601, ``info``).
         """
-        started = _dt.datetime.fromtimestamp(int(started_ns) / 1e9, _dt.timezone.utc)
+        started = _dt.datetime.fromtimestamp(int(started_ns) / 1e9, _dt.UTC)
         record = {"run_id": str(int(run_id)), "run_id_hex": f"{int(run_id):016x}",
                   "started_ns": str(int(started_ns)), "started": started.isoformat()}
         record.update({str(k): str(v) for k, v in info.items()})
@@ -459,7 +459,7 @@ class BagWriter:
             finally:
                 self._file.close()
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -567,7 +567,7 @@ class SplitBagWriter:
 
     @classmethod
     def create_fresh(cls, directory: PathLike = "bags", prefix: str = "rsrl", *, max_episodes: int = 0,
-                     max_bytes: int = 0, **writer_kwargs: Any) -> "SplitBagWriter":
+                     max_bytes: int = 0, **writer_kwargs: Any) -> SplitBagWriter:
         first = BagWriter.create_fresh(directory, prefix, **writer_kwargs)
         return cls(first, max_episodes=max_episodes, max_bytes=max_bytes, **writer_kwargs)
 

@@ -40,19 +40,18 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import check_finite_in_range, declare, describe, validate_changes
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rsrl_common.run_id import run_id_text
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
 from rsrl_eval_node import report as reports
 from rsrl_eval_node.bag_writer import SplitBagWriter, to_plain
 from rsrl_eval_node.stream_keys import EpisodeKey, HeldSummaries, KeyTracker
-from rsrl_common.run_id import run_id_text
-from rsrl_eval_node.sweep_plan import (LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally,
-                                       SweepPlan, check_sweep_lengths)
+from rsrl_eval_node.sweep_plan import LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally, SweepPlan, check_sweep_lengths
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport, RiskRow
 
 START_SWEEP_SERVICE = "eval/start_sweep"
@@ -147,7 +146,7 @@ class EvalNode(Node):
                 metadata={"node": self.get_fully_qualified_name(),
                           "alphas": str(list(self.alphas))})
         except OSError as error:
-            raise SystemExit(f"cannot create a bag in bag_dir {bag_dir!r}: {error}")
+            raise SystemExit(f"cannot create a bag in bag_dir {bag_dir!r}: {error}") from None
         self.report_timer = None
         self._start_report_timer()
         self.get_logger().info(

@@ -307,7 +307,7 @@ class RiskSummary:
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain Python (lists/floats), e.g. for JSON."""
-        return {k: np.asarray(v).tolist() if not isinstance(v, (int, tuple)) else v
+        return {k: np.asarray(v).tolist() if not isinstance(v, int | tuple) else v
                 for k, v in asdict(self).items()}
 
     def as_risk_row(self, pole_length: float) -> Dict[str, Any]:

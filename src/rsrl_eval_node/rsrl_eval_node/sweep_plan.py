@@ -40,7 +40,7 @@ def check_sweep_lengths(lengths: Sequence[float]) -> Optional[str]:
     """None if ``lengths`` is a usable sweep (finite, > 0, no repeats); else the reason."""
     seen = set()
     for value in lengths:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             return f"must hold finite numbers of metres, got {value!r}"
         if value <= 0:
             return f"must hold positive lengths in metres, got {value}"

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
+
 from rsrl_agent_node.local_loop import step as loop_step
 from rsrl_agent_node.stop_rule import StopLearningRule
 from rsrl_common.atomic_file import atomic_write_bytes

@@ -31,8 +31,7 @@ import torch
 from .batched_adam import BatchedAdam
 from .policy import DTYPE, BatchedMLP
 from .rng import choose_actions, mixed_seeds, uniform_block
-from .weights import (WEIGHT_FORMS, alg1_constant_np, gamma_powers, r_reinforce_weights_np,
-                      reward_to_go_prefix)
+from .weights import WEIGHT_FORMS, alg1_constant_np, gamma_powers, r_reinforce_weights_np, reward_to_go_prefix
 
 ALGORITHMS = ("r_reinforce", "reinforce_baseline", "r_ac")
 _ALIASES = {
@@ -59,7 +58,7 @@ def _per_agent(x: ArrayLike, K: int, dtype, name: str) -> torch.Tensor:
 def _length(x) -> int:
     if torch.is_tensor(x) or isinstance(x, np.ndarray):
         return int(np.asarray(x).size)
-    if isinstance(x, (list, tuple)):
+    if isinstance(x, list | tuple):
         return len(x)
     return 1
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Optional, Union
 
 import torch
+
 from rsrl_common.atomic_file import atomic_write
 
 from .agents import FORMAT, make_agents

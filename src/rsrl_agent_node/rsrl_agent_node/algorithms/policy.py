@@ -38,7 +38,10 @@ class BatchedMLP:
         for g in generators:  # one agent at a time, in layer order: identical to a K = 1 build
             a, b = _linear_init(in_size, hidden, g)
             c, d = _linear_init(hidden, out_size, g)
-            w1.append(a); b1.append(b); w2.append(c); b2.append(d)
+            w1.append(a)
+            b1.append(b)
+            w2.append(c)
+            b2.append(d)
         # All of agent k's parameters live in one row of a flat [K, P] leaf tensor; W1, b1, W2, b2
         # are views into it. Adam then runs on one tensor instead of four (per-step R-AC updates
         # are dominated by per-op overhead on nets this small).

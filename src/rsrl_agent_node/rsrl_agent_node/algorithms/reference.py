@@ -31,13 +31,13 @@ DTYPE = torch.float64
 
 def make_mlp(in_size: int, hidden: int, out_size: int, generator: torch.Generator) -> nn.Sequential:
     """in -> hidden (ReLU) -> out, with nn.Linear's default initialisation drawn from `generator`."""
-    net = nn.Sequential(nn.Linear(in_size, hidden), nn.ReLU(), nn.Linear(hidden, out_size)).to(DTYPE)
+    layers = [nn.Linear(in_size, hidden, dtype=DTYPE), nn.Linear(hidden, out_size, dtype=DTYPE)]
     with torch.no_grad():
-        for layer in (net[0], net[2]):
+        for layer in layers:
             nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
             bound = 1.0 / math.sqrt(layer.in_features)
             layer.bias.uniform_(-bound, bound, generator=generator)
-    return net
+    return nn.Sequential(layers[0], nn.ReLU(), layers[1])
 
 
 def reward_to_go(rewards: torch.Tensor, gamma: float) -> torch.Tensor:
