@@ -141,7 +141,7 @@ class EpisodeTrack:
 
 
 def episode_track(ep) -> EpisodeTrack:
-    """An EpisodeTrack from a bag_reader EpisodeRecord.
+    """An EpisodeTrack from a bag_reader RecordedEpisode.
 
     A step published twice (the env node's resend_period republishes an unanswered step) is kept
     once, at its first recording; likewise the first action recorded for a step, which is the
@@ -178,7 +178,7 @@ def episode_track(ep) -> EpisodeTrack:
 
 def select_episodes(contents, episodes: Optional[Sequence[int]], env_ids: Optional[Sequence[int]],
                     mode: Optional[str]) -> List:
-    """The EpisodeRecords chosen by the flags, in bag order; ReplayError names what is missing."""
+    """The RecordedEpisodes chosen by the flags, in bag order; ReplayError names what is missing."""
     records = list(contents.episodes.values())
     if not records:
         raise ReplayError(f"{contents.path!r} holds no episodes (no EnvStep or EpisodeSummary "

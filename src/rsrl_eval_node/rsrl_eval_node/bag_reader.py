@@ -79,7 +79,7 @@ class TruncatedBagError(BagReadError):
 
 
 @dataclass
-class EpisodeRecord:
+class RecordedEpisode:
     """Everything recorded about one (run_id, env_id, episode).
 
     ``run_id`` is the env node's run (rsrl_common.run_id); 0 in bags recorded before run ids.
@@ -122,7 +122,7 @@ class BagContents:
     appearance; ``runs`` lists the env node runs the bag recorded (``rsrl_run`` metadata)."""
 
     path: str
-    episodes: Dict[Tuple[int, int, int], EpisodeRecord] = field(default_factory=dict)
+    episodes: Dict[Tuple[int, int, int], RecordedEpisode] = field(default_factory=dict)
     runs: List[Dict[str, str]] = field(default_factory=list)
     risk_reports: List[Dict[str, Any]] = field(default_factory=list)
     topics: Dict[str, str] = field(default_factory=dict)  # topic -> schema name
@@ -159,11 +159,11 @@ class BagContents:
         return {key: ("abandoned" if key[2] < latest[key[:2]] else "cut off")
                 for key, ep in self.episodes.items() if not ep.finished}
 
-    def episodes_of(self, env_id: int, episode: int) -> List[EpisodeRecord]:
+    def episodes_of(self, env_id: int, episode: int) -> List[RecordedEpisode]:
         """Every recorded (env_id, episode), one per run that has it, in bag order."""
         return [ep for (_, e, k), ep in self.episodes.items() if (e, k) == (env_id, episode)]
 
-    def finished_episodes(self, mode: Optional[str] = None) -> List[EpisodeRecord]:
+    def finished_episodes(self, mode: Optional[str] = None) -> List[RecordedEpisode]:
         """Episodes with a recorded last step (and, if ``mode`` is given, a summary of that mode)."""
         out = []
         for ep in self.episodes.values():
@@ -189,11 +189,11 @@ class BagContents:
         return dict(sorted(groups.items()))
 
 
-def _episode(contents: BagContents, run_id: int, env_id: int, episode: int) -> EpisodeRecord:
+def _episode(contents: BagContents, run_id: int, env_id: int, episode: int) -> RecordedEpisode:
     key = (int(run_id), int(env_id), int(episode))
     ep = contents.episodes.get(key)
     if ep is None:
-        ep = contents.episodes[key] = EpisodeRecord(run_id=key[0], env_id=key[1], episode=key[2])
+        ep = contents.episodes[key] = RecordedEpisode(run_id=key[0], env_id=key[1], episode=key[2])
     return ep
 
 

@@ -310,7 +310,7 @@ class Checkpointer:
 
 
 # ------------------------------------------------------------------ progress output
-class Progress:
+class SweepProgress:
     """Rate-limited progress lines: phase, episodes done / total, agent-steps/s, ETA."""
 
     def __init__(self, stream=None, period: float = 10.0):
@@ -347,7 +347,7 @@ class Interrupted(Exception):
 
 
 # ------------------------------------------------------------------ training
-def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[Progress] = None,
+def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepProgress] = None,
                 stop: Callable[[], bool] = lambda: False,
                 stop_after_episodes: Optional[int] = None) -> Dict[str, Any]:
     """Train (or resume training) the group's batch; returns the training result arrays.
@@ -510,7 +510,7 @@ def test_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_index: in
     return out
 
 
-def test_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[Progress] = None,
+def test_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepProgress] = None,
                stop: Callable[[], bool] = lambda: False) -> Dict[str, Any]:
     """Test the trained agents at every test length (resumable per length); returns [K, L, E]."""
     from rsrl_agent_node.algorithms import load
@@ -557,7 +557,7 @@ def test_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[Progress]
     return {"returns": out, **timing}
 
 
-def run_group(spec: GroupSpec, group_dir: Path, progress: Optional[Progress] = None,
+def run_group(spec: GroupSpec, group_dir: Path, progress: Optional[SweepProgress] = None,
               stop: Callable[[], bool] = lambda: False,
               stop_after_episodes: Optional[int] = None) -> Dict[str, Any]:
     """Train then test one group in group_dir (resuming whatever is there). Returns arrays + timing."""

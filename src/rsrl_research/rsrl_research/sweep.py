@@ -132,7 +132,7 @@ def main(args) -> int:
     import torch
 
     from . import claims
-    from .engine import Interrupted, Progress, atomic_write_json, group_specs, run_group
+    from .engine import Interrupted, SweepProgress, atomic_write_json, group_specs, run_group
 
     torch.set_num_threads(1)  # 2 shared cores: one thread per process is the fastest here anyway
     try:
@@ -186,7 +186,7 @@ def main(args) -> int:
 
     previous = signal.signal(signal.SIGINT, on_sigint)
     t0 = time.monotonic()
-    progress = Progress(period=args.progress_period)
+    progress = SweepProgress(period=args.progress_period)
     groups = []
 
     def save_timing():

@@ -14,7 +14,7 @@ Online interface (identical for a ROS topic loop and a local gymnasium loop):
 After a done (terminated or truncated) the next act() starts a new episode for that agent (t = 0);
 next_obs at a done is the *final* observation of the episode (used to bootstrap a truncation).
 
-Speed (issue 9): the per-step path has no autograd -- the gradients of the one-hidden-layer MLPs
+Speed: the per-step path has no autograd -- the gradients of the one-hidden-layer MLPs
 are written out (policy.BatchedMLP.backward, the same kernels autograd would run, so the same
 bits), episode bookkeeping lives in numpy arrays (public counters are torch snapshots of them),
 uniforms are pre-drawn in blocks (the stream is a pure function of (seed, counter)), and an
