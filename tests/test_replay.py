@@ -319,7 +319,7 @@ def test_the_system_is_drawn_right_way_up(cartpole, acrobot, tmp_path):
     arrd = Rrd(tmp_path / "a.rrd")
     goal_start, goal_end = arrd.static_value("/system/env_0/goal", "LineStrips2D:strips")
     assert goal_start[1] == goal_end[1] == -1.0  # the goal line 1 m ABOVE the fixed joint
-    first = read_bag(acrobot).episodes[(0, 0)]
+    first = read_bag(acrobot).episodes_of(0, 0)[0]
     base, elbow, tip = arrd.rows("/system/env_0/links", episode=0)[0]["LineStrips2D:strips"][0]
     assert abs(math.atan2(first.observations[0][1], first.observations[0][0])) < 0.2  # hangs down
     assert base == [0.0, 0.0] and elbow[1] > 0.5 and tip[1] > elbow[1]  # ... so below the joint
@@ -344,6 +344,7 @@ def test_risk_table_is_the_evaluators_report(tmp_path):
     for length, eps in sorted(by_length.items()):
         counted = eps[1:]  # the evaluator left the first episode at each length out (a sweep)
         row = risk_summary([e.summary["episode_return"] for e in counted], (0.1, 0.9)).as_risk_row(length)
+        row["counted_run_id"] = [e.run_id for e in counted]
         row["counted_env_id"] = [e.env_id for e in counted]
         row["counted_episode"] = [e.episode for e in counted]
         rows.append(row)
@@ -377,7 +378,7 @@ def test_risk_table_is_the_evaluators_report(tmp_path):
     assert "The evaluator's RiskReport" in table and "r_ac, beta -0.5" in table
     assert "largest difference 0" in table
     for r, cells in zip(rows, shown):  # the worst counted episode per length, to jump to
-        worst = min(r["counted_episode"], key=lambda k: contents.episodes[(0, k)].summary["episode_return"])
+        worst = min(r["counted_episode"], key=lambda k: contents.episodes_of(0, k)[0].summary["episode_return"])
         assert cells[6].split()[0] == str(worst)
         assert f"episode {worst}, return" in out
 
@@ -387,7 +388,7 @@ def test_one_episode_is_read_through_the_index(cartpole, tmp_path):
     bag, _, _ = cartpole
     full = read_bag(bag)
     key = [k for k, ep in full.episodes.items() if ep.summary and ep.summary["mode"] == "eval"][2]
-    part = replay.read_episodes_indexed(bag, [key[1]], None)
+    part = replay.read_episodes_indexed(bag, [key[2]], None)
     assert part is not None
     with_steps = [k for k, ep in part.episodes.items() if ep.steps]
     assert key in with_steps and len(with_steps) <= 3  # the window holds at most its neighbours
@@ -395,11 +396,11 @@ def test_one_episode_is_read_through_the_index(cartpole, tmp_path):
         assert getattr(part.episodes[key], name) == getattr(full.episodes[key], name), name
     assert {k: e.summary for k, e in part.episodes.items()} == {k: e.summary for k, e in full.episodes.items()}
     assert part.risk_reports == full.risk_reports
-    code, out, err = run_replay(bag, "--episode", key[1], "-o", tmp_path / "one.rrd")
+    code, out, err = run_replay(bag, "--episode", key[2], "-o", tmp_path / "one.rrd")
     assert code == 0, err
     assert "read through the MCAP index" in out
     rrd = Rrd(tmp_path / "one.rrd")
-    assert set(rrd.temporal["/system/env_0/pole"]["episode"]) == {key[1]}
+    assert set(rrd.temporal["/system/env_0/pole"]["episode"]) == {key[2]}
     # the learning curve still covers the whole run
     assert sum(len(rrd.temporal[e]["episode"]) for e in rrd.temporal if e.startswith("/returns/")) \
         == len(full.finished_episodes())

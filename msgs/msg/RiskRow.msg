@@ -23,9 +23,11 @@ float64[] cvar
 # differs from cvar when returns tie at VaR_a.
 float64[] cvar_conditional_mean
 
-# The episodes this row is computed over, pairwise (EpisodeSummary.env_id, .episode): with
+# The episodes this row is computed over, element by element (EpisodeSummary.run_id, .env_id,
+# .episode): with
 # them anyone reading the bag recomputes exactly this row (the evaluator records every eval
 # episode, but a sweep counts only the episodes that ran with each level's length). Empty when
 # the publisher does not say.
 uint32[] counted_env_id
 uint32[] counted_episode
+uint64[] counted_run_id

@@ -223,7 +223,7 @@ class RiskTable:
 
     ``source`` is "report" (the last RiskReport the evaluator recorded in the bag: the numbers
     of its .json/.md files) or "recomputed" (no report in the bag: risk_summary over the
-    replayed eval episodes). ``counted[length]`` lists the (env_id, episode) keys behind a row:
+    replayed eval episodes). ``counted[length]`` lists the (run_id, env_id, episode) keys behind a row:
     the report's RiskRow.counted_* fields, or for a report without them (older bags) and for
     recomputed rows every finished eval episode at that length.
     """
@@ -231,7 +231,7 @@ class RiskTable:
     rows: List[dict]
     alphas: Tuple[float, ...]
     source: str
-    counted: Dict[float, List[Tuple[int, int]]]
+    counted: Dict[float, List[Tuple[int, int, int]]]
     counted_known: bool  # the report named its episodes
     algorithm: str = ""
     beta: float = math.nan
@@ -242,8 +242,8 @@ def _length_key(value: float) -> float:
     return round(float(value), 9)
 
 
-def _eval_keys_by_length(contents) -> Dict[float, List[Tuple[int, int]]]:
-    out: Dict[float, List[Tuple[int, int]]] = {}
+def _eval_keys_by_length(contents) -> Dict[float, List[Tuple[int, int, int]]]:
+    out: Dict[float, List[Tuple[int, int, int]]] = {}
     for ep in contents.episodes.values():
         # the evaluator counts summaries; an episode read as its summary alone (--episode) too
         if (ep.summary or {}).get("mode") != "eval" or not (ep.finished or not ep.steps):
@@ -251,7 +251,7 @@ def _eval_keys_by_length(contents) -> Dict[float, List[Tuple[int, int]]]:
         length = ep.pole_length if ep.pole_length is not None else ep.summary.get("pole_length")
         if length is None or math.isnan(float(length)):
             continue
-        out.setdefault(_length_key(length), []).append((ep.env_id, ep.episode))
+        out.setdefault(_length_key(length), []).append((ep.run_id, ep.env_id, ep.episode))
     return out
 
 
@@ -279,7 +279,8 @@ def risk_table(contents) -> RiskTable:
         counted = {}
         for r in rows:
             k = _length_key(r["pole_length"])
-            counted[k] = (list(zip(map(int, r["counted_env_id"]), map(int, r["counted_episode"])))
+            runs = r.get("counted_run_id") or [0] * len(r["counted_episode"] or ())  # bags before run ids: run 0
+            counted[k] = (list(zip(map(int, runs), map(int, r["counted_env_id"]), map(int, r["counted_episode"])))
                           if named else all_eval.get(k, []))
         table = RiskTable(rows=rows, alphas=alphas, source="report", counted=counted,
                           counted_known=named, algorithm=str(report.get("algorithm", "")),
@@ -316,8 +317,8 @@ def risk_table(contents) -> RiskTable:
                      check="no RiskReport in the bag: recomputed from every finished eval episode")
 
 
-def worst_episodes(contents, table: RiskTable) -> Dict[float, Tuple[Tuple[int, int], float]]:
-    """{pole length: ((env_id, episode), return)} of the lowest return among the counted episodes."""
+def worst_episodes(contents, table: RiskTable) -> Dict[float, Tuple[Tuple[int, int, int], float]]:
+    """{pole length: ((run_id, env_id, episode), return)} of the lowest return among the counted episodes."""
     out = {}
     for length, keys in table.counted.items():
         scored = [(ret, key) for key in keys if (ret := _episode_return(contents, key)) is not None]
@@ -327,8 +328,8 @@ def worst_episodes(contents, table: RiskTable) -> Dict[float, Tuple[Tuple[int, i
     return out
 
 
-def risk_markdown(table: RiskTable, worst: Dict[float, Tuple[Tuple[int, int], float]],
-                  first_frames: Dict[Tuple[int, int], int], live: bool = False) -> str:
+def risk_markdown(table: RiskTable, worst: Dict[float, Tuple[Tuple[int, int, int], float]],
+                  first_frames: Dict[Tuple[int, int, int], int], live: bool = False) -> str:
     """The risk table as markdown: the evaluator's numbers, then how to jump to the worst
     episodes (``live``: the latest report of a running evaluator, no episodes to jump to)."""
     alphas = table.alphas
@@ -342,7 +343,7 @@ def risk_markdown(table: RiskTable, worst: Dict[float, Tuple[Tuple[int, int], fl
             [f"{r['pole_length']:.3f}", str(r["num_episodes"]), f"{r['mean']:.2f}", f"{r['std']:.2f}"]
             + [f"{v:.2f}" for v in r["cvar"]]
             + ([] if live else
-               [f"{w[0][1]} ({w[1]:.0f})" + (f" env {w[0][0]}" if w and w[0][0] else "") if w else "-",
+               [f"{w[0][2]} ({w[1]:.0f})" + (f" env {w[0][1]}" if w and w[0][1] else "") if w else "-",
                 str(frame) if frame is not None else "-"])) + " |")
     if live:
         title = (f"**The evaluator's latest RiskReport** (live): {table.algorithm or '?'}, "
@@ -798,28 +799,29 @@ def read_episodes_indexed(path: Path, episodes: Sequence[int], env_ids: Optional
                     decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
                 return to_plain(decoders[channel.id](message.data))
 
-            summary_times: Dict[Tuple[int, int], int] = {}
+            summary_times: Dict[Tuple[int, int, int], int] = {}   # (run_id, env_id, episode) ->
             small = by_schema.get(schemas.EPISODE_SUMMARY, []) + by_schema.get(schemas.RISK_REPORT, [])
             for schema, channel, message in reader.iter_messages(topics=small, log_time_order=True):
                 msg = decode(schema, channel, message)
                 if schema.name == schemas.EPISODE_SUMMARY:
                     bag_reader._add_summary(contents, msg)
-                    summary_times[(int(msg["env_id"]), int(msg["episode"]))] = message.log_time
+                    summary_times[(int(msg.get("run_id", 0)), int(msg["env_id"]), int(msg["episode"]))] = message.log_time
                 else:
                     contents.risk_reports.append(msg)
-            wanted = {k for k in summary_times if k[1] in set(episodes)
-                      and (not env_ids or k[0] in set(env_ids))}
+            wanted = {k for k in summary_times if k[2] in set(episodes)
+                      and (not env_ids or k[1] in set(env_ids))}
             if not wanted:
                 return None  # the full read names what is missing
             first, last = summary.statistics.message_start_time, summary.statistics.message_end_time
-            start = min(summary_times.get((e, k - 2), first) for e, k in wanted)
-            end = max(summary_times.get((e, k + 1), last) for e, k in wanted)
+            start = min(summary_times.get((r, e, k - 2), first) for r, e, k in wanted)
+            end = max(summary_times.get((r, e, k + 1), last) for r, e, k in wanted)
             big = by_schema.get(schemas.ENV_STEP, []) + by_schema.get(schemas.ACTION, [])
             for schema, channel, message in reader.iter_messages(
                     topics=big, starting_at=start, ending_at=end, log_time_order=True):
                 msg = decode(schema, channel, message)
+                run = int(msg.get("run_id", 0))
                 keep = [i for i, key in enumerate(zip(msg["env_id"], msg["episode"]))
-                        if (int(key[0]), int(key[1])) in wanted]
+                        if (run, int(key[0]), int(key[1])) in wanted]
                 if not keep:
                     continue
                 if schema.name == schemas.ENV_STEP:
@@ -933,8 +935,8 @@ def _run(args: argparse.Namespace) -> int:
              if table.rows else "no eval episodes"))
     for length, (key, ret) in sorted(worst.items()):
         where = f"frame {first_frames[key]}" if key in first_frames else "not drawn"
-        print(f"  worst counted eval episode at {length:g} m: episode {key[1]}"
-              f"{f' (env {key[0]})' if key[0] else ''}, return {ret:g} ({where})")
+        print(f"  worst counted eval episode at {length:g} m: episode {key[2]}"
+              f"{f' (env {key[1]})' if key[1] else ''}, return {ret:g} ({where})")
     print(f"wrote {out} ({out.stat().st_size / 1024:.0f} KiB); open it with: rerun {out}")
     if args.spawn or args.web:
         return _view(out, args)

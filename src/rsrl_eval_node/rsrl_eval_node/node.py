@@ -430,8 +430,9 @@ class EvalNode(Node):
         msg.algorithm, msg.beta, msg.alphas = fields["algorithm"], fields["beta"], fields["alphas"]
         msg.rows = [RiskRow(**row) for row in fields["rows"]]
         for row_msg, row in zip(msg.rows, report.rows):  # which episodes each row counts
-            row_msg.counted_env_id = [env_id for env_id, _ in row.episodes]
-            row_msg.counted_episode = [episode for _, episode in row.episodes]
+            row_msg.counted_run_id = [run_id for run_id, _, _ in row.episodes]
+            row_msg.counted_env_id = [env_id for _, env_id, _ in row.episodes]
+            row_msg.counted_episode = [episode for _, _, episode in row.episodes]
         self.report_pub.publish(msg)
         if not self.bag.closed:
             self.bag.write_risk_report(msg, topic=self.report_pub.topic_name)
