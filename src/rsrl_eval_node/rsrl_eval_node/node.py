@@ -45,7 +45,13 @@ from std_srvs.srv import Trigger
 
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import run
-from rsrl_common.parameters import check_finite_in_range, declare, describe, validate_changes
+from rsrl_common.parameters import (
+    accept_integers_for_doubles,
+    check_finite_in_range,
+    declare,
+    describe,
+    validate_changes,
+)
 from rsrl_common.run_id import run_id_text
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
 from rsrl_eval_node import report as reports
@@ -199,7 +205,8 @@ class EvalNode(Node):
             "Shut the node down once a sweep has finished (exit code 1 if it failed)."))
 
         # One pre-set callback only: rclpy concatenates the lists that several of them return.
-        self.add_pre_set_parameters_callback(self._integers_as_doubles)
+        # `ros2 param set /rsrl_eval report_period 2` sends an INTEGER, `[1, 2]` an INTEGER_ARRAY
+        accept_integers_for_doubles(self, DOUBLES, DOUBLE_ARRAYS)
         validate_changes(self, validators={
             "alphas": check_alphas,
             "report_period": lambda v: check_finite_in_range(v, 0.05, 3600.0, "s"),
@@ -242,19 +249,6 @@ class EvalNode(Node):
             self.get_parameter(name)
         except ParameterUninitializedException:
             self.set_parameters([Parameter(name, Parameter.Type.DOUBLE_ARRAY, list(default))])
-
-    @staticmethod
-    def _integers_as_doubles(parameters):
-        """`ros2 param set /rsrl_eval report_period 2` sends an INTEGER (and `[1, 2]` an
-        INTEGER_ARRAY): take them as the same numbers for the double parameters."""
-        out = []
-        for p in parameters:
-            if p.name in DOUBLES and p.type_ == Parameter.Type.INTEGER:
-                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-            elif p.name in DOUBLE_ARRAYS and p.type_ == Parameter.Type.INTEGER_ARRAY:
-                p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
-            out.append(p)
-        return out
 
     def on_parameters_set(self, parameters):
         for p in parameters:
