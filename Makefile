@@ -27,7 +27,7 @@ demo: setup
 	@$(RUN) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID_DEMO:-43} && rsrl demo $(ARGS)
 
 test: setup
-	@$(RUN) export RSRL_TEST_DOMAIN_ID=$${RSRL_TEST_DOMAIN_ID:-44} && python -m pytest tests $(PYTEST_ARGS)
+	@$(RUN) python -m pytest tests $(PYTEST_ARGS)
 
 # mypy checks these pure modules (no rclpy); the rest of the cores is checked by ruff only for now.
 MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
@@ -36,7 +36,7 @@ MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
 	src/rsrl_agent_node/rsrl_agent_node/episode_stats.py src/rsrl_env_node/rsrl_env_node/vector_env.py \
 	src/rsrl_env_node/rsrl_env_node/cartpole.py src/rsrl_env_node/rsrl_env_node/acrobot.py \
 	src/rsrl_env_node/rsrl_env_node/lockstep.py src/rsrl_eval_node/rsrl_eval_node/stream_keys.py \
-	src/rsrl_common/rsrl_common/env_spec.py src/rsrl_research/rsrl_research/compare.py \
+	src/rsrl_common/rsrl_common/env_spec.py src/rsrl_common/rsrl_common/dds_domain.py src/rsrl_research/rsrl_research/compare.py \
 	src/rsrl_research/rsrl_research/presets.py src/rsrl_research/rsrl_research/figures.py
 
 lint: setup
@@ -46,7 +46,7 @@ test-fast: setup
 	@$(RUN) python -m pytest tests -m "not ros" $(PYTEST_ARGS)
 
 bench: setup
-	@$(RUN) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID_BENCH:-45} && python bench/run_all.py $(ARGS)
+	@$(RUN) python bench/run_all.py $(ARGS)
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log ros_ws/last_build.log .setup-stamps/build

@@ -8,7 +8,7 @@ default 15 per second into an .rrd file (no viewer on a headless machine; the SD
 sends the same data). Runs alternate without / with, `--repeats` times each, so load drift on
 the shared cores hits both alike. Target: with / without >= 0.9.
 Usage: source env.sh; python bench/bench_live_view.py [--seconds 6] [--repeats 2] [--json bench/out/live_view.json]
-DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID (default 62).
+DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
 
@@ -24,7 +24,9 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_BENCH_DOMAIN_ID", "62")
+from rsrl_common.dds_domain import claim_for_session  # noqa: E402  (env.sh puts it on the path)
+
+DOMAIN_CLAIM = claim_for_session("RSRL_BENCH_DOMAIN_ID")  # a free domain unless you name one
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
 

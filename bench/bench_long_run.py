@@ -15,7 +15,7 @@ discovery matched the evaluator with the agent, may lack their summary/actions: 
 Usage: source env.sh; python bench/bench_long_run.py [--steps 1000000] [--mode train|eval]
        [--sample-every 5] [--warmup 0.1] [--json bench/out/long_run.json] [--keep-bag DIR]
 Loop speed first: the run prints steps/s and the predicted time for 1,000,000 steps.
-DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID (default 63).
+DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
 
@@ -30,7 +30,9 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_BENCH_DOMAIN_ID", "63")
+from rsrl_common.dds_domain import claim_for_session  # noqa: E402  (env.sh puts it on the path)
+
+DOMAIN_CLAIM = claim_for_session("RSRL_BENCH_DOMAIN_ID")  # a free domain unless you name one
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 for pkg in ("rsrl_agent_node", "rsrl_env_node", "rsrl_eval_node"):

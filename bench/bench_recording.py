@@ -16,7 +16,7 @@ and measures, in the same run (2 shared cores: compare the ratios, not the figur
     the condition under which reliable KEEP_LAST queues used to lose messages.
 Usage: source env.sh; python bench/bench_recording.py [--steps 100000] [--num-envs 8] [--hog 2]
        [--json bench/out/recording.json]
-DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID (default 62).
+DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
 
@@ -30,7 +30,9 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_BENCH_DOMAIN_ID", "62")
+from rsrl_common.dds_domain import claim_for_session  # noqa: E402  (env.sh puts it on the path)
+
+DOMAIN_CLAIM = claim_for_session("RSRL_BENCH_DOMAIN_ID")  # a free domain unless you name one
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -12,7 +12,7 @@ Measures, on this machine and at this moment (2 shared cores: compare the ratios
   3. training over topics (R-REINFORCE, R-AC; num_envs 1): steps/s (actions applied) next to the
      same agents in-process (rsrl_agent_node.local_loop); target topics / in-process >= 0.5.
 Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 40] [--json bench/out/ros_loop.json]
-DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID (default 62).
+DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
 
@@ -26,7 +26,9 @@ import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_BENCH_DOMAIN_ID", "62")
+from rsrl_common.dds_domain import claim_for_session  # noqa: E402  (env.sh puts it on the path)
+
+DOMAIN_CLAIM = claim_for_session("RSRL_BENCH_DOMAIN_ID")  # a free domain unless you name one
 REPO = Path(__file__).resolve().parents[1]
 for pkg in ("rsrl_agent_node", "rsrl_env_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))

@@ -1,7 +1,7 @@
 """Test-wide setup.
 
 DDS must stay on this machine: discovery is limited to localhost and every test session gets
-a private ROS_DOMAIN_ID *before* anything imports rclpy (child processes inherit both).
+a ROS_DOMAIN_ID no one else on it uses *before* anything imports rclpy (child processes inherit both).
 The pure cores are imported straight from src/ so their tests need no colcon build.
 """
 import os
@@ -11,11 +11,19 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-# A domain id of our own, never the user's (0-101 are valid with the default port mapping);
-# the pid spreads concurrent test sessions on one machine over different domains.
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("RSRL_TEST_DOMAIN_ID", str(60 + os.getpid() % 40))
 
 for pkg in ("rsrl_common", "rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"):
     path = str(REPO / "src" / pkg)
     if path not in sys.path:
         sys.path.insert(0, path)
+
+# A domain id of our own: RSRL_TEST_DOMAIN_ID if you set one, else a domain no DDS participant on
+# this machine uses, held for the whole session (see rsrl_common.dds_domain for how and why).
+from rsrl_common.dds_domain import claim_for_session  # noqa: E402
+
+DOMAIN_CLAIM = claim_for_session("RSRL_TEST_DOMAIN_ID")
+
+
+def pytest_report_header(config):
+    how = "claimed free" if DOMAIN_CLAIM is not None else "from RSRL_TEST_DOMAIN_ID"
+    return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"

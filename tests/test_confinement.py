@@ -119,8 +119,13 @@ def _received_anything(tmp_path, node_env: dict, listener_namespace: str, node_a
 
 
 def test_graphs_in_different_domains_do_not_see_each_other(tmp_path):
-    other_domain = str((int(os.environ["ROS_DOMAIN_ID"]) + 17) % 100)
-    assert _received_anything(tmp_path, {"ROS_DOMAIN_ID": other_domain}, "") == 0
+    from rsrl_common.dds_domain import claim_free_domain
+
+    other = claim_free_domain()  # a second quiet domain, so that only our own env node can be heard
+    try:
+        assert _received_anything(tmp_path, {"ROS_DOMAIN_ID": str(other.domain)}, "") == 0
+    finally:
+        other.release()
     # Control: the same setup in the same domain is heard.
     assert _received_anything(tmp_path, {}, "") > 0
 

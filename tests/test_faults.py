@@ -173,13 +173,12 @@ def logged_episodes(output):
     return [(int(n), float(r)) for n, r in re.findall(r"train episode (\d+): return ([-\d.e+]+),", output)]
 
 
-# Known open defect (issue 14), found by two clean-clone CI runs on an idle machine (the test passes
-# alone and on a loaded machine): the bag then holds 13 training summaries (episodes 59-71,
-# returns 11-40) that no agent of this test logged -- agent0 logged episode 59 with return 30, the
-# bag has (59, 11.0). Some other publisher reaches /fault_agent/agent/episode, or a killed agent
-# keeps publishing; not found yet. Kept as xfail so the rest of the suite gates CI; it still runs
-# every time and reports XPASS when it passes.
-@pytest.mark.xfail(reason="issue 14: unexplained extra summaries in the bag on idle machines", strict=False)
+# This test was xfail for a while: two clean-clone runs found 13 summaries in the bag that no agent
+# of the test had logged. The cause was another test session in the same fixed ROS_DOMAIN_ID (44)
+# whose /fault_agent graph published into ours; sessions now claim a free domain each
+# (rsrl_common.dds_domain) and the same failure, reproduced with two sessions forced into one
+# domain, is gone with claimed domains. Like the other kill tests it may rerun once (timing).
+@pytest.mark.flaky(reruns=1)
 def test_agent_sigkill_mid_episode_resumes_and_the_bag_has_no_half_episode(tmp_path):
     from rsrl_agent_node.algorithms import latest_checkpoint, load
     from rsrl_eval_node.bag_reader import read_bag
