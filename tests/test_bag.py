@@ -155,6 +155,11 @@ def test_joint_state_decodes(run_bag):
     assert d.name == ["cart", "pole"]
     assert d.position == pytest.approx([0.01, 0.02]) and d.velocity == pytest.approx([0.1, -0.1])
     assert d.header.stamp.sec == 100 and d.header.stamp.nanosec == 1
+    # effort: the force that drove the cart into this state (the action of the step before)
+    efforts = [list(d.effort) for _, d in js]
+    assert efforts[0] == [0.0, 0.0]                       # step 0: nothing applied yet
+    assert efforts[1] == [-10.0, 0.0] and efforts[2] == [10.0, 0.0]   # actions 0 then 1 (t % 2)
+    assert efforts[LENGTHS[0] + 1] == [0.0, 0.0]          # episode 1 starts unforced
 
 
 def test_acrobot_joint_state_and_object_messages(tmp_path):
@@ -168,10 +173,15 @@ def test_acrobot_joint_state_and_object_messages(tmp_path):
         pole_length=np.array([1.0]))
     with BagWriter(tmp_path / "a.mcap") as w:
         w.write_env_step(step)
-    (t, d), = [(t, d) for n, t, _, d in decoded(tmp_path / "a.mcap")
-               if n == "sensor_msgs/msg/JointState"]
+        w.write_action({"env_id": [3], "episode": [0], "step": [0], "action": [2]})
+        w.write_action({"env_id": [3], "episode": [0], "step": [0], "action": [0]})  # dropped duplicate
+        step.step = [1]
+        w.write_env_step(step)
+    (t, d), (_, d1) = [(t, d) for n, t, _, d in decoded(tmp_path / "a.mcap")
+                       if n == "sensor_msgs/msg/JointState"]
     assert t == "/env_state/env_3" and d.name == ["joint1", "joint2"]
     assert d.position == pytest.approx([th1, th2]) and d.velocity == pytest.approx([0.5, -0.7])
+    assert list(d.effort) == [0.0, 0.0] and list(d1.effort) == [0.0, 1.0]  # +1 N m on the elbow
 
 
 def test_own_reader_episodes(run_bag):

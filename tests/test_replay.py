@@ -590,6 +590,11 @@ def test_rerun_opens_the_bag_itself(cartpole, tmp_path):
     assert position["SeriesLines:names"][0] == ["cart", "pole"]
     first = contents.episodes_of(0, 0)[0].observations[0]
     assert position["Scalars:scalars"][0] == pytest.approx([first[0], first[2]])
+    # the effort plot is not empty: the cart's force (+-10 N), the pole's 0
+    effort = rrd.temporal["/env_state/env_0/effort"]["Scalars:scalars"]
+    assert len(effort) == len(position["Scalars:scalars"])
+    assert {tuple(e) for e in effort[1:]} <= {(-10.0, 0.0), (10.0, 0.0), (0.0, 0.0)}
+    assert any(e[0] != 0.0 for e in effort)
     # custom rsrl types arrive only as raw struct columns
     assert "rsrl_msgs.msg.EnvStep:message" in rrd.temporal["/env_step"]
 

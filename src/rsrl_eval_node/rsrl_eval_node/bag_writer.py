@@ -39,7 +39,7 @@ import math
 import os
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
@@ -197,12 +197,25 @@ def env_kind(frame_id: str, observation_size: int) -> Optional[str]:
     return None
 
 
-def joint_states_from_env_step(step: Mapping) -> List[Tuple[int, Dict[str, Any]]]:
+# Effort per joint for each discrete action: the force or torque the env applies (cartpole.FORCE_MAG,
+# acrobot.AVAIL_TORQUE). The pole and Acrobot's shoulder are unactuated: always 0.
+ACTION_EFFORT = {
+    "CartPole": {0: [-10.0, 0.0], 1: [10.0, 0.0]},          # N on the cart, pole free
+    "Acrobot": {0: [0.0, -1.0], 1: [0.0, 0.0], 2: [0.0, 1.0]},  # N m on the elbow, shoulder free
+}
+
+
+def joint_states_from_env_step(step: Mapping,
+                               applied_action: Optional[Callable[[int, int, int], Optional[int]]] = None,
+                               ) -> List[Tuple[int, Dict[str, Any]]]:
     """(env_id, sensor_msgs/JointState dict) for each environment of a plain EnvStep.
 
-    CartPole: joints ``cart`` (position [m], velocity [m/s]) and ``pole`` (angle [rad], angular
-    velocity [rad/s]). Acrobot: ``joint1``/``joint2`` angles atan2(sin, cos) and velocities.
-    Unknown environments give no joint states. ``effort`` is left empty.
+    CartPole: joints ``cart`` (position [m], velocity [m/s], force [N]) and ``pole`` (angle [rad],
+    angular velocity [rad/s], effort 0). Acrobot: ``joint1``/``joint2`` angles atan2(sin, cos),
+    velocities, and torques [N m] (joint1 unactuated). ``effort`` is what drove the plant into this
+    state: the action applied at the previous step, ``applied_action(env_id, episode, step - 1)``;
+    0 at step 0 of an episode or when that action was not recorded. Unknown environments give no
+    joint states.
     """
     env_ids = list(step.get("env_id") or [])
     dim = int(step.get("observation_size") or 0)
@@ -212,8 +225,13 @@ def joint_states_from_env_step(step: Mapping) -> List[Tuple[int, Dict[str, Any]]
     out: List[Tuple[int, Dict[str, Any]]] = []
     if kind is None or dim == 0:
         return out
+    episodes, steps = list(step.get("episode") or []), list(step.get("step") or [])
     for i, env_id in enumerate(env_ids):
         row = obs[i * dim:(i + 1) * dim]
+        action = None
+        if applied_action is not None and i < len(steps) and steps[i] > 0:
+            action = applied_action(int(env_id), int(episodes[i]), int(steps[i]) - 1)
+        effort = ACTION_EFFORT[kind].get(action, [0.0, 0.0]) if action is not None else [0.0, 0.0]
         if kind == "CartPole" and len(row) >= 4:
             names = ["cart", "pole"]
             position = [float(row[0]), float(row[2])]
@@ -232,7 +250,7 @@ def joint_states_from_env_step(step: Mapping) -> List[Tuple[int, Dict[str, Any]]
                     "name": names,
                     "position": position,
                     "velocity": velocity,
-                    "effort": [],
+                    "effort": list(effort),
                 },
             )
         )
@@ -287,6 +305,7 @@ class BagWriter:
             raise ValueError(f"unknown topic kinds {sorted(unknown)}; use {sorted(DEFAULT_TOPICS)}")
         self.topics: Dict[str, str] = {**DEFAULT_TOPICS, **(topics or {})}
         self.state_topic = state_topic
+        self._first_action: Dict[int, Dict[Tuple[int, int], int]] = {}
         self.flush_on_episode_end = bool(flush_on_episode_end)
         self.fsync_interval = float(fsync_interval)
         self._qos = dict(qos_profiles or {})
@@ -389,7 +408,7 @@ class BagWriter:
             t = self._now(log_time_ns)
             self._write("env_step", topic or self.topics["env_step"], step, t)
             if self.state_topic:
-                for env_id, js in joint_states_from_env_step(step):
+                for env_id, js in joint_states_from_env_step(step, self._applied_action):
                     self._write("state", self.state_topic.format(env_id=env_id), js, t)
             ended = [
                 (int(e), int(ep))
@@ -405,10 +424,24 @@ class BagWriter:
 
     def write_action(self, msg: Any, log_time_ns: Optional[int] = None,
                      topic: Optional[str] = None) -> None:
-        """Record one Action."""
+        """Record one Action (and remember it as the effort of the JointState that follows)."""
+        action = to_plain(msg)
         with self._lock:
-            self._write("action", topic or self.topics["action"], to_plain(msg),
-                        self._now(log_time_ns))
+            self._write("action", topic or self.topics["action"], action, self._now(log_time_ns))
+            for env_id, episode, step, a in zip(action.get("env_id") or [], action.get("episode") or [],
+                                                action.get("step") or [], action.get("action") or []):
+                # the env applies the first valid answer; duplicates and stale ones change nothing
+                self._first_action.setdefault(int(env_id), {}).setdefault((int(episode), int(step)), int(a))
+
+    def _applied_action(self, env_id: int, episode: int, step: int) -> Optional[int]:
+        """The action recorded for (episode, step) of env_id; forgets everything older."""
+        answers = self._first_action.get(env_id)
+        if not answers:
+            return None
+        action = answers.get((episode, step))
+        for key in [k for k in answers if k < (episode, step)]:
+            del answers[key]
+        return action
 
     def write_episode_summary(self, msg: Any, log_time_ns: Optional[int] = None,
                               topic: Optional[str] = None) -> None:
