@@ -5,7 +5,7 @@
 
 CONFIGS is a JSON list; each entry sets lr (actor), ratio (lr_critic = ratio x lr), optionally
 ch (critic width), decay (step sizes / (1 + n/decay)), eps (Adam's), variant ("paper" |
-"authors") and terminal_value (authors' variant: Vbar stored at a terminal state). One batch of
+"authors"), no_gamma_t (true: drop Alg. 2's gamma^t step factor) and terminal_value (authors' variant: Vbar stored at a terminal state). One batch of
 len(BETAS) x len(CONFIGS) x SEEDS agents; environment k uses gymnasium's reset stream 1000 + k.
 OUT.npz holds returns [agents, episodes] and the rows as JSON. Score with --score OUT.npz.
 """
@@ -65,6 +65,9 @@ tau = np.array([r.get("decay", 0) for r in rows], float)
 eps = rows[0].get("eps")
 if "terminal_value" in rows[0]:
     ag.terminal_value = rows[0]["terminal_value"]
+if rows[0].get("no_gamma_t"):
+    assert all(r.get("no_gamma_t") for r in rows), "one gamma^t setting per batch"
+    ag.discount_updates = False
 if eps:
     ag.actor_opt.eps = ag.critic_opt.eps = eps
 obs = env.reset(seed=1000)

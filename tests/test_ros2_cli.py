@@ -186,9 +186,11 @@ def test_setting_the_current_value_is_a_no_op(graph):
 
 
 def test_dump_then_load_restores_every_changeable_parameter(graph, tmp_path):
+    # sets what it checks, so it does not depend on the tests before it
+    assert param_set("/rsrl_env", "pole_length", "0.9") == "Set parameter successful"
     assert param_set("/rsrl_env", "rate_hz", "25") == "Set parameter successful"
     dump = ros2("param", "dump", "/rsrl_env").stdout
-    assert "rate_hz: 25.0" in dump and "pole_length: 1.0" in dump, dump
+    assert "rate_hz: 25.0" in dump and "pole_length: 0.9" in dump, dump
     path = tmp_path / "env.yaml"
     path.write_text(dump)
     assert param_set("/rsrl_env", "rate_hz", "50") == "Set parameter successful"

@@ -534,6 +534,9 @@ class RActorCritic(BatchedAgents):
 
     algorithm = "r_ac"
     has_critic = True
+    # Alg. 2 weighs the step at time t by gamma^t (both networks). False drops that factor, as most
+    # actor-critic code does: an ablation only (scripts/rac_ablation.py "no_gamma_t"), not Alg. 2.
+    discount_updates = True
 
     def _learn(self, r, s1, term, done, any_done):
         K = self.K
@@ -548,7 +551,7 @@ class RActorCritic(BatchedAgents):
         delta_t = torch.from_numpy(delta)
         # phi_beta(delta_t), the normalised weight (weights.phi with beta's pieces precomputed)
         w = torch.where(self._beta_zero, delta_t, torch.expm1(self.beta * delta_t) / self._safe_beta).numpy()
-        t_log_gamma = self._t.astype(np.float64) * math.log(self.gamma)
+        t_log_gamma = self._t.astype(np.float64) * math.log(self.gamma) * self.discount_updates
         unit_actor = self._beta_np * v_s + t_log_gamma                # gamma^t e^{beta v(s_t)}
         unit_critic = 2.0 * self._beta_np * v_s + t_log_gamma         # gamma^t e^{2 beta v(s_t)}
         ga = self._log_pi_grad(x, h_a, logits.squeeze(1), torch.from_numpy(self._last_action), w, actor_params)
