@@ -89,9 +89,11 @@ def train_in_process(algorithm, episodes, seed, **hyper):
     import torch
 
     from rsrl_agent_node.algorithms import make_agents
+    from rsrl_agent_node.algorithms.defaults import DEFAULTS
     from rsrl_agent_node.local_loop import run_episodes
     from rsrl_env_node.vector_env import make_vector_env
     torch.set_num_threads(1)
+    hyper.setdefault("critic_hidden", int(DEFAULTS[algorithm]["critic_hidden"]) or None)  # the node's default
     agents = make_agents(algorithm, 4, 2, 16, seed=seed, **hyper)
     env = make_vector_env("CartPole", num_envs=1, max_episode_steps=200, pole_length=0.5,
                           length_convention="consistent", seed=seed)

@@ -165,7 +165,7 @@ def test_describe_shows_ranges_and_read_only_on_every_node(graph):
     assert "Type: double" in described and "Min value: 0.05" in described and "Max value: 5.0" in described
     assert "Read only" not in described
     for node, names in (("/rsrl_env", ["env", "num_envs", "seed", "max_episode_steps", "mode"]),
-                        ("/rsrl_agent", ["algorithm", "beta", "gamma", "lr_actor", "hidden", "seed",
+                        ("/rsrl_agent", ["algorithm", "beta", "gamma", "lr_actor", "hidden", "critic_hidden", "seed",
                                          "env", "max_episodes", "checkpoint_dir"]),
                         ("/rsrl_eval", ["sweep_autostart"])):
         described = ros2("param", "describe", node, *names).stdout

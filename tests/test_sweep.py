@@ -34,7 +34,8 @@ def single_agent_run(spec, beta, lr, seed, episodes):
     env = make_vector_env(spec.env, 1, spec.max_episode_steps, spec.nominal_length, spec.length_convention,
                           seed=sweep_runner.TRAIN_ENV_OFFSET + seed)
     agent = make_agents(spec.algorithm, env.observation_size, env.num_actions, spec.hidden, beta=beta,
-                        gamma=spec.gamma, lr_actor=lr, lr_critic=lr * spec.critic_lr_ratio, seed=seed)
+                        gamma=spec.gamma, lr_actor=lr, lr_critic=lr * spec.critic_lr_ratio, seed=seed,
+                        critic_hidden=spec.critic_hidden or None)
     obs = env.reset()
     returns = []
     while len(returns) < episodes:
@@ -136,8 +137,12 @@ def test_pipeline_produces_table_curves_figures_and_report(tmp_path):
     assert list(tt) == sorted(g["spec"].betas)
     for d in tt.values():
         assert d["episode"].shape == d["mean"].shape == d["cvar_0.1"].shape == (12 + 6,)
-        assert d["n_train"] == 12 and np.all(d["cvar_0.1"] <= d["cvar_0.9"] + 1e-9)
-        assert np.all(d["cvar_0.9"] <= d["mean"] + 1e-9)  # lower-tail CVaR: the worst 90% <= mean
+        # the test segment starts once its moving average spans a full window (5): 4 points left out
+        gap = ~np.isfinite(d["mean"])
+        assert list(np.flatnonzero(gap)) == [12, 13, 14, 15] and d["n_train"] == 12
+        ok = ~gap
+        assert np.all(d["cvar_0.1"][ok] <= d["cvar_0.9"][ok] + 1e-9)
+        assert np.all(d["cvar_0.9"][ok] <= d["mean"][ok] + 1e-9)  # lower-tail CVaR: the worst 90% <= mean
     ll = figures.ll_data(g)
     for d in ll.values():
         assert list(d["pole_length"]) == g["spec"].test_lengths and d["cvar_0.9"].shape == (7,)

@@ -15,8 +15,8 @@ and `agent/episode` (rsrl_msgs/EpisodeSummary) after every finished episode.
 - max_episodes > 0: after that many training episodes (counted across restarts) the agent saves
   and then, with after_training 'exit' (default), exits with code 0 so a launched training run
   finishes; with 'eval' it switches to eval mode and keeps answering.
-Training hyperparameters (algorithm, beta, gamma, lr_actor, lr_critic, weight_form, hidden, seed,
-env), checkpoint, checkpoint_dir and max_episodes are read_only: fixed while the node runs.
+Training hyperparameters (algorithm, beta, gamma, lr_actor, lr_critic, weight_form, hidden,
+critic_hidden, seed, env), checkpoint, checkpoint_dir and max_episodes are read_only: fixed while the node runs.
 Messages from another environment kind are dropped and reported once (not once per resend).
 """
 from __future__ import annotations
@@ -39,7 +39,8 @@ MODES = ("train", "eval")
 AFTER_TRAINING = ("exit", "eval")
 # environment kind -> (observation size, number of actions) of the env node's models
 ENV_SPACES = {kind: (spec.observation_size, spec.num_actions) for kind, spec in ENV_SPECS.items()}
-HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "seed", "env")
+HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "critic_hidden",
+                   "seed", "env")
 CHECKPOINT_PREFIX = "agent_"
 
 
@@ -69,7 +70,8 @@ class AgentNode(Node):
         self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS)
         self.get_logger().info(
             f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
-            f"lr_critic {self.lr_critic:g} hidden {self.hidden} seed {self.seed} on {self.env_kind}, "
+            f"lr_critic {self.lr_critic:g} hidden {self.hidden}"
+            + (f" critic_hidden {self.critic_hidden}" if self.critic_hidden else "") + f" seed {self.seed} on {self.env_kind}, "
             f"mode {self.online.mode}; {origin}; training episodes so far "
             f"{self.online.training_episodes}; listening on '{self.resolve_topic_name(ENV_STEP)}'")
 
@@ -116,6 +118,11 @@ class AgentNode(Node):
         self.hidden = declare(self, "hidden", 16, describe(
             "Hidden units of the one-hidden-layer actor/critic networks (paper: 16 CartPole, 64 Acrobot)."
             + fixed, read_only=True, int_range=(1, 4096)))
+        self.critic_hidden = declare(self, "critic_hidden", int(DEFAULTS[self.algorithm]["critic_hidden"]), describe(
+            "Hidden units of the critic (r_ac, reinforce_baseline); 0: as wide as the actor (hidden). "
+            "Default per algorithm: " + describe_defaults("critic_hidden") + " (a 16-unit R-AC critic "
+            "lets 2-4 of 10 CartPole seeds fall back after reaching the cap)." + fixed,
+            read_only=True, int_range=(0, 4096)))
         self.seed = declare(self, "seed", 0, describe(
             "Seed of the initial weights and of the action sampling stream." + fixed, read_only=True,
             int_range=(0, 2**31 - 1)))
@@ -176,7 +183,7 @@ class AgentNode(Node):
             form = {"weight_form": self.weight_form} if self.algorithm == "r_reinforce" else {}
             wanted = alg.make_agents(self.algorithm, obs_size, num_actions, self.hidden, beta=self.beta,
                                      gamma=self.gamma, lr_actor=self.lr_actor, lr_critic=self.lr_critic,
-                                     seed=self.seed, **form)
+                                     seed=self.seed, critic_hidden=self.critic_hidden or None, **form)
         except ValueError as e:
             raise SystemExit(f"invalid hyperparameters: {e}") from None
         directory = self.get_parameter("checkpoint_dir").value

@@ -278,8 +278,13 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
     forms = sorted({g["spec"].weight_form for g in groups if g["spec"].algorithm == "r_reinforce"})
     form_note = (f" R-REINFORCE weight form: {', '.join(forms)} (alg1 = (1/beta) e^{{beta R}} as in Alg. 1; "
                  "centred = (e^{beta R} - 1)/beta).") if forms else ""
+    critics = sorted({(g["spec"].name, g["spec"].variant, g["spec"].critic_lr_ratio,
+                       g["spec"].critic_hidden or g["spec"].hidden, g["spec"].hidden)
+                      for g in groups if g["spec"].algorithm == "r_ac"})
+    critic_note = "".join(f" {name}: variant {variant}, critic lr {ratio:g} x actor lr, critic {width} hidden "
+                          f"units (actor {hidden})." for name, variant, ratio, width, hidden in critics)
     lines += ["", f"Preset `{preset_name}`. gamma {groups[0]['spec'].gamma}, Adam, test policy: "
-              f"{groups[0]['spec'].test_policy} (frozen).{form_note}", ""]
+              f"{groups[0]['spec'].test_policy} (frozen).{form_note}{critic_note}", ""]
     lines += ["## Learning-rate selection", "",
               "Rule: " + SELECTION.format(window=groups[0]["spec"].selection_window) + ". "
               "(The paper chose by visual inspection.)", "",

@@ -61,8 +61,14 @@ def tt_data(group: Dict[str, Any]) -> Dict[float, Dict[str, np.ndarray]]:
         both = np.concatenate([train, test], axis=1)
         d = _across(both)
         d["mean_low"], d["mean_high"] = seed_bootstrap_band(both)
+        # The test segment's first window - 1 points average fewer than `window` episodes (one at
+        # its start): across seeds they spike (a CVaR of single episodes). Left out of the plot.
+        n_train, short = train.shape[1], min(spec.moving_average, test.shape[1]) - 1
+        for key, value in d.items():
+            d[key] = value.astype(float)
+            d[key][n_train:n_train + short] = np.nan
         d["episode"] = np.arange(1, both.shape[1] + 1)
-        d["n_train"] = train.shape[1]
+        d["n_train"] = n_train
         out[beta] = d
     return out
 

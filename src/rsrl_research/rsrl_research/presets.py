@@ -49,9 +49,11 @@ _COMMON: Dict[str, Any] = {
     "checkpoint_every": 100,       # episodes (mean per agent) between training checkpoints
 }
 
-# R-AC as derived here (Alg. 2, variant "paper") learns only with a critic faster than the actor:
-# see the diagnosis in README "R-AC: why it collapsed". The authors use one lr for both.
+# R-AC as derived here (Alg. 2, variant "paper") learns only with a critic faster than the actor,
+# and holds the cap only with a critic wider than CartPole's 16-unit actor: see the diagnosis in
+# README "R-AC: why it collapsed". The authors use one lr and one width for both networks.
 AC_CRITIC_LR_RATIO = 10.0
+AC_CRITIC_HIDDEN = 64
 
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {
@@ -71,7 +73,8 @@ PRESETS: Dict[str, Dict[str, Any]] = {
                 "groups": {
                     "r_reinforce": {"betas": [0.0, -0.1, 0.1], "lrs": REINFORCE_LRS},
                     "r_ac": {"betas": [0.0, -0.001, 0.001, -0.005, 0.005, -0.01, 0.01],
-                             "lrs": AC_LRS, "critic_lr_ratio": AC_CRITIC_LR_RATIO},
+                             "lrs": AC_LRS, "critic_lr_ratio": AC_CRITIC_LR_RATIO,
+                             "critic_hidden": AC_CRITIC_HIDDEN},
                 },
             },
             "Acrobot": {
@@ -87,7 +90,8 @@ PRESETS: Dict[str, Dict[str, Any]] = {
                     "r_reinforce": {"betas": [0.0, -0.1, 0.1], "lrs": REINFORCE_LRS},
                     "reinforce_baseline": {"betas": [0.0], "lrs": REINFORCE_LRS},
                     "r_ac": {"betas": [0.0, -0.001, -0.01, 0.005, 0.1], "lrs": AC_LRS,
-                             "critic_lr_ratio": AC_CRITIC_LR_RATIO},
+                             "critic_lr_ratio": AC_CRITIC_LR_RATIO,
+                             "critic_hidden": AC_CRITIC_HIDDEN},      # = hidden here
                 },
             },
         },
@@ -101,6 +105,7 @@ _authors = copy.deepcopy(PRESETS["paper"])
 _authors.update({"variant": "authors", "stop_learning_rule": True})
 for _env in _authors["envs"].values():
     _env["groups"]["r_ac"]["critic_lr_ratio"] = 1.0
+    _env["groups"]["r_ac"].pop("critic_hidden")   # their critic is as wide as their actor
 PRESETS["authors"] = _authors
 
 # The same pipeline, small: 2 seeds, 2 lrs, 3 betas, 400 training episodes, 100 test episodes per length.

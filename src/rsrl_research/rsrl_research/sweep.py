@@ -48,6 +48,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--stop-rule", choices=["on", "off"],
                         help="the authors' stop-learning rule (default: on in preset authors, off otherwise)")
     parser.add_argument("--critic-lr-ratio", type=float, help="lr_critic = ratio x lr_actor for every group")
+    parser.add_argument("--critic-hidden", type=int,
+                        help="critic width for every group with a critic (0: as wide as the actor)")
     parser.add_argument("--lr-decay-episodes", type=float,
                         help="step sizes alpha / (1 + n / TAU) after n training episodes, every group (0: constant)")
     parser.add_argument("--test-policy", choices=["sample", "greedy"])
@@ -79,6 +81,8 @@ def build_preset(args):
         for g in env["groups"].values():
             if getattr(args, "critic_lr_ratio", None) is not None:
                 g["critic_lr_ratio"] = args.critic_lr_ratio
+            if getattr(args, "critic_hidden", None) is not None:
+                g["critic_hidden"] = args.critic_hidden
             if getattr(args, "lr_decay_episodes", None) is not None:
                 g["lr_decay_episodes"] = args.lr_decay_episodes
         if args.threshold is not None:
