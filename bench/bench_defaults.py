@@ -85,7 +85,8 @@ def main() -> int:
         r = run_case(algorithm, beta, args.seeds, args.episodes)
         results.append(r)
         med = "-" if r["median_episode"] is None else f"{r['median_episode']:.0f}"
-        print(f"{algorithm:18s} beta {beta:<7g} lr {r['lr_actor']:g}/{r['lr_critic']:g}: reached "
+        critic = f", critic {int(r['critic_hidden']) or 16} units" if algorithm != "r_reinforce" else ""
+        print(f"{algorithm:18s} beta {beta:<7g} lr {r['lr_actor']:g}/{r['lr_critic']:g}{critic}: reached "
               f"{r['reached']}/{r['seeds']}, median episode {med}, collapsed {r['collapsed']}, "
               f"last-100 means {r['last100']} ({r['seconds']:.0f} s)", flush=True)
         if is_target:

@@ -59,3 +59,27 @@ def test_r_ac_learns_cartpole():
     print(f"R-AC beta=-0.001: 20-ep avg > 150 at episode {n} ({time.time() - t0:.1f}s)")
     assert n is not None, f"no 20-episode average above 150 within {budget} episodes; last {np.mean(returns[-20:]):.1f}"
     assert int(ag.updates_done[0]) == int(ag.steps_done[0])  # one update per step
+
+
+def test_r_ac_with_the_node_defaults_reaches_and_holds_the_cap():
+    """The agent node's R-AC defaults (lr 0.00025 / 0.0025, a 64-unit critic): on seed 0 the
+    100-episode average reaches 195 and then never falls below 150 (what a 16-unit critic failed
+    on 2-4 of 10 seeds). In-process like bench/bench_defaults.py; budget 900 episodes."""
+    from rsrl_agent_node.algorithms.defaults import DEFAULTS
+    from rsrl_agent_node.local_loop import run_episodes
+    from rsrl_env_node.vector_env import make_vector_env
+
+    hp = DEFAULTS["r_ac"]
+    ag = make_agents("r_ac", 4, 2, 16, beta=-0.001, gamma=0.99, lr_actor=hp["lr_actor"],
+                     lr_critic=hp["lr_critic"], critic_hidden=int(hp["critic_hidden"]), seed=0)
+    env = make_vector_env("CartPole", 1, 200, seed=0)          # the env node's stream for seed 0
+    t0 = time.monotonic()
+    returns = np.array([r.episode_return for r in run_episodes(ag, env, 900)[0]])
+    average = np.convolve(returns, np.ones(100) / 100, mode="valid")    # average[i]: episodes i+1 .. i+100
+    reached = np.flatnonzero(average >= 195)
+    print(f"100-episode average first >= 195 at episode {reached[0] + 100 if reached.size else None}; "
+          f"lowest afterwards {average[reached[0]:].min() if reached.size else float('nan'):.1f} "
+          f"({time.monotonic() - t0:.0f} s)")
+    assert returns[:20].mean() < 50, "the untrained policy should be poor"
+    assert reached.size, f"no 100-episode average >= 195 within 900 episodes; best {average.max():.1f}"
+    assert average[reached[0]:].min() >= 150, "fell back below 150 after reaching the cap"

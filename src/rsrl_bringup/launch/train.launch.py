@@ -1,6 +1,6 @@
 """ROS 2 launch file of the training graph (`make setup` installs `ros2 launch`; see the README):
 
-    ros2 launch rsrl_bringup train.launch.py env:=CartPole algorithm:=r_ac beta:=-0.001 episodes:=1500   # R-AC needs ~1000+ episodes (README "R-AC")
+    ros2 launch rsrl_bringup train.launch.py env:=CartPole algorithm:=r_ac beta:=-0.001 episodes:=1000   # R-AC reaches the cap after ~550 episodes (README "R-AC")
 
 The nodes and their parameters come from rsrl_bringup.launch_graph.train_graph(), the same
 description `rsrl launch train` uses. The launch ends when the agent exits after its episodes.

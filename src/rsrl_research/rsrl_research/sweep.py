@@ -96,11 +96,13 @@ def build_preset(args):
 
 
 # Measured on the 2-core machines (paper preset, CartPole, 150-280 agents per batch): training runs
-# ~130,000 agent-steps/s for R-REINFORCE and ~75,000 for R-AC (an update every step), testing
-# ~1,500,000; training episodes fill ~75 % of the cap for R-REINFORCE, ~50 % for R-AC, test episodes
-# ~80 %. An Acrobot step costs about 3x a CartPole one.
-TRAIN_AGENT_STEPS_PER_S = {"r_reinforce": 130_000, "reinforce_baseline": 110_000, "r_ac": 75_000}
-TRAIN_FILL = {"r_reinforce": 0.75, "reinforce_baseline": 0.75, "r_ac": 0.5}
+# ~130,000 agent-steps/s for R-REINFORCE (an update per episode), testing ~1,500,000; training
+# episodes fill ~75 % of the cap. R-AC (an update every step, a 64-unit critic) ran 35,945
+# agent-steps/s with 100 agents beside a second sweep (results/cartpole_r_ac: 17.3 min, this
+# estimate 12 min) and its agents reach the cap by episode ~500. An Acrobot step costs about 3x a
+# CartPole one. Fewer agents per batch, or other jobs on the machine, make a sweep slower.
+TRAIN_AGENT_STEPS_PER_S = {"r_reinforce": 130_000, "reinforce_baseline": 110_000, "r_ac": 45_000}
+TRAIN_FILL = {"r_reinforce": 0.75, "reinforce_baseline": 0.75, "r_ac": 0.75}
 TEST_AGENT_STEPS_PER_S, TEST_FILL = 1_500_000, 0.8
 
 
