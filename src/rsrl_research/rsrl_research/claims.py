@@ -239,8 +239,36 @@ def claim_acrobot_reinforce(groups: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
         cap = spec.max_episode_steps
         out["rows"].append({"method": name, "lr": select_lrs(g)[0.0], "test_mean": _ci(means),
                             "train_last": _ci(last_window_average(g["train_returns"][ks], spec.selection_window)),
-                            "failed_seeds": int((means <= -0.95 * cap).sum()), "seeds": len(ks)})
+                            "failed_seeds": int((means <= -0.95 * cap).sum()), "seeds": len(ks),
+                            "failed": (means <= -0.95 * cap).astype(float)})
+    if len(out["rows"]) == 2:
+        out["difference"] = failure_difference(out["rows"][0]["failed"], out["rows"][1]["failed"])
     return out
+
+
+def failure_difference(plain: np.ndarray, baseline: np.ndarray, n_boot: int = 4000, seed: int = 0) -> Dict[str, Any]:
+    """Failed fraction without minus with a baseline, with a 95 % percentile bootstrap CI that
+    resamples each method's seeds independently (the two groups share no initial weights).
+    supported: the CI lies above 0 (REINFORCE without a baseline fails on more seeds)."""
+    rng = np.random.default_rng(seed)
+    plain, baseline = np.asarray(plain, float), np.asarray(baseline, float)
+    boots = (rng.choice(plain, (n_boot, plain.size)).mean(axis=1)
+             - rng.choice(baseline, (n_boot, baseline.size)).mean(axis=1))
+    low, high = np.percentile(boots, [2.5, 97.5])
+    return {"estimate": float(plain.mean() - baseline.mean()), "low": float(low), "high": float(high),
+            "supported": bool(low > 0), "contradicted": bool(high < 0)}
+
+
+def verdict_acrobot(c: Dict[str, Any]) -> str:
+    d = c.get("difference")
+    if d is None:
+        return "not measured (needs both REINFORCE groups)"
+    ci = f"{d['estimate']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}]"
+    if d["supported"]:
+        return f"SUPPORTED (failed fraction without minus with a baseline {ci})"
+    if d["contradicted"]:
+        return f"CONTRADICTED (the baseline fails on more seeds: {ci})"
+    return f"NOT SUPPORTED (no significant difference in failed fraction: {ci})"
 
 
 def verdict_robustness(c: Dict[str, Any]) -> str:
@@ -332,7 +360,7 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         for r in c2["rows"]:
             lines.append(f"| {r['method']} | {r['lr']:g} | {_fmt_ci(r['test_mean'])} | {_fmt_ci(r['train_last'])} | "
                          f"{r['failed_seeds']}/{r['seeds']} |")
-        lines.append("")
+        lines += ["", f"**{verdict_acrobot(c2)}**; CI: 95% bootstrap over each method's seeds.", ""]
 
     # claim 3
     lines += ["## Claim 3: risk-sensitive variants converge in fewer episodes", ""]

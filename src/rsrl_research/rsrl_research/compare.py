@@ -30,9 +30,12 @@ def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
                 out[("3 convergence", name, f"beta={r['beta']:g}")] = (
                     "supported" if r["faster"] else "contradicted" if r["slower"] else "n.s.")
     c2 = claim_acrobot_reinforce(groups)
-    if c2["measured"]:
-        for r in c2["rows"]:
-            out[("2 acrobot", "acrobot", r["method"])] = f"{r['failed_seeds']}/{r['seeds']} seeds failed"
+    if c2["measured"] and "difference" in c2:
+        d = c2["difference"]
+        counts = ", ".join(f"{r['failed_seeds']}/{r['seeds']}" for r in c2["rows"])
+        verdict = "supported" if d["supported"] else "contradicted" if d["contradicted"] else "n.s."
+        out[("2 acrobot", "acrobot", "REINFORCE fails on more seeds than REINFORCE + baseline")] = (
+            f"{verdict} ({counts} failed)")
     return out
 
 
@@ -40,14 +43,16 @@ def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any
                    main_label: str, check_label: str) -> str:
     a, b = item_verdicts(main), item_verdicts(check)
     items = sorted(set(a) | set(b))
-    held = [i for i in items if a.get(i) == b.get(i)]
+    def verdict(v):  # "supported (15/20, 5/20 failed)" -> "supported": the counts are shown, not compared
+        return None if v is None else v.split(" (")[0]
+    held = [i for i in items if verdict(a.get(i)) == verdict(b.get(i))]
     lines: List[str] = [
         f"# Verdict check: {main_label} vs {check_label}", "",
         f"{len(held)} of {len(items)} claim items reach the same verdict in both runs "
-        "(claim 1: per (length, beta) pair; claim 3: per beta; claim 2: failed seeds per method, "
-        "which must match exactly).", "",
+        "(claim 1: per (length, beta) pair; claim 3: per beta; claim 2: the difference in failed seeds without "
+        "vs with a baseline, its counts shown for reference).", "",
         f"| claim | group | item | {main_label} | {check_label} | held |", "|---|---|---|---|---|---|"]
     for i in items:
         lines.append(f"| {i[0]} | {i[1]} | {i[2]} | {a.get(i, '-')} | {b.get(i, '-')} | "
-                     f"{'yes' if a.get(i) == b.get(i) else '**no**'} |")
+                     f"{'yes' if verdict(a.get(i)) == verdict(b.get(i)) else '**no**'} |")
     return "\n".join(lines) + "\n"
