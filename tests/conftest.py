@@ -27,3 +27,19 @@ DOMAIN_CLAIM = claim_for_session("RSRL_TEST_DOMAIN_ID")
 def pytest_report_header(config):
     how = "claimed free" if DOMAIN_CLAIM is not None else "from RSRL_TEST_DOMAIN_ID"
     return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="module")
+def no_process_outlives_its_module():
+    """A test that fails half-way may leave nodes running (e.g. a killed launcher's children, which
+    run in process groups of their own); in the session's one DDS domain they would answer the
+    next module's topics and parameter calls. After each module (and its module-scoped graphs),
+    every process this pytest started and that still runs is killed, and named on stderr."""
+    yield
+    from ros_support import kill_descendants
+
+    for cmdline in kill_descendants(os.getpid()):
+        sys.stderr.write(f"\n[conftest] killed a process left running by this module: {cmdline}\n")

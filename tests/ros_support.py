@@ -55,16 +55,44 @@ class Process:
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:
-                os.killpg(self.popen.pid, signal.SIGKILL)
-                self.popen.wait(5)
+                self._kill_tree()
         self._log.close()
         return self.popen.returncode
 
     def kill(self) -> None:
         if self.alive():
-            os.killpg(self.popen.pid, signal.SIGKILL)
-            self.popen.wait(5)
+            self._kill_tree()
         self._log.close()
+
+    def _kill_tree(self) -> None:
+        """SIGKILL the process group and every descendant. `rsrl launch`/`rsrl demo` start each node
+        in a process group of its own (so that a terminal's Ctrl-C reaches only the launcher);
+        killing the launcher's group alone would leave its nodes running into the next tests."""
+        kill_descendants(self.popen.pid)
+        try:
+            os.killpg(self.popen.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.popen.wait(5)
+
+
+def kill_descendants(pid: int) -> list[str]:
+    """SIGKILL every descendant of pid (not pid itself); returns their command lines."""
+    import psutil
+
+    try:
+        children = psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+    killed = []
+    for child in children:
+        try:
+            killed.append(" ".join(child.cmdline())[:200])
+            child.kill()
+        except psutil.NoSuchProcess:
+            pass
+    psutil.wait_procs(children, timeout=5)
+    return killed
 
 
 def start_node(package: str, executable: str, tmp_path: Path, ros_args: list[str] | None = None,

@@ -74,3 +74,18 @@ def test_a_node_stopped_by_sigterm_exits_0(tmp_path):
         assert "shutting down after" in env.output and ABORT not in env.output
     finally:
         env.kill()
+
+
+def test_the_test_harness_kill_leaves_no_node_running(tmp_path):
+    """Process.kill() (what every test's finally does when something went wrong) takes the
+    launcher's nodes with it, though each runs in a process group of its own. A CI run once lost
+    9 tests to a killed demo's env/agent/eval nodes that kept publishing on /env/step."""
+    run = demo(tmp_path, "demo_killed", "-p", "agent:max_episodes:=1000000")
+    try:
+        wait_for(lambda: len(psutil.Process(run.popen.pid).children(recursive=True)) >= 3, 60,
+                 "the demo's nodes", poll=0.2)
+        children = psutil.Process(run.popen.pid).children(recursive=True)
+    finally:
+        run.kill()
+    gone, alive = psutil.wait_procs(children, timeout=5)
+    assert not alive, [p.cmdline() for p in alive]
