@@ -16,6 +16,8 @@ class EnvSpec:
     nominal_length: float        # m: CartPole's half-length `length`, Acrobot's LINK_LENGTH_1
     length_range: tuple[float, float]   # m: the pole lengths the physics accepts
     physical_rate_hz: float      # 1 / integration time step
+    joints: tuple[str, ...]      # sensor_msgs/JointState names, in order
+    action_effort: tuple[tuple[float, ...], ...]   # per action: force [N] / torque [N m] per joint
 
     def check_length(self, value) -> str | None:
         """None if value is a pole length this kind accepts, else the reason (one phrase)."""
@@ -34,9 +36,13 @@ class EnvSpec:
 
 ENV_SPECS: dict[str, EnvSpec] = {
     "CartPole": EnvSpec("CartPole", observation_size=4, num_actions=2, nominal_length=0.5,
-                        length_range=(0.05, 5.0), physical_rate_hz=50.0),    # tau 0.02 s
+                        length_range=(0.05, 5.0), physical_rate_hz=50.0,     # tau 0.02 s
+                        joints=("cart", "pole"),                             # push left / right, pole free
+                        action_effort=((-10.0, 0.0), (10.0, 0.0))),
     "Acrobot": EnvSpec("Acrobot", observation_size=6, num_actions=3, nominal_length=1.0,
-                       length_range=(0.2, 3.0), physical_rate_hz=5.0),       # dt 0.2 s
+                       length_range=(0.2, 3.0), physical_rate_hz=5.0,        # dt 0.2 s
+                       joints=("joint1", "joint2"),                          # elbow torque, shoulder free
+                       action_effort=((0.0, -1.0), (0.0, 0.0), (0.0, 1.0))),
 }
 ENV_KINDS = tuple(ENV_SPECS)
 

@@ -29,7 +29,7 @@ LINK_COM_POS_2 = 0.5  # m
 LINK_MOI = 1.0  # kg m^2, moment of inertia of each link about its centre of mass (nominal)
 MAX_VEL_1 = 4 * pi  # rad/s
 MAX_VEL_2 = 9 * pi  # rad/s
-AVAIL_TORQUE = np.array([-1.0, 0.0, +1.0])  # N m on the elbow joint for actions 0, 1, 2
+AVAIL_TORQUE = np.array([e[1] for e in SPEC.action_effort])  # -1, 0, +1 N m on the elbow for actions 0, 1, 2
 # (link 2's length, 1 m, enters gymnasium's dynamics only through LINK_COM_POS_2.)
 
 RESET_LOW, RESET_HIGH = -0.1, 0.1  # every state component ~ U(-0.1, 0.1) at reset

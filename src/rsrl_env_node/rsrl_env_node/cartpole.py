@@ -21,7 +21,7 @@ MASSCART = 1.0  # kg
 MASSPOLE = 0.1  # kg
 TOTAL_MASS = MASSPOLE + MASSCART  # kg, summed in the same order as gymnasium
 NOMINAL_LENGTH = 0.5  # m, HALF the pole's length (distance pivot -> centre of mass)
-FORCE_MAG = 10.0  # N, pushed left (action 0) or right (action 1)
+FORCE_MAG = SPEC.action_effort[1][0]  # 10 N, pushed left (action 0) or right (action 1)
 TAU = 1.0 / SPEC.physical_rate_hz  # s between state updates (0.02)
 
 # --- Episode end -----------------------------------------------------------------------------

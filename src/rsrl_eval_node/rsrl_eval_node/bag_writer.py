@@ -50,6 +50,8 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_ros2._dynamic import serialize_dynamic
 
+from rsrl_common.env_spec import ENV_SPECS
+
 from . import ros2_schemas as schemas
 
 PathLike = Union[str, os.PathLike]
@@ -197,14 +199,6 @@ def env_kind(frame_id: str, observation_size: int) -> Optional[str]:
     return None
 
 
-# Effort per joint for each discrete action: the force or torque the env applies (cartpole.FORCE_MAG,
-# acrobot.AVAIL_TORQUE). The pole and Acrobot's shoulder are unactuated: always 0.
-ACTION_EFFORT = {
-    "CartPole": {0: [-10.0, 0.0], 1: [10.0, 0.0]},          # N on the cart, pole free
-    "Acrobot": {0: [0.0, -1.0], 1: [0.0, 0.0], 2: [0.0, 1.0]},  # N m on the elbow, shoulder free
-}
-
-
 def joint_states_from_env_step(step: Mapping,
                                applied_action: Optional[Callable[[int, int, int], Optional[int]]] = None,
                                ) -> List[Tuple[int, Dict[str, Any]]]:
@@ -231,13 +225,14 @@ def joint_states_from_env_step(step: Mapping,
         action = None
         if applied_action is not None and i < len(steps) and steps[i] > 0:
             action = applied_action(int(env_id), int(episodes[i]), int(steps[i]) - 1)
-        effort = ACTION_EFFORT[kind].get(action, [0.0, 0.0]) if action is not None else [0.0, 0.0]
+        efforts = ENV_SPECS[kind].action_effort        # what the env applies (rsrl_common.env_spec)
+        effort = efforts[action] if action is not None and 0 <= action < len(efforts) else (0.0, 0.0)
         if kind == "CartPole" and len(row) >= 4:
-            names = ["cart", "pole"]
+            names = list(ENV_SPECS[kind].joints)
             position = [float(row[0]), float(row[2])]
             velocity = [float(row[1]), float(row[3])]
         elif kind == "Acrobot" and len(row) >= 6:
-            names = ["joint1", "joint2"]
+            names = list(ENV_SPECS[kind].joints)
             position = [math.atan2(row[1], row[0]), math.atan2(row[3], row[2])]
             velocity = [float(row[4]), float(row[5])]
         else:

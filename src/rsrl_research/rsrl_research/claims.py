@@ -236,11 +236,10 @@ def claim_acrobot_reinforce(groups: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
         li = spec.test_lengths.index(spec.nominal_length)
         ks = selected_agents(g, 0.0)
         means = g["test_returns"][ks, li].mean(axis=1)
-        cap = spec.max_episode_steps
+        failed = means <= -0.95 * spec.max_episode_steps      # the seed ends at the cap
         out["rows"].append({"method": name, "lr": select_lrs(g)[0.0], "test_mean": _ci(means),
                             "train_last": _ci(last_window_average(g["train_returns"][ks], spec.selection_window)),
-                            "failed_seeds": int((means <= -0.95 * cap).sum()), "seeds": len(ks),
-                            "failed": (means <= -0.95 * cap).astype(float)})
+                            "failed_seeds": int(failed.sum()), "seeds": len(ks), "failed": failed})
     if len(out["rows"]) == 2:
         out["difference"] = failure_difference(out["rows"][0]["failed"], out["rows"][1]["failed"])
     return out
