@@ -89,3 +89,19 @@ def test_the_test_harness_kill_leaves_no_node_running(tmp_path):
         run.kill()
     gone, alive = psutil.wait_procs(children, timeout=5)
     assert not alive, [p.cmdline() for p in alive]
+
+
+def test_a_killed_launcher_takes_its_nodes_with_it(tmp_path):
+    """SIGKILL of `rsrl demo` itself (no chance to forward a signal): each node, though in a
+    process group of its own, gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and stops."""
+    run = demo(tmp_path, "demo_launcher_killed", "-p", "agent:max_episodes:=1000000")
+    try:
+        wait_for(lambda: "training 2/" in run.output, 120, "training to be under way", poll=0.2)
+        children = psutil.Process(run.popen.pid).children(recursive=True)
+        assert len(children) >= 3, [p.cmdline() for p in children]
+        os.kill(run.popen.pid, signal.SIGKILL)            # the launcher only, not its nodes
+        run.popen.wait(10)
+        gone, alive = psutil.wait_procs(children, timeout=30)
+        assert not alive, [p.cmdline() for p in alive]
+    finally:
+        run.kill()

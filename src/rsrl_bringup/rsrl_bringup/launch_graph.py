@@ -14,6 +14,8 @@ launch file share/rsrl_bringup/launch/train.launch.py.
 from __future__ import annotations
 
 import argparse
+import ctypes
+import functools
 import os
 import re
 import signal
@@ -118,16 +120,26 @@ def _child_environment() -> Dict[str, str]:
     return env
 
 
-def _child_setup():  # runs in the child between fork and exec
+_LIBC = ctypes.CDLL(None, use_errno=True)   # loaded here: the child must not load libraries
+_PR_SET_PDEATHSIG = 1                         # prctl(2), <linux/prctl.h>
+
+
+def _child_setup(launcher_pid: int) -> None:  # runs in the child between fork and exec
     os.setpgid(0, 0)          # its own process group: a terminal Ctrl-C reaches only the launcher,
     signal.signal(signal.SIGINT, signal.SIG_DFL)   # which forwards it (even if we run in background)
+    # A launcher that dies without stopping its nodes (SIGKILL, OOM killer) must not leave them
+    # running in their own process groups: the kernel sends them SIGTERM (a clean stop) instead.
+    _LIBC.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != launcher_pid:   # the launcher died before prctl took effect
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 class Child:
     def __init__(self, spec: NodeSpec, args: List[str], env: Dict[str, str]):
         self.spec = spec
         self.popen = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, env=env, preexec_fn=_child_setup)
+                                      stderr=subprocess.STDOUT, env=env,
+                                      preexec_fn=functools.partial(_child_setup, os.getpid()))
         self.thread: Optional[threading.Thread] = None
 
     def alive(self) -> bool:
