@@ -221,3 +221,19 @@ def test_flags_select_the_other_conventions_and_the_paper_preset_matches_the_pro
     assert paper["acrobot_r_ac"].betas == [0.0, -0.001, -0.01, 0.005, 0.1]
     assert paper["cartpole_r_reinforce"].test_lengths == [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
     assert paper["acrobot_r_reinforce"].test_lengths == [0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]
+
+
+def test_the_eta_follows_the_slowest_agent():
+    """The batch steps until its slowest agent is done: 90% of all episodes but the slowest agent
+    at 50% after 10 s leaves about 10 s, not 1 s."""
+    import io
+
+    from rsrl_research.engine import SweepProgress
+
+    out = io.StringIO()
+    progress = SweepProgress(stream=out, period=0.0)
+    progress("g train", 90, 100, 1000, 10.0, slowest=0.5)
+    progress("g test", 90, 100, 1000, 10.0)
+    first, second = out.getvalue().splitlines()
+    assert "slowest agent 50%" in first and first.endswith("ETA 0m10s"), first
+    assert second.endswith("ETA 0m01s"), second

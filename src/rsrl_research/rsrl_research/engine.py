@@ -321,15 +321,20 @@ class SweepProgress:
         self._last = 0.0
 
     def __call__(self, label: str, done: float, total: float, agent_steps: int, elapsed: float,
-                 force: bool = False) -> None:
+                 force: bool = False, slowest: Optional[float] = None) -> None:
+        """slowest: the fraction of its episodes the slowest agent has done. The batch steps until
+        that agent finishes, so the ETA follows it (from the mean the ETA stalls in the tail,
+        when the agents that fail -- long Acrobot episodes -- are all that is left)."""
         now = time.monotonic()
         if not force and now - self._last < self.period:
             return
         self._last = now
         rate = agent_steps / elapsed if elapsed > 0 else 0.0
         frac = done / total if total else 1.0
-        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
-        print(f"[{label}] {int(done)}/{int(total)} episodes ({100 * frac:.1f}%), "
+        ahead = frac if slowest is None else slowest
+        eta = elapsed * (1 - ahead) / ahead if ahead > 0 else float("nan")
+        behind = "" if slowest is None else f", slowest agent {100 * slowest:.0f}%"
+        print(f"[{label}] {int(done)}/{int(total)} episodes ({100 * frac:.1f}%){behind}, "
               f"{rate:,.0f} agent-steps/s, elapsed {_fmt(elapsed)}, ETA {_fmt(eta)}",
               file=self.stream, flush=True)
 
@@ -419,7 +424,8 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
                     if final_critic is not None:
                         final_critic[fin] = agents.critic.flat.detach()[fin]
             if progress:
-                progress(label, count.sum(), K * N, steps, elapsed0 + time.monotonic() - t0)
+                progress(label, count.sum(), K * N, steps, elapsed0 + time.monotonic() - t0,
+                         slowest=float(count.min()) / N)
             if count.mean() >= next_ckpt:
                 checkpoint()
                 next_ckpt += spec.checkpoint_every
@@ -431,7 +437,7 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
             raise Interrupted(f"{spec.name}: training interrupted at {int(count.sum())}/{K * N} episodes")
     elapsed = elapsed0 + time.monotonic() - t0
     if progress:
-        progress(label, count.sum(), K * N, steps, elapsed, force=True)
+        progress(label, count.sum(), K * N, steps, elapsed, force=True, slowest=1.0)
     # the trained agents: every row as it was at the end of that agent's last training episode
     sd = agents.state_dict()
     sd["actor"] = final_actor.clone()
