@@ -83,6 +83,6 @@ def run_episodes(agents, env, num_episodes: int, *, gamma: Optional[float] = Non
         if done.any():
             episode_ids[done] += 1
             lengths = env.pole_length
-            for k in np.flatnonzero(done):
-                accumulators[k].start(lengths[k])
+            for ended in np.flatnonzero(done):
+                accumulators[ended].start(lengths[ended])
     return records

@@ -23,7 +23,7 @@ R-REINFORCE update touches only the agents whose episode ended.
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional, Sequence, Union
+from typing import Any, Dict, List, Optional, Sequence, Type, Union
 
 import numpy as np
 import torch
@@ -166,12 +166,12 @@ class BatchedAgents:
         self._train = True
         self.greedy = False                                       # only used when train is False
         # the last update's loss gradients (descent direction) and their units e^{c}, see last_grads
-        self._last_update: Dict[str, object] = {}
+        self._last_update: Dict[str, Any] = {}
         self._state_changed()
 
     def _state_changed(self) -> None:
         """Episode state was set from outside (load_state_dict, a property): redo derived caches."""
-        self._uniforms = None                                 # pre-drawn block, refilled on demand
+        self._uniforms: Optional[np.ndarray] = None           # pre-drawn block, refilled on demand
         self._uniform_pos = _UNIFORM_BLOCK
         self._t_bound = int(self._t.max())                    # an upper bound of t.max()
         self._last_obs_t = torch.from_numpy(self._last_obs.reshape(self.K, 1, self.obs_size))
@@ -211,9 +211,9 @@ class BatchedAgents:
         factor = np.where(self._frozen, 0.0, 1.0)
         if self.lr_decay_episodes > 0:
             factor = factor / (1.0 + self._episodes_completed / self.lr_decay_episodes)
-        self.actor_opt.lr = self.lr_actor.numpy() * factor
+        self.actor_opt.lr = torch.from_numpy(self.lr_actor.numpy() * factor)
         if self.has_critic:
-            self.critic_opt.lr = self.lr_critic.numpy() * factor
+            self.critic_opt.lr = torch.from_numpy(self.lr_critic.numpy() * factor)
 
     # ------------------------------------------------------------------ the last update
     @property
@@ -258,6 +258,7 @@ class BatchedAgents:
         if self._uniform_pos == _UNIFORM_BLOCK:
             self._uniforms = uniform_block(self._mixed_seed, self._rng_counter, _UNIFORM_BLOCK)
             self._uniform_pos = 0
+        assert self._uniforms is not None
         u = self._uniforms[:, self._uniform_pos]
         self._uniform_pos += 1
         self._rng_counter += 1
@@ -324,7 +325,7 @@ class BatchedAgents:
         """Learn from r_t, s_{t+1} (s1 [K, 1, D]); returns the bool [K] mask of updated agents (None: nobody)."""
         raise NotImplementedError
 
-    def _log_pi_grad(self, x, h, logits, act, w, params) -> torch.Tensor:
+    def _log_pi_grad(self, x, h, logits, act, w, params) -> np.ndarray:
         """d/d theta of -(sum w log pi(act|x)) for the actor (x [n, T, D], act/w [n, T]) -> numpy [n, P]."""
         log_softmax = torch.log_softmax(logits, dim=-1)
         grad_log_pi = torch.from_numpy(-w).unsqueeze(-1)                      # d loss / d log pi
@@ -333,8 +334,8 @@ class BatchedAgents:
         return self.actor.backward(x, h, grad_logits.reshape(h.shape[0], h.shape[1], -1), params)
 
     # ------------------------------------------------------------------ state
-    def state_dict(self) -> Dict[str, object]:
-        sd: Dict[str, object] = {
+    def state_dict(self) -> Dict[str, Any]:
+        sd: Dict[str, Any] = {
             "format": FORMAT, "hyper": self.hyperparameters(),
             "actor": self.actor.flat.detach().clone(),
             "actor_opt": self.actor_opt.state_dict(),
@@ -347,7 +348,7 @@ class BatchedAgents:
             sd["critic_opt"] = self.critic_opt.state_dict()
         return sd
 
-    def load_state_dict(self, sd: Dict[str, object]) -> None:
+    def load_state_dict(self, sd: Dict[str, Any]) -> None:
         with torch.no_grad():
             self.actor.flat.copy_(sd["actor"])
             if self.has_critic:
@@ -420,7 +421,7 @@ class RReinforce(BatchedAgents):
     def hyperparameters(self) -> Dict[str, object]:
         return {**super().hyperparameters(), "weight_form": self.weight_form}
 
-    def state_dict(self) -> Dict[str, object]:
+    def state_dict(self) -> Dict[str, Any]:
         sd = super().state_dict()
         T = int(self._t.max())  # the in-progress episodes, so a restore continues them exactly
         sd["buffer"] = {"obs": torch.from_numpy(self.buffer.obs[:, :T].copy()),
@@ -428,7 +429,7 @@ class RReinforce(BatchedAgents):
                         "rew": torch.from_numpy(self.buffer.rew[:, :T].copy())}
         return sd
 
-    def load_state_dict(self, sd: Dict[str, object]) -> None:
+    def load_state_dict(self, sd: Dict[str, Any]) -> None:
         super().load_state_dict(sd)
         buf = sd["buffer"]
         T = buf["obs"].shape[1]
@@ -622,7 +623,7 @@ class AuthorsActorCritic(RActorCritic):
 AUTHORS_TERMINAL_FLOOR = 1e-15   # their log(1e-15 + relu(Vbar)): log Vbar(terminal) = -34.5
 VARIANTS = ("paper", "authors")  # r_ac: "paper" = Alg. 2 as derived here, "authors" = their released update
 
-_CLASSES = {"r_reinforce": RReinforce, "reinforce_baseline": ReinforceBaseline, "r_ac": RActorCritic}
+_CLASSES: Dict[str, Type[BatchedAgents]] = {"r_reinforce": RReinforce, "reinforce_baseline": ReinforceBaseline, "r_ac": RActorCritic}
 
 
 def canonical_algorithm(name: str) -> str:
@@ -646,7 +647,7 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
     code; reward_sign (+1 CartPole, -1 Acrobot) is needed by the latter only.
     """
     cls = _CLASSES[canonical_algorithm(algorithm)]
-    extra: Dict[str, object] = {}
+    extra: Dict[str, Any] = {}
     if issubclass(cls, RReinforce):
         extra["weight_form"] = weight_form
     elif weight_form != "alg1":

@@ -27,7 +27,7 @@ vectorised sqrt is not always correctly rounded) so every bit is what the torch 
 """
 from __future__ import annotations
 
-from typing import Dict, Optional, Sequence
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 import torch
@@ -82,7 +82,7 @@ class BatchedAdam:
         return torch.from_numpy(self._lr.copy())
 
     @lr.setter
-    def lr(self, value) -> None:
+    def lr(self, value: torch.Tensor) -> None:
         self._lr[...] = _np(value).reshape(self._lr.shape)
 
     @property
@@ -108,14 +108,14 @@ class BatchedAdam:
         K = self._step_count.shape[0]
         rows = None
         if mask is not None:
-            mask = np.asarray(_np(mask), dtype=bool).reshape(K)
-            if not mask.any():
+            chosen = np.asarray(_np(mask), dtype=bool).reshape(K)
+            if not chosen.any():
                 return
-            if not mask.all():
-                rows = np.flatnonzero(mask)
-        unit = np.zeros(K) if unit is None else np.asarray(_np(unit), dtype=np.float64).reshape(K)
+            if not chosen.all():
+                rows = np.flatnonzero(chosen)
+        units = np.zeros(K) if unit is None else np.asarray(_np(unit), dtype=np.float64).reshape(K)
         sel = slice(None) if rows is None else rows
-        self.step_rows([_np(g)[sel] for g in grads], rows, unit[sel])
+        self.step_rows([_np(g)[sel] for g in grads], rows, units[sel])
 
     def step_rows(self, grads: Sequence[np.ndarray], rows: Optional[np.ndarray], unit: np.ndarray) -> None:
         """The update for agents `rows` (int array; None = all) given their gradients [n, ...] and units [n].
@@ -158,12 +158,12 @@ class BatchedAdam:
             if rows is not None:
                 self._p_np[i][rows], self._m_np[i][rows], self._v_np[i][rows] = p, m, v
 
-    def state_dict(self) -> Dict[str, object]:
+    def state_dict(self) -> Dict[str, Any]:
         return {"lr": self.lr, "m": [t.clone() for t in self.m], "v": [t.clone() for t in self.v],
                 "step_count": self.step_count, "unit": self.unit,
                 "betas": [self.beta1, self.beta2], "eps": self.eps}
 
-    def load_state_dict(self, sd: Dict[str, object]) -> None:
+    def load_state_dict(self, sd: Dict[str, Any]) -> None:
         self.lr = sd["lr"]
         for dst, src in zip(self.m, sd["m"]):
             dst.copy_(src)
