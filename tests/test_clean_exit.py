@@ -105,3 +105,34 @@ def test_a_killed_launcher_takes_its_nodes_with_it(tmp_path):
         assert not alive, [p.cmdline() for p in alive]
     finally:
         run.kill()
+
+
+def test_the_demo_asks_again_when_the_evaluator_has_not_seen_an_eval_episode_yet():
+    """The demo and the evaluator receive each EpisodeSummary on their own subscriptions: under
+    load the demo saw the first eval episode first, the evaluator refused ("the agent is
+    training") and the demo used to wait for ever. Now it asks again at the next eval episode,
+    and a refusal that persists fails it."""
+    from rsrl_bringup.demo import SweepStarter
+
+    sweep = SweepStarter(attempts=3)
+    assert sweep.should_request() and not sweep.should_request()   # one request in flight at a time
+    sweep.answered(False, "the agent is training")
+    assert sweep.failure is None and sweep.should_request()          # asked again at the next episode
+    sweep.answered(True, "sweep started")
+    assert sweep.started and not sweep.should_request()
+
+    stubborn = SweepStarter(attempts=3)
+    for _ in range(3):
+        assert stubborn.should_request()
+        stubborn.answered(False, "the agent is training")
+    assert not stubborn.should_request() and "refused the sweep 3 times" in stubborn.failure
+
+
+def test_launcher_wait_gives_up_with_a_reason():
+    from rsrl_bringup.launch_graph import Launcher, NodeSpec
+
+    said = []
+    launcher = Launcher([NodeSpec("eval", "rsrl_eval_node", "eval_node", "rsrl_eval", {})])
+    launcher.say = said.append
+    assert launcher.wait("eval", give_up=lambda: "the evaluator refused the sweep") == 1
+    assert said == ["[rsrl] the evaluator refused the sweep; stopping the graph"]

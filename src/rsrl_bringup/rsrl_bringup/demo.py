@@ -41,6 +41,42 @@ def demo_graph(args) -> list[NodeSpec]:
     ]
 
 
+class SweepStarter:
+    """When the demo asks the evaluator for its sweep: at the first eval-mode episode, and while
+    the evaluator refuses, again at a later one, at most `attempts` times.
+
+    Each node's subscription receives an EpisodeSummary on its own, so the demo can see the first
+    eval episode before the evaluator does; the evaluator then still believes the agent is
+    training and refuses ("the agent is training"). Seen under CPU load; asking again at the
+    next eval episode succeeds. A refusal that persists fails the demo instead of hanging it.
+    """
+
+    def __init__(self, attempts: int = 10):
+        self.attempts = attempts
+        self.tries = 0
+        self.in_flight = False
+        self.started = False
+        self.failure: str | None = None
+
+    def should_request(self) -> bool:
+        if self.started or self.in_flight or self.failure is not None:
+            return False
+        self.tries += 1
+        self.in_flight = True
+        return True
+
+    def answered(self, success: bool, message: str) -> None:
+        self.in_flight = False
+        if success:
+            self.started = True
+        elif self.tries >= self.attempts:
+            self.failure = f"the evaluator refused the sweep {self.tries} times; last: {message}"
+
+    def unreachable(self) -> None:
+        self.in_flight = False
+        self.failure = "the evaluator's eval/start_sweep service is not there"
+
+
 class Watcher:
     """The demo's own rclpy node: follows episode summaries and starts the sweep when training ends."""
 
@@ -62,7 +98,7 @@ class Watcher:
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, name="rsrl_demo_spin", daemon=True)
-        self.sweep_requested = False
+        self.sweep = SweepStarter()
         self.eval_seen = 0
         self.train_returns: list[float] = []
         self.started = time.monotonic()
@@ -81,7 +117,7 @@ class Watcher:
             self.train_returns.append(msg.episode_return)
             return
         self.eval_seen += 1
-        if not self.sweep_requested:
+        if self.sweep.should_request():
             self.request_sweep()
         elif self.eval_seen % 100 == 0:
             self.launcher.say(f"[rsrl] evaluation: {self.eval_seen} episodes recorded, latest at "
@@ -90,17 +126,26 @@ class Watcher:
     def request_sweep(self) -> None:
         from std_srvs.srv import Trigger
 
-        self.sweep_requested = True
-        recent = self.train_returns[-20:]
-        mean = sum(recent) / max(1, len(recent))
-        self.launcher.say(f"[rsrl] training done: {len(self.train_returns)} episodes, mean return of "
-                          f"the last 20: {mean:.1f}, {self._elapsed()}; starting the pole-length sweep")
+        if self.sweep.tries == 1:
+            recent = self.train_returns[-20:]
+            mean = sum(recent) / max(1, len(recent))
+            self.launcher.say(f"[rsrl] training done: {len(self.train_returns)} episodes, mean return of "
+                              f"the last 20: {mean:.1f}, {self._elapsed()}; starting the pole-length sweep")
         if not self.start_sweep.wait_for_service(timeout_sec=10.0):
-            self.launcher.say("[rsrl] the evaluator's eval/start_sweep service is not there")
+            self.sweep.unreachable()
             return
-        future = self.start_sweep.call_async(Trigger.Request())
-        future.add_done_callback(lambda f: self.launcher.say(
-            f"[rsrl] sweep: {f.result().message}" if f.result() is not None else "[rsrl] sweep call failed"))
+        self.start_sweep.call_async(Trigger.Request()).add_done_callback(self.on_sweep_answer)
+
+    def on_sweep_answer(self, future) -> None:
+        response = future.result()
+        success, message = (response.success, response.message) if response is not None \
+            else (False, "the service call failed")
+        self.sweep.answered(success, message)
+        if success:
+            self.launcher.say(f"[rsrl] sweep: {message}")
+        elif self.sweep.failure is None:
+            self.launcher.say(f"[rsrl] sweep refused (attempt {self.sweep.tries} of {self.sweep.attempts}): "
+                              f"{message}; asking again at the next eval episode")
 
     def _elapsed(self) -> str:
         return f"{time.monotonic() - self.started:.0f} s elapsed"
@@ -193,7 +238,7 @@ def main(args) -> int:
         launcher.start()
         watcher = Watcher(launcher, args.train_episodes, args.eval_episodes * len(args.pole_lengths))
         watcher.thread.start()
-        code = launcher.wait("eval")
+        code = launcher.wait("eval", give_up=lambda: watcher.sweep.failure)
     except KeyboardInterrupt:
         code = 128 + stopped_by.get("signal", signal.SIGINT)  # 130 Ctrl-C, 143 SIGTERM
         launcher.say("[rsrl] interrupted: stopping every node")

@@ -25,7 +25,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional
+from typing import Callable, Dict, List, Optional
 
 from rsrl_common.env_spec import ENV_KINDS
 
@@ -238,9 +238,14 @@ class Launcher:
         if self.episodes:   # after the forks: rclpy starts threads of its own
             self.progress = TrainingProgress(self.namespace, self.episodes, self.say)
 
-    def wait(self, until_key: str = "agent") -> int:
-        """Block until the `until_key` child exits (its code) or another child dies (1)."""
+    def wait(self, until_key: str = "agent", give_up: Callable[[], Optional[str]] = lambda: None) -> int:
+        """Block until the `until_key` child exits (its code), another child dies (1), or
+        give_up() returns a reason (1)."""
         while True:
+            reason = give_up()
+            if reason is not None:
+                self.say(f"[rsrl] {reason}; stopping the graph")
+                return 1
             for child in self.children:
                 code = child.popen.poll()
                 if code is None:
