@@ -11,6 +11,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# inherited by every process a test starts, so that even an orphaned node can be found
+os.environ.setdefault("RSRL_TEST_SESSION", f"{os.getpid()}-{os.urandom(4).hex()}")
 
 for pkg in ("rsrl_common", "rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"):
     path = str(REPO / "src" / pkg)
@@ -37,9 +39,11 @@ def no_process_outlives_its_module():
     """A test that fails half-way may leave nodes running (e.g. a killed launcher's children, which
     run in process groups of their own); in the session's one DDS domain they would answer the
     next module's topics and parameter calls. After each module (and its module-scoped graphs),
-    every process this pytest started and that still runs is killed, and named on stderr."""
+    every process this pytest started and that still runs is killed, and named on stderr: its
+    descendants, and processes outside its tree that carry this session's RSRL_TEST_SESSION
+    (nodes reparented to init when their launcher died)."""
     yield
-    from ros_support import kill_descendants
+    from ros_support import SESSION_MARKER, kill_descendants, kill_session_orphans
 
-    for cmdline in kill_descendants(os.getpid()):
+    for cmdline in kill_descendants(os.getpid()) + kill_session_orphans(os.environ[SESSION_MARKER]):
         sys.stderr.write(f"\n[conftest] killed a process left running by this module: {cmdline}\n")

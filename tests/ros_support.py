@@ -95,6 +95,37 @@ def kill_descendants(pid: int) -> list[str]:
     return killed
 
 
+SESSION_MARKER = "RSRL_TEST_SESSION"   # set by conftest; every process a test starts inherits it
+
+
+def kill_session_orphans(session: str) -> list[str]:
+    """SIGKILL every process outside this pytest's process tree that carries `session` in its
+    environment: nodes whose launcher died were reparented to init and are no longer our
+    descendants (a failing test once left such a graph running for 70 minutes)."""
+    import psutil
+
+    me = os.getpid()
+    found = []
+    for proc in psutil.process_iter(["pid"]):
+        try:
+            if proc.pid == me or proc.environ().get(SESSION_MARKER) != session:
+                continue
+            if me in [p.pid for p in proc.parents()]:
+                continue                       # still ours: kill_descendants handles it
+            found.append(proc)
+        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+            continue
+    killed = []
+    for proc in found:
+        try:
+            killed.append(" ".join(proc.cmdline())[:200])
+            proc.kill()
+        except psutil.NoSuchProcess:
+            pass
+    psutil.wait_procs(found, timeout=5)
+    return killed
+
+
 def start_node(package: str, executable: str, tmp_path: Path, ros_args: list[str] | None = None,
                name: str | None = None, env: dict | None = None) -> Process:
     """Start a node executable as `ros2 run` does; env: extra environment variables."""

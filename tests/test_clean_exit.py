@@ -43,7 +43,7 @@ def test_a_finished_demo_exits_0_every_time(tmp_path):
 def test_a_stopped_demo_stops_every_node_and_does_not_abort(tmp_path, signum, code):
     run = demo(tmp_path, "demo_stopped", "-p", "agent:max_episodes:=1000000")
     try:
-        wait_for(lambda: "training 2/" in run.output, 120, "training to be under way", poll=0.2)
+        wait_for(lambda: "train episode 2:" in run.output, 120, "training to be under way", poll=0.2)
         children = psutil.Process(run.popen.pid).children(recursive=True)
         assert len(children) >= 3, [c.cmdline() for c in children]
         os.kill(run.popen.pid, signum)
@@ -95,8 +95,9 @@ def test_a_killed_launcher_takes_its_nodes_with_it(tmp_path):
     """SIGKILL of `rsrl demo` itself (no chance to forward a signal): each node, though in a
     process group of its own, gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and stops."""
     run = demo(tmp_path, "demo_launcher_killed", "-p", "agent:max_episodes:=1000000")
+    children = []
     try:
-        wait_for(lambda: "training 2/" in run.output, 120, "training to be under way", poll=0.2)
+        wait_for(lambda: "train episode 2:" in run.output, 120, "training to be under way", poll=0.2)
         children = psutil.Process(run.popen.pid).children(recursive=True)
         assert len(children) >= 3, [p.cmdline() for p in children]
         os.kill(run.popen.pid, signal.SIGKILL)            # the launcher only, not its nodes
@@ -105,6 +106,34 @@ def test_a_killed_launcher_takes_its_nodes_with_it(tmp_path):
         assert not alive, [p.cmdline() for p in alive]
     finally:
         run.kill()
+        for child in children:      # no longer the harness's descendants once the launcher died
+            try:
+                child.kill()
+            except psutil.NoSuchProcess:
+                pass
+
+
+def test_the_harness_finds_an_orphaned_node_by_its_session_marker(tmp_path):
+    """A process whose parent died is reparented to init, out of reach of kill_descendants; the
+    module guard still finds it by the session marker every test process inherits."""
+    import subprocess
+    import sys
+
+    from ros_support import SESSION_MARKER, kill_session_orphans
+
+    env = {**os.environ, SESSION_MARKER: f"orphan-test-{os.getpid()}"}
+    fork_and_leave = "import os, time\nif os.fork():\n    os._exit(0)\nprint(os.getpid(), flush=True)\ntime.sleep(300)\n"
+    parent = subprocess.Popen([sys.executable, "-c", fork_and_leave], stdout=subprocess.PIPE, env=env, text=True)
+    orphan = psutil.Process(int(parent.stdout.readline()))
+    parent.wait(10)
+    try:
+        assert os.getpid() not in [p.pid for p in orphan.parents()]   # not our descendant any more
+        killed = kill_session_orphans(env[SESSION_MARKER])
+        assert len(killed) == 1 and "time.sleep(300)" in killed[0], killed
+        assert not orphan.is_running() or orphan.status() == psutil.STATUS_ZOMBIE
+    finally:
+        if orphan.is_running():
+            orphan.kill()
 
 
 def test_the_demo_asks_again_when_the_evaluator_has_not_seen_an_eval_episode_yet():
