@@ -30,6 +30,11 @@ needs, still happens at every episode end).
 
 mcap 1.6.0 has no public "close the chunk now" call; ``end_episode`` uses the writer's private
 ``_Writer__finalize_chunk`` and checks at construction that it exists.
+
+Memory: the MCAP writer keeps the index of every chunk until ``finish()`` writes the summary, and
+two chunks per episode made that ~1.2 KB of ChunkIndex objects per episode. The writer's list is
+replaced by :class:`CompactChunkIndexes` (flat int64 arrays, ~0.1 KB per chunk, the same records
+written at the end); a split recording (:class:`SplitBagWriter`) bounds what is left.
 """
 from __future__ import annotations
 
@@ -324,11 +329,14 @@ class BagWriter:
             self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=comp,
                                     enable_crcs=True)
             self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
-            if not callable(self._finalize_chunk):
+            if not callable(self._finalize_chunk) or \
+                    not isinstance(getattr(self._mcap, "_Writer__chunk_indices", None), list):
                 raise RuntimeError(
-                    "this mcap version has no Writer._Writer__finalize_chunk; BagWriter needs it "
-                    "to close a chunk at each episode end (tested with mcap 1.6.0)"
+                    "this mcap version has no Writer._Writer__finalize_chunk / __chunk_indices; "
+                    "BagWriter needs them to close a chunk at each episode end and to keep the "
+                    "chunk index compact (tested with mcap 1.6.0)"
                 )
+            self._mcap._Writer__chunk_indices = CompactChunkIndexes()  # type: ignore[attr-defined]
             import mcap_ros2  # noqa: F401  (version for the library string)
 
             self._mcap.start(
@@ -546,6 +554,47 @@ class BagWriter:
         self.message_count += 1
 
 
+class CompactChunkIndexes:
+    """Stands in for the MCAP writer's ``List[ChunkIndex]``: it only appends, and iterates once in
+    ``finish()``. Each ChunkIndex is kept as int64s (7 fields, then the number of channels and a
+    (channel id, offset) pair per channel) instead of a dataclass with its own dict."""
+
+    _FIELDS = ("message_start_time", "message_end_time", "chunk_start_offset", "chunk_length",
+               "message_index_length", "compressed_size", "uncompressed_size")
+
+    def __init__(self) -> None:
+        self._numbers = array.array("q")
+        self._compression = array.array("B")
+        self._compression_names: List[str] = []
+        self._count = 0
+
+    def append(self, index: Any) -> None:
+        self._numbers.extend(int(getattr(index, name)) for name in self._FIELDS)
+        offsets = index.message_index_offsets
+        self._numbers.append(len(offsets))
+        for channel_id, offset in offsets.items():
+            self._numbers.extend((int(channel_id), int(offset)))
+        if index.compression not in self._compression_names:
+            self._compression_names.append(index.compression)
+        self._compression.append(self._compression_names.index(index.compression))
+        self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __iter__(self):
+        from mcap.records import ChunkIndex
+
+        numbers, i = self._numbers, 0
+        for c in range(self._count):
+            fixed = dict(zip(self._FIELDS, numbers[i:i + 7]))
+            n = numbers[i + 7]
+            pairs = numbers[i + 8:i + 8 + 2 * n]
+            i += 8 + 2 * n
+            yield ChunkIndex(compression=self._compression_names[self._compression[c]],
+                             message_index_offsets=dict(zip(pairs[0::2], pairs[1::2])), **fixed)
+
+
 # ----------------------------------------------------------------------------- split recordings
 PART_INFIX = ".part-"  # <stem>.mcap, then <stem>.part-2.mcap, <stem>.part-3.mcap, ...
 
@@ -568,7 +617,7 @@ class SplitBagWriter:
     """A recording split into several MCAP files, as rosbag2's --max-bag-size does.
 
     An MCAP writer keeps the index of every chunk it wrote (for the summary at the end), so its
-    memory grows with the recording (~1.2 KB per episode: one chunk per episode). After
+    memory grows with the recording (~0.25 KB per episode in CompactChunkIndexes). After
     ``max_episodes`` episode summaries or ``max_bytes`` bytes (0: no limit) the current file is
     finished (summary, footer) and the next part is started, so memory stays bounded. Parts are
     named ``<first stem>.part-<n>.mcap`` and carry metadata ``part``/``first_part``; each part
