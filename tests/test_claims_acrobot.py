@@ -30,3 +30,30 @@ def test_the_check_compares_verdicts_not_counts(monkeypatch):
     monkeypatch.setattr(compare, "item_verdicts", lambda groups: runs[groups])
     assert "1 of 1 claim items" in check_markdown("a", "b", "a", "b")
     assert "0 of 1 claim items" in check_markdown("a", "c", "a", "c")
+
+
+def test_a_difference_of_learning_rates_is_not_taken_for_a_difference_of_betas():
+    """Beta changes nothing here, the lr does: lr 0.02 keeps CVaR_0.1 20 higher. If beta = -0.1
+    happens to select lr 0.02 and beta = 0 lr 0.01, the report's (selected-lr) verdict says
+    'supported'; the check's same-lr item compares beta = 0 at 0.02 and says 'n.s.'."""
+    from rsrl_research.compare import item_verdicts
+    from rsrl_research.engine import GroupSpec
+
+    spec = GroupSpec(env="CartPole", algorithm="r_reinforce", hidden=16, betas=[0.0, -0.1], lrs=[0.01, 0.02],
+                     seeds=8, base_seed=0, train_episodes=40, test_episodes=50, test_lengths=[0.2, 0.5, 0.8],
+                     nominal_length=0.5, max_episode_steps=200, length_convention="paper",
+                     selection_window=10, moving_average=10, extreme_lengths=[0.2, 0.8], threshold=150.0)
+    agents = spec.agents()
+    rng = np.random.default_rng(0)
+    train = np.full((spec.K, spec.train_episodes), 180.0) + rng.normal(0, 1, (spec.K, spec.train_episodes))
+    episodes = rng.normal(150.0, 5.0, (spec.seeds, 3, spec.test_episodes))   # seed j's test episodes,
+    test = np.stack([episodes[r["seed_index"]] for r in agents])                # the same for every config
+    for r in agents:
+        if r["lr"] == 0.02:
+            test[r["agent"]] += 20.0                              # the lr's effect, for every beta
+        # selection: beta -0.1 is best at lr 0.02, beta 0 at lr 0.01
+        train[r["agent"], -10:] += 5.0 if (r["beta"] == -0.1) == (r["lr"] == 0.02) else 0.0
+    group = {"spec": spec, "agents": agents, "train_returns": train, "test_returns": test}
+    verdicts = item_verdicts([group])
+    assert verdicts[("1 robustness", "cartpole_r_reinforce", "l=0.8, beta=-0.1")] == "supported"
+    assert verdicts[("1 robustness", "cartpole_r_reinforce", "l=0.8, beta=-0.1, same lr")] == "n.s."

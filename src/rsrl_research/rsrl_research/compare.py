@@ -5,6 +5,12 @@ claim 2: one method; claim 3: one (group, beta) -- and each item gets a verdict 
 "supported", "contradicted" or "n.s." (no significant difference). An item *held* when both runs
 give it the same verdict.
 
+Claims 1 and 3 are checked twice: as the report states them (each beta at its own selected lr,
+the paper's protocol) and "at the same lr" (beta = 0 at the beta < 0 agent's lr). The lr
+selection is an argmax over lrs whose training returns often differ by 1-2, so it can pick
+another lr for the same beta in another run and turn a difference of lrs into a difference
+of betas; the same-lr comparison holds the lr fixed and isolates beta.
+
     rsrl sweep --report-only --out results/cartpole_r_ac --compare runs/cartpole_r_ac-seed100
 writes results/cartpole_r_ac/verdict_check.md.
 """
@@ -17,18 +23,28 @@ from .claims import claim_acrobot_reinforce, claim_convergence, claim_robustness
 Item = Tuple[str, str, str]   # (claim, group, what)
 
 
+def _word(ci: Dict[str, float], above: str) -> str:
+    """The verdict of a difference's CI: `above` when it lies above 0, the other word below 0."""
+    below = "contradicted" if above == "supported" else "supported"
+    return above if ci["low"] > 0 else below if ci["high"] < 0 else "n.s."
+
+
 def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
     out: Dict[Item, str] = {}
     for g in groups:
         name = g["spec"].name
         c1 = claim_robustness(g)
         for r in c1.get("rows", []) if c1["measured"] else []:
-            out[("1 robustness", name, f"l={r['pole_length']:g}, beta={r['beta']:g}")] = (
+            what = f"l={r['pole_length']:g}, beta={r['beta']:g}"
+            out[("1 robustness", name, what)] = (
                 "supported" if r["supported"] else "contradicted" if r["contradicted"] else "n.s.")
+            out[("1 robustness", name, what + ", same lr")] = _word(r["diff_same_lr"], above="supported")
         for r in claim_convergence(g)["rows"]:
             if r["beta"] != 0.0 and "diff" in r:
                 out[("3 convergence", name, f"beta={r['beta']:g}")] = (
                     "supported" if r["faster"] else "contradicted" if r["slower"] else "n.s.")
+                out[("3 convergence", name, f"beta={r['beta']:g}, same lr")] = _word(
+                    r["diff_same_lr"], above="contradicted")
     c2 = claim_acrobot_reinforce(groups)
     if c2["measured"] and "difference" in c2:
         d = c2["difference"]
@@ -49,7 +65,8 @@ def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any
     lines: List[str] = [
         f"# Verdict check: {main_label} vs {check_label}", "",
         f"{len(held)} of {len(items)} claim items reach the same verdict in both runs "
-        "(claim 1: per (length, beta) pair; claim 3: per beta; claim 2: the difference in failed seeds without "
+        "(claim 1: per (length, beta) pair; claim 3: per beta; each also 'same lr': beta = 0 at the beta < 0 "
+        "agent's lr, which takes the lr selection out; claim 2: the difference in failed seeds without "
         "vs with a baseline, its counts shown for reference).", "",
         f"| claim | group | item | {main_label} | {check_label} | held |", "|---|---|---|---|---|---|"]
     for i in items:
