@@ -130,10 +130,20 @@ def _grid(n: int, plt):
 
 
 def _finish(fig, axes, title: str, path: Path, plt) -> Path:
+    """Title and one legend under the panels, laid out for the figure's width: a one-panel figure
+    (e.g. REINFORCE + baseline, one beta) wraps both instead of cutting them at its edges."""
+    import textwrap
+
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.suptitle(title)
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), frameon=False)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    width, height = fig.get_size_inches()
+    ncol = max(1, min(len(labels), 5, int(width // 2.9)))
+    legend_rows = -(-len(labels) // ncol)
+    title_lines = textwrap.wrap(title, max(30, int(width * 8.5)))
+    extra = 0.28 * (legend_rows - 1) + 0.25 * (len(title_lines) - 1)
+    fig.set_size_inches(width, height + extra)
+    fig.suptitle("\n".join(title_lines))
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, frameon=False)
+    fig.tight_layout(rect=(0, (0.22 * legend_rows + 0.2) / (height + extra), 1, 1))
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
@@ -206,10 +216,15 @@ def plot_bb(group, path: Path, run_label: str = "") -> Path:
 
 
 def plot_group(group, directory: Path, run_label: str = "") -> List[Path]:
-    """tt, ll, bb PNGs of one group in directory (file names carry the run label); returns their paths."""
+    """tt, ll, bb PNGs of one group in directory (file names carry the run label); returns their paths.
+    A group with one beta (REINFORCE + baseline) has no bb: sensitivity to beta needs two."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     stem = f"{run_label}_{group['spec'].name}" if run_label else group["spec"].name
-    return [plot_tt(group, directory / f"{stem}_tt.png", run_label),
-            plot_ll(group, directory / f"{stem}_ll.png", run_label),
-            plot_bb(group, directory / f"{stem}_bb.png", run_label)]
+    for stale in ([] if len(group["spec"].betas) > 1 else [directory / f"{stem}_bb.png"]):
+        stale.unlink(missing_ok=True)
+    paths = [plot_tt(group, directory / f"{stem}_tt.png", run_label),
+             plot_ll(group, directory / f"{stem}_ll.png", run_label)]
+    if len(group["spec"].betas) > 1:
+        paths.append(plot_bb(group, directory / f"{stem}_bb.png", run_label))
+    return paths
