@@ -35,7 +35,7 @@ def test_the_check_compares_verdicts_not_counts(monkeypatch):
 def test_a_difference_of_learning_rates_is_not_taken_for_a_difference_of_betas():
     """Beta changes nothing here, the lr does: lr 0.02 keeps CVaR_0.1 20 higher. If beta = -0.1
     happens to select lr 0.02 and beta = 0 lr 0.01, the report's (selected-lr) verdict says
-    'supported'; the check's same-lr item compares beta = 0 at 0.02 and says 'n.s.'."""
+    'supported'; the check's per-lr items compare the betas at one lr and say 'n.s.'."""
     from rsrl_research.compare import item_verdicts
     from rsrl_research.engine import GroupSpec
 
@@ -56,4 +56,5 @@ def test_a_difference_of_learning_rates_is_not_taken_for_a_difference_of_betas()
     group = {"spec": spec, "agents": agents, "train_returns": train, "test_returns": test}
     verdicts = item_verdicts([group])
     assert verdicts[("1 robustness", "cartpole_r_reinforce", "l=0.8, beta=-0.1")] == "supported"
-    assert verdicts[("1 robustness", "cartpole_r_reinforce", "l=0.8, beta=-0.1, same lr")] == "n.s."
+    for lr in (0.01, 0.02):
+        assert verdicts[("1 robustness", "cartpole_r_reinforce", f"l=0.8, beta=-0.1, lr {lr:g}")] == "n.s."

@@ -5,11 +5,11 @@ claim 2: one method; claim 3: one (group, beta) -- and each item gets a verdict 
 "supported", "contradicted" or "n.s." (no significant difference). An item *held* when both runs
 give it the same verdict.
 
-Claims 1 and 3 are checked twice: as the report states them (each beta at its own selected lr,
-the paper's protocol) and "at the same lr" (beta = 0 at the beta < 0 agent's lr). The lr
-selection is an argmax over lrs whose training returns often differ by 1-2, so it can pick
-another lr for the same beta in another run and turn a difference of lrs into a difference
-of betas; the same-lr comparison holds the lr fixed and isolates beta.
+Claims 1 and 3 are checked as the report states them (each beta at its own selected lr, the
+paper's protocol) and at every lr of the grid (beta vs beta = 0, both at that lr). The lr
+selection is an argmax over lrs whose training returns often differ by 1-2, so another run can
+pick other lrs and turn a difference of lrs into a difference of betas; at a fixed lr the
+comparison isolates beta (and shows when its effect depends on the lr).
 
     rsrl sweep --report-only --out results/cartpole_r_ac --compare runs/cartpole_r_ac-seed100
 writes results/cartpole_r_ac/verdict_check.md.
@@ -18,7 +18,15 @@ from __future__ import annotations
 
 from typing import Any, Dict, List, Sequence, Tuple
 
-from .claims import claim_acrobot_reinforce, claim_convergence, claim_robustness
+from .claims import (
+    _ci,
+    agents_at,
+    claim_acrobot_reinforce,
+    claim_convergence,
+    claim_robustness,
+    episodes_to_threshold,
+    per_seed_cvar,
+)
 
 Item = Tuple[str, str, str]   # (claim, group, what)
 
@@ -38,13 +46,21 @@ def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
             what = f"l={r['pole_length']:g}, beta={r['beta']:g}"
             out[("1 robustness", name, what)] = (
                 "supported" if r["supported"] else "contradicted" if r["contradicted"] else "n.s.")
-            out[("1 robustness", name, what + ", same lr")] = _word(r["diff_same_lr"], above="supported")
+            li = g["spec"].test_lengths.index(r["pole_length"])
+            for lr in g["spec"].lrs:
+                c0 = per_seed_cvar(g["test_returns"][agents_at(g, 0.0, lr), li], 0.1)
+                cb = per_seed_cvar(g["test_returns"][agents_at(g, r["beta"], lr), li], 0.1)
+                out[("1 robustness", name, f"{what}, lr {lr:g}")] = _word(_ci(cb - c0), above="supported")
         for r in claim_convergence(g)["rows"]:
             if r["beta"] != 0.0 and "diff" in r:
                 out[("3 convergence", name, f"beta={r['beta']:g}")] = (
                     "supported" if r["faster"] else "contradicted" if r["slower"] else "n.s.")
-                out[("3 convergence", name, f"beta={r['beta']:g}, same lr")] = _word(
-                    r["diff_same_lr"], above="contradicted")
+                spec = g["spec"]
+                for lr in spec.lrs:
+                    e0, eb = (episodes_to_threshold(g["train_returns"][agents_at(g, beta, lr)], spec.threshold,
+                                                    spec.moving_average) for beta in (0.0, r["beta"]))
+                    out[("3 convergence", name, f"beta={r['beta']:g}, lr {lr:g}")] = _word(
+                        _ci(eb - e0), above="contradicted")
     c2 = claim_acrobot_reinforce(groups)
     if c2["measured"] and "difference" in c2:
         d = c2["difference"]
@@ -65,8 +81,8 @@ def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any
     lines: List[str] = [
         f"# Verdict check: {main_label} vs {check_label}", "",
         f"{len(held)} of {len(items)} claim items reach the same verdict in both runs "
-        "(claim 1: per (length, beta) pair; claim 3: per beta; each also 'same lr': beta = 0 at the beta < 0 "
-        "agent's lr, which takes the lr selection out; claim 2: the difference in failed seeds without "
+        "(claim 1: per (length, beta) pair; claim 3: per beta; each at the selected lrs, as the report states "
+        "it, and at every lr of the grid, which takes the lr selection out; claim 2: the difference in failed seeds without "
         "vs with a baseline, its counts shown for reference).", "",
         f"| claim | group | item | {main_label} | {check_label} | held |", "|---|---|---|---|---|---|"]
     for i in items:
