@@ -84,14 +84,21 @@ def kill_descendants(pid: int) -> list[str]:
         children = psutil.Process(pid).children(recursive=True)
     except psutil.NoSuchProcess:
         return []
+    return _kill_all(children)
+
+
+def _kill_all(procs) -> list[str]:
+    """SIGKILL each psutil.Process, wait for them; returns their command lines."""
+    import psutil
+
     killed = []
-    for child in children:
+    for proc in procs:
         try:
-            killed.append(" ".join(child.cmdline())[:200])
-            child.kill()
+            killed.append(" ".join(proc.cmdline())[:200])
+            proc.kill()
         except psutil.NoSuchProcess:
             pass
-    psutil.wait_procs(children, timeout=5)
+    psutil.wait_procs(procs, timeout=5)
     return killed
 
 
@@ -115,15 +122,7 @@ def kill_session_orphans(session: str) -> list[str]:
             found.append(proc)
         except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
             continue
-    killed = []
-    for proc in found:
-        try:
-            killed.append(" ".join(proc.cmdline())[:200])
-            proc.kill()
-        except psutil.NoSuchProcess:
-            pass
-    psutil.wait_procs(found, timeout=5)
-    return killed
+    return _kill_all(found)
 
 
 def start_node(package: str, executable: str, tmp_path: Path, ros_args: list[str] | None = None,
