@@ -39,7 +39,12 @@ MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
 	src/rsrl_common/rsrl_common/env_spec.py src/rsrl_common/rsrl_common/dds_domain.py src/rsrl_research/rsrl_research/compare.py \
 	src/rsrl_research/rsrl_research/presets.py src/rsrl_research/rsrl_research/figures.py \
 	src/rsrl_agent_node/rsrl_agent_node/algorithms/agents.py src/rsrl_agent_node/rsrl_agent_node/algorithms/batched_adam.py \
-	src/rsrl_agent_node/rsrl_agent_node/local_loop.py src/rsrl_agent_node/rsrl_agent_node/algorithms/policy.py
+	src/rsrl_agent_node/rsrl_agent_node/local_loop.py src/rsrl_agent_node/rsrl_agent_node/algorithms/policy.py \
+	src/rsrl_agent_node/rsrl_agent_node/protocol.py src/rsrl_agent_node/rsrl_agent_node/algorithms/weights.py \
+	src/rsrl_eval_node/rsrl_eval_node/risk_metrics.py src/rsrl_eval_node/rsrl_eval_node/report.py \
+	src/rsrl_eval_node/rsrl_eval_node/sweep_plan.py src/rsrl_eval_node/rsrl_eval_node/bag_writer.py \
+	src/rsrl_eval_node/rsrl_eval_node/bag_reader.py src/rsrl_research/rsrl_research/claims.py \
+	src/rsrl_research/rsrl_research/engine.py src/rsrl_research/rsrl_research/sweep.py
 
 lint: setup
 	@$(RUN) ruff check . && mypy $(MYPY_FILES)

@@ -99,7 +99,7 @@ def entries_from_arrays(env_id, episode, step, observation_size, observation, re
 class EnvSync:
     """Where one environment's episode stands from the agent's point of view."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.expected: Optional[Tuple[int, int]] = None   # None: waiting for a step 0
         self.last: Optional[Tuple[int, int, int]] = None  # (episode, step, action) answered last
         self.in_episode = False                           # an episode is being played from step 0
@@ -154,9 +154,9 @@ class FrozenPolicy:
         self.agents = agents
         self.greedy = bool(greedy)
         self.copies: Dict[int, int] = {}     # env_id -> draw counter of its copy
-        self._version = None                 # None: check whether the agent learnt (invalidate)
-        self._checked = None                 # the (updates, episodes) the copies belong to
-        self._params = None                  # the agent's actor weights [1, ...] of this version
+        self._version: Optional[Tuple[int, int]] = None   # None: check whether the agent learnt (invalidate)
+        self._checked: Optional[Tuple[int, int]] = None   # the (updates, episodes) the copies belong to
+        self._params: Sequence[torch.Tensor] = ()         # the agent's actor weights [1, ...] of this version
         self._expanded: Dict[int, list] = {}  # n -> those weights broadcast to n rows
         self._mixed: Dict[int, np.ndarray] = {}
 
@@ -255,13 +255,14 @@ class OnlineAgent:
         acts for all the message's environments in one batched call."""
         if self.mode == "train" or len(entries) == 1:
             return [self.answer(entry) for entry in entries]
+        no_action: Tuple[int, Optional[EpisodeRecord]] = (0, None)   # placeholder, filled below
         answers: List[Tuple[int, Optional[EpisodeRecord]]] = []
         acting = []                        # (position, entry, synced) of entries needing an action
         for x in entries:
             answer, synced = self._eval_bookkeeping(x)
             if answer is None:
                 acting.append((len(answers), x, synced))
-            answers.append(answer)
+            answers.append(no_action if answer is None else answer)
         if acting:
             actions = self.frozen.act_many([x.env_id for _, x, _ in acting],
                                            np.stack([x.observation for _, x, _ in acting]))
@@ -279,6 +280,7 @@ class OnlineAgent:
         if reason is not None:
             self.counts[reason] += 1
         if kind == "duplicate":
+            assert sync.last is not None   # a duplicate of the entry answered last
             return sync.last[2], None
         if kind == "start":
             if reason == RESTART:
@@ -303,6 +305,7 @@ class OnlineAgent:
             sync.answered(x.episode, x.step, action, done=False, synced=True)
             return action, None
         # unexpected: never learn from the partial episode; keep the loop going frozen
+        assert reason is not None   # classify() names the reason of every unexpected entry
         self.abandon(reason)
         action = 0 if x.done else self.frozen.act(x.env_id, x.observation)
         sync.answered(x.episode, x.step, action, done=x.done, synced=False)
@@ -331,6 +334,7 @@ class OnlineAgent:
         if reason is not None:
             self.counts[reason] += 1
         if kind == "duplicate":
+            assert sync.last is not None
             return (sync.last[2], None), False
         if kind == "start":
             episode.start(x.pole_length)

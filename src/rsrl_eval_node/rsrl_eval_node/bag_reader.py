@@ -42,14 +42,15 @@ from mcap_ros2.decoder import DecoderFactory
 from . import ros2_schemas as schemas
 from .bag_writer import LIBRARY, RSRL_METADATA_NAME, RUN_METADATA_NAME, split_set_files, to_plain
 
+_ZSTD_ERRORS: Tuple[type[Exception], ...] = ()
 try:  # the tail of a cut-off zstd chunk
-    from zstandard import ZstdError as _ZstdError
+    from zstandard import ZstdError
+    _ZSTD_ERRORS = (ZstdError,)
 except ImportError:  # pragma: no cover
-    class _ZstdError(Exception):
-        pass
+    pass
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-_READ_ERRORS = (McapError, struct.error, ValueError, EOFError, _ZstdError)
+_READ_ERRORS: Tuple[type[Exception], ...] = (McapError, struct.error, ValueError, EOFError) + _ZSTD_ERRORS
 
 PathLike = Union[str, os.PathLike]
 

@@ -328,14 +328,15 @@ class BagWriter:
         try:
             self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=comp,
                                     enable_crcs=True)
-            self._finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
-            if not callable(self._finalize_chunk) or \
+            finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
+            if not callable(finalize_chunk) or \
                     not isinstance(getattr(self._mcap, "_Writer__chunk_indices", None), list):
                 raise RuntimeError(
                     "this mcap version has no Writer._Writer__finalize_chunk / __chunk_indices; "
                     "BagWriter needs them to close a chunk at each episode end and to keep the "
                     "chunk index compact (tested with mcap 1.6.0)"
                 )
+            self._finalize_chunk: Callable[[], None] = finalize_chunk
             self._mcap._Writer__chunk_indices = CompactChunkIndexes()  # type: ignore[attr-defined]
             import mcap_ros2  # noqa: F401  (version for the library string)
 

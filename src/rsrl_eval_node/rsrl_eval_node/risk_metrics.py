@@ -124,7 +124,7 @@ def _unwrap(v: np.ndarray) -> Any:
 
 
 # ----------------------------------------------------------------------------- tail metrics
-def value_at_risk(returns: ArrayLike, alpha: Union[float, Sequence[float]]) -> Any:
+def value_at_risk(returns: ArrayLike, alpha: Union[float, Sequence[float], np.ndarray]) -> Any:
     """Lower alpha-quantile VaR_a = inf{r : F(r) >= a} of the empirical distribution.
 
     Equals the k-th smallest return with k = ceil(a n); a = 1 gives the maximum.
@@ -136,7 +136,7 @@ def value_at_risk(returns: ArrayLike, alpha: Union[float, Sequence[float]]) -> A
     return _finish(xs[..., k - 1], scalar)
 
 
-def cvar(returns: ArrayLike, alpha: Union[float, Sequence[float]]) -> Any:
+def cvar(returns: ArrayLike, alpha: Union[float, Sequence[float], np.ndarray]) -> Any:
     """Lower-tail CVaR_a (Acerbi-Tasche expected shortfall): mean of the worst a-fraction.
 
     Exact with ties: the atom at VaR_a is weighted by a - F(VaR_a-), see the module docstring.
@@ -156,7 +156,7 @@ def cvar(returns: ArrayLike, alpha: Union[float, Sequence[float]]) -> Any:
     return _finish(out, scalar)
 
 
-def cvar_conditional_mean(returns: ArrayLike, alpha: Union[float, Sequence[float]]) -> Any:
+def cvar_conditional_mean(returns: ArrayLike, alpha: Union[float, Sequence[float], np.ndarray]) -> Any:
     """The paper's plug-in CVaR estimator E[R | R <= VaR_a] (eq. cvar of the paper).
 
     The mean of *all* returns <= VaR_a. Without ties at VaR_a it equals the mean of the

@@ -54,7 +54,7 @@ def check_sweep_lengths(lengths: Sequence[float]) -> Optional[str]:
 class ReturnTally:
     """Returns (and episode keys) grouped by pole length, in arrival order within a length."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._returns: Dict[float, List[float]] = {}
         self._episodes: Dict[float, List[EpisodeKey]] = {}
 

@@ -61,15 +61,17 @@ def select_lrs(group: Dict[str, Any]) -> Dict[float, float]:
     """beta -> selected lr: highest mean over seeds of the last-window training average; ties -> smaller lr."""
     spec, rows = group["spec"], group["agents"]
     score = last_window_average(group["train_returns"], spec.selection_window)
-    chosen = {}
+    chosen: Dict[float, float] = {}
     for beta in spec.betas:
-        best = None
+        best_lr: Optional[float] = None
+        best_score = -math.inf
         for lr in sorted(spec.lrs):
             ks = [r["agent"] for r in rows if r["beta"] == beta and r["lr"] == lr]
             s = float(np.mean(score[ks]))
-            if best is None or s > best[1] + 1e-12:
-                best = (lr, s)
-        chosen[beta] = best[0]
+            if best_lr is None or s > best_score + 1e-12:
+                best_lr, best_score = lr, s
+        assert best_lr is not None, "a group with no lr"
+        chosen[beta] = best_lr
     return chosen
 
 
@@ -170,7 +172,8 @@ def claim_robustness(group: Dict[str, Any]) -> Dict[str, Any]:
     if 0.0 not in spec.betas or not any(b < 0 for b in spec.betas):
         return {"measured": False, "why": f"{spec.name} has no beta = 0 and beta < 0 pair"}
     base = selected_agents(group, 0.0)
-    out = {"measured": True, "rows": []}
+    rows_out: List[Dict[str, Any]] = []
+    out: Dict[str, Any] = {"measured": True, "rows": rows_out}
     for length in spec.extreme_lengths or [spec.test_lengths[0], spec.test_lengths[-1]]:
         li = spec.test_lengths.index(length)
         c0 = per_seed_cvar(test[base, li], 0.1)
@@ -228,7 +231,8 @@ def claim_acrobot_reinforce(groups: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
     plain, bl = by.get(("Acrobot", "r_reinforce")), by.get(("Acrobot", "reinforce_baseline"))
     if plain is None and bl is None:
         return {"measured": False, "why": "no Acrobot REINFORCE group in this run"}
-    out = {"measured": True, "rows": []}
+    rows_out: List[Dict[str, Any]] = []
+    out: Dict[str, Any] = {"measured": True, "rows": rows_out}
     for name, g in (("REINFORCE (beta=0)", plain), ("REINFORCE + baseline", bl)):
         if g is None:
             continue

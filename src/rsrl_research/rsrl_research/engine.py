@@ -95,7 +95,7 @@ class GroupSpec:
 
     def agents(self) -> List[Dict[str, Any]]:
         """Agent k's configuration; order: lr (outer), beta, seed index (inner)."""
-        rows = []
+        rows: List[Dict[str, Any]] = []
         for lr in self.lrs:
             for beta in self.betas:
                 for j in range(self.seeds):
@@ -191,12 +191,13 @@ def make_agents_for(spec: GroupSpec):
     probe = make_vector_env(spec.env, 1)
     rows = spec.agents()
     lr = [r["lr"] for r in rows]
+    only_r_reinforce: Dict[str, Any] = {"weight_form": spec.weight_form} if spec.algorithm == "r_reinforce" else {}
     return make_agents(spec.algorithm, probe.observation_size, probe.num_actions, spec.hidden,
                        beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr,
                        lr_critic=[spec.critic_lr_ratio * x for x in lr], seed=[r["seed"] for r in rows],
                        variant=spec.variant, reward_sign=1.0 if spec.env == "CartPole" else -1.0,
                        critic_hidden=spec.critic_hidden or None, lr_decay_episodes=spec.lr_decay_episodes,
-                       **({"weight_form": spec.weight_form} if spec.algorithm == "r_reinforce" else {}))
+                       **only_r_reinforce)
 
 
 def make_train_env(spec: GroupSpec, seeds: Sequence[int]):
@@ -236,7 +237,7 @@ def restore_env_state(env, state: Dict[str, Any]) -> None:
         else:
             setattr(env, name, value.copy())
     for name, states in state["rngs"].items():
-        gens = []
+        gens: List[Any] = []   # torch.Generator or None
         for st in states:
             if st is None:
                 gens.append(None)
@@ -415,8 +416,8 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
                 returns[ids, count[ids]] = agents.last_episode_return.numpy()[ids]
                 lengths[ids, count[ids]] = agents.last_episode_length.numpy()[ids]
                 count[ids] += 1
-                for k in ids:
-                    if rule.add(int(k), float(returns[k, count[k] - 1])):
+                for k in ids.tolist():
+                    if rule.add(k, float(returns[k, count[k] - 1])):
                         agents.stop_learning(np.arange(K) == k)
                 fin = ids[count[ids] == N]
                 if len(fin):  # this agent's training is over: keep its parameters as they are now
@@ -488,13 +489,13 @@ def test_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_index: in
         ks = np.arange(k0, min(K, k0 + per_chunk))
         n = len(ks) * E
         env = make_vector_env(spec.env, n, spec.max_episode_steps, length, spec.length_convention)
-        for j, k in enumerate(ks):
+        for j, k in enumerate(ks.tolist()):
             mask = np.zeros(n, dtype=bool)
             mask[j * E:(j + 1) * E] = True
             env.reset(seed=test_seed(seeds[k], length_index, 0) - j * E, mask=mask)
         obs = env.reset(mask=np.zeros(n, dtype=bool))  # current observations of all
         row_seed = mixed_seeds(np.array([test_seed(seeds[k], length_index, e) ^ _SAMPLING_TAG
-                                         for k in ks for e in range(E)], dtype=np.int64))
+                                         for k in ks.tolist() for e in range(E)], dtype=np.int64))
         alive = np.ones(n, dtype=bool)
         total = np.zeros(n)
         idx = torch.as_tensor(ks, dtype=torch.int64)
@@ -522,6 +523,8 @@ def test_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepProg
     from rsrl_agent_node.algorithms import load
 
     saved = ckpt.read()
+    if saved is None:
+        raise RuntimeError(f"{spec.name}: nothing to test, the group has not been trained in {ckpt.dir}")
     rows = spec.agents()
     K, L, E = len(rows), len(spec.test_lengths), spec.test_episodes
     path = ckpt.dir / "test_returns.npz"

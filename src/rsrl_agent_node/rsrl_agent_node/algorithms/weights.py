@@ -118,22 +118,22 @@ def reward_to_go_prefix(rewards: np.ndarray, lengths: np.ndarray, gamma: float) 
     """
     n, T = rewards.shape
     R = np.zeros((n, T))
-    lengths = [int(L) for L in lengths]
-    if 16 * sum(lengths) < 250 * T:
+    episode_lengths = [int(L) for L in lengths]
+    if 16 * sum(episode_lengths) < 250 * T:
         gamma = float(gamma)
-        for k, (row, L) in enumerate(zip(rewards.tolist(), lengths)):
+        for k, (row, L) in enumerate(zip(rewards.tolist(), episode_lengths)):
             running, out = 0.0, [0.0] * L
             for t in range(L - 1, -1, -1):
                 running = row[t] + gamma * running
                 out[t] = running
             R[k, :L] = out
         return R
-    r = np.where(np.arange(T) < np.asarray(lengths)[:, None], rewards, 0.0).T.copy()   # [T, n]
-    running = np.zeros(n)
-    out = R.T                                                             # a view: writes land in R
+    r = np.where(np.arange(T) < np.asarray(episode_lengths)[:, None], rewards, 0.0).T.copy()   # [T, n]
+    running_all = np.zeros(n)
+    out_all = R.T                                                         # a view: writes land in R
     for t in range(T - 1, -1, -1):
-        running = r[t] + gamma * running
-        out[t] = running
+        running_all = r[t] + gamma * running_all
+        out_all[t] = running_all
     return R
 
 
