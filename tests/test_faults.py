@@ -16,7 +16,18 @@ as separate processes under their own namespace per test:
   test_env_restart...);
 - kill mid-checkpoint-write: a child process saving a ~5 MB agent state in a loop is SIGKILLed
   at random moments many times; after each kill latest_checkpoint() picks a file that load()s.
-Runtime: about 2-2.5 min on 2 shared cores.
+Runtime: about 1 min on 2 idle cores.
+No test here reruns on failure: the file passed 20 runs in a row (no reruns) beside two busy-loop
+processes, one per core. What made it flaky under load were the test's own timing assumptions,
+each now replaced by a wait for what it needs or by a check that holds at any timing:
+- discovery matches a new process's publishers to each subscriber one by one, seconds late on a
+  starved machine: the evaluator may miss an agent's first summaries, a restarted env's first
+  episodes (the test waits until the evaluator records each env run), or its Action topic while
+  recording steps; the checks start at the first whole episode recorded and require that nothing
+  is lost from there on;
+- the test kills a process when its callback sees a step 2, which may lag the loop by a whole
+  episode: a kill that lands on a step 0 or a terminal step is not counted and the test kills
+  again; a killed agent may have published a summary and not yet logged it.
 """
 from __future__ import annotations
 
@@ -60,6 +71,7 @@ class Watch:
         from rsrl_msgs.msg import EnvStep, EpisodeSummary
         self.lock = threading.Lock()
         self.steps = []            # (episode, step, done) in arrival order
+        self.changes = 0           # entries that differ from the one before (resends do not)
         self.summaries = []
         self.victim = None
         self.kill_at_step = 2
@@ -69,6 +81,8 @@ class Watch:
     def _on_step(self, msg):
         key = (int(msg.episode[0]), int(msg.step[0]), bool(msg.terminated[0] or msg.truncated[0]))
         with self.lock:
+            if not self.steps or self.steps[-1] != key:
+                self.changes += 1
             self.steps.append(key)
             victim = self.victim
             if victim is not None and key[1] == self.kill_at_step and not key[2]:
@@ -86,8 +100,21 @@ class Watch:
         wait_for(lambda: process.popen.poll() is not None, 30, "the kill mid-episode")
         code = process.popen.returncode
         process.kill()   # reap, close the log
-        time.sleep(0.3)  # what was already on the way arrives
+        self.settle()    # what was already on the way arrives
         return code
+
+    def settle(self, quiet=0.5, timeout=5.0):
+        """Wait until no new step (resends aside) has arrived for `quiet` seconds: a starved
+        machine delivers what was on the way late."""
+        end = time.monotonic() + timeout
+        with self.lock:
+            n = self.changes
+        while time.monotonic() < end:
+            time.sleep(quiet)
+            with self.lock:
+                if self.changes == n:
+                    return
+                n = self.changes
 
     def n_summaries(self):
         with self.lock:
@@ -177,8 +204,7 @@ def logged_episodes(output):
 # of the test had logged. The cause was another test session in the same fixed ROS_DOMAIN_ID (44)
 # whose /fault_agent graph published into ours; sessions now claim a free domain each
 # (rsrl_common.dds_domain) and the same failure, reproduced with two sessions forced into one
-# domain, is gone with claimed domains. Like the other kill tests it may rerun once (timing).
-@pytest.mark.flaky(reruns=1)
+# domain, is gone with claimed domains.
 def test_agent_sigkill_mid_episode_resumes_and_the_bag_has_no_half_episode(tmp_path):
     from rsrl_agent_node.algorithms import latest_checkpoint, load
     from rsrl_eval_node.bag_reader import read_bag
@@ -192,22 +218,33 @@ def test_agent_sigkill_mid_episode_resumes_and_the_bag_has_no_half_episode(tmp_p
             env = start("env", tmp_path, ns, "env", **ENV)
             procs += [ev, env]
             wait_for(lambda: "recording to" in ev.output, 30, "the evaluator", process=ev)
-            held_episodes = []
-            for attempt in range(3):
+            # The kill is sent when the test sees a step 2, but on a starved machine the test's
+            # callback can lag the loop by a whole episode: the kill then lands on a step 0 or a
+            # terminal step (no half episode to abandon). Such kills are not counted; the test
+            # kills again until three have landed mid-episode.
+            held_episodes, between_episodes, agent_starts = [], 0, []
+            for attempt in range(8):
                 agent = start("agent", tmp_path, ns, f"agent{attempt}", **agent_params)
                 procs.append(agent)
                 before = watch.n_summaries()
+                agent_starts.append(before)   # the summaries the test sees from here on are this agent's
                 wait_for(lambda: watch.n_summaries() >= before + 9, 90, "9 training episodes", process=agent)
                 watch.kill_mid_episode(agent)
                 (episode, step, done), resends = watch.held()
                 assert env.alive() and resends >= 2   # the env keeps serving: it resends the held step
-                assert 0 < step and not done, "not killed mid-episode"
-                held_episodes.append(episode)
                 saved = int(load(latest_checkpoint(ckpt)).episodes_completed[0])
                 assert saved % 4 == 0 and saved >= 8
+                if 0 < step and not done:
+                    held_episodes.append(episode)
+                else:
+                    between_episodes += 1
+                if len(held_episodes) == 3:
+                    break
+            assert len(held_episodes) == 3, f"only {len(held_episodes)} of {attempt + 1} kills landed mid-episode"
             last = start("agent", tmp_path, ns, "agent_last", **agent_params)
             procs.append(last)
             before = watch.n_summaries()
+            agent_starts.append(before)
             wait_for(lambda: watch.n_summaries() >= before + 3, 60, "training after the last restart", process=last)
             summaries = watch.summary_list()
             assert last.interrupt() == 0
@@ -235,23 +272,48 @@ def test_agent_sigkill_mid_episode_resumes_and_the_bag_has_no_half_episode(tmp_p
     assert not contents.truncated and not contents.problems, contents.problems
     keys = bag_summaries(bag)
     assert len(keys) == len(set(keys)), "an episode summarised twice"
-    # every summary in the bag is one an agent logged; every logged one is in the bag except
-    # (discovery) an agent's first two
+    # every summary in the bag is one an agent logged (none from another graph). A killed agent
+    # publishes an episode's summary, then logs it: a kill between the two (the test's kill can
+    # land anywhere when its callback lags the loop) leaves one summary its log lacks.
     in_bag = {(contents.episodes[k].summary["training_episodes"], contents.episodes[k].summary["episode_return"])
               for k in keys}
     logged = [logged_episodes(o) for o in outputs]
-    assert in_bag <= {e for log in logged for e in log}
-    assert {e for log in logged for e in log[2:]} <= in_bag
-    window = {k for k in keys if (contents.episodes[k].summary["training_episodes"],
-                                  contents.episodes[k].summary["episode_return"]) in
-              {e for log in logged for e in log[:2]}}
+    cut_short = {log[-1][0] + 1 for log in logged[:-1] if log}
+    unlogged = in_bag - {e for log in logged for e in log}
+    assert {n for n, _ in unlogged} <= cut_short and len(unlogged) <= len(cut_short), (unlogged, cut_short)
+    # Nothing is lost once the evaluator has matched an agent: discovery matches each new agent's
+    # publishers some time after it starts (episodes late under load; an agent killed after 9
+    # episodes may be gone before), but from the first of its summaries in the bag on, every one
+    # the test saw from it is there (a killed agent's last may not have left the process).
+    bag_keys = set(keys)
+    bounds = agent_starts + [len(summaries)]
+    recorded = 0
+    for i in range(len(agent_starts)):
+        seen = [(s.run_id, s.env_id, s.episode) for s in summaries[bounds[i]:bounds[i + 1]]]
+        first = next((j for j, k in enumerate(seen) if k in bag_keys), len(seen))
+        whole = seen[first:] if i == len(agent_starts) - 1 else seen[first:-1]
+        assert set(whole) <= bag_keys, (i, first, [k for k in whole if k not in bag_keys])
+        recorded += len(seen) - first
+    assert recorded >= 5, agent_starts
+    # each agent's summaries are one run of training_episodes n, n + 1, ... in the bag; the
+    # evaluator's Action subscription is matched separately from its summary one, so the first
+    # episodes of a run may lack actions -- until the first with all of them, from then on none
+    window, previous, lagging = set(), None, True
+    for k in sorted(keys, key=lambda k: k[2]):
+        ep = contents.episodes[k]
+        n = ep.summary["training_episodes"]
+        if previous is None or n != previous + 1:
+            lagging = True   # a new agent's run
+        previous = n
+        if lagging:
+            window.add(k)
+            lagging = ep.action_steps != list(range(ep.summary["length"] + 1))
     check_summaries_are_whole_episodes(contents, keys, actions_may_lag=window)
     for episode in held_episodes:   # played to its end under the next agent, not summarised
         [ep] = contents.episodes_of(0, episode)   # one env run: the key is in the bag once
         assert ep.summary is None and ep.finished and ep.steps == list(range(len(ep.steps)))
 
 
-@pytest.mark.flaky(reruns=1)
 def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
     from rsrl_eval_node.bag_reader import read_bag
     ns, bags = "/fault_eval", tmp_path / "bags"
@@ -269,9 +331,12 @@ def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
 
             def on_disk():
                 c = read_bag(first)
-                return {k for k, ep in c.episodes.items() if ep.finished and ep.summary is not None}
-            # the agent's first summaries can go out before discovery has matched the evaluator
-            start_episode = min(wait_for(on_disk, 30, "a summary on disk", process=ev))[2]
+                return {k for k, ep in c.episodes.items() if ep.finished and ep.summary is not None
+                        and ep.steps[:1] == [0] and ep.action_steps[:1] == [0]}
+            # discovery matches the evaluator's three subscriptions one by one, seconds after the
+            # loop started on a busy machine: the bag starts with the first episode seen whole
+            # (steps, actions and summary)
+            start_episode = min(wait_for(on_disk, 30, "a whole episode on disk", process=ev))[2]
             recorded = lambda: {(s.run_id, s.env_id, s.episode) for s in watch.summary_list()
                                 if s.episode >= start_episode}
             finished = wait_for(lambda: len(recorded()) >= 5 and recorded(), 60, "5 recorded episodes", process=ev)
@@ -303,13 +368,16 @@ def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
 
     contents = read_bag(first)
     assert contents.truncated and first.stat().st_size == size   # cut by the kill, never touched again
-    with_summary = [k for k, ep in contents.episodes.items() if ep.summary is not None]
+    all_with_summary = [k for k, ep in contents.episodes.items() if ep.summary is not None]
+    # summaries and steps of episodes before start_episode may be in the bag without the rest
+    # (their subscriptions matched later); from start_episode on every episode is whole
+    with_summary = [k for k in all_with_summary if k[2] >= start_episode]
     assert set(with_summary) >= finished
     # the episodes finished (and on disk) before the kill are whole, actions too; those that
     # finished in the last moments are whole too, but their trailing actions may be cut off
     check_summaries_are_whole_episodes(contents, with_summary, actions_may_lag=set(with_summary) - finished)
     keys = bag_summaries(first, cut=True)
-    assert len(keys) == len(set(keys)) and set(keys) == set(with_summary)
+    assert len(keys) == len(set(keys)) and set(keys) == set(all_with_summary)
     assert [p for p in sorted(bags.glob("*.mcap")) if p != first] == [second]
     later = read_bag(second)
     assert not later.truncated
@@ -330,7 +398,6 @@ def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
     assert all(k < min(whole) for k in partial), (partial, whole)
 
 
-@pytest.mark.flaky(reruns=1)
 def test_env_restart_resynchronises_the_agent(tmp_path):
     """Episode ids start again at 0 when the env node restarts; each start is a new run id, so a
     bag recorded across the restarts keeps the three runs' episodes apart."""
@@ -347,23 +414,42 @@ def test_env_restart_resynchronises_the_agent(tmp_path):
             env = start("env", tmp_path, ns, "env0", **ENV)
             procs.append(env)
             wait_for(lambda: watch.n_summaries() >= 5, 90, "5 episodes", process=agent)
-            for i, how in enumerate(("sigint", "sigkill")):
-                code = watch.kill_mid_episode(env, signal.SIGINT if how == "sigint" else signal.SIGKILL)
-                assert code == (0 if how == "sigint" else -signal.SIGKILL), env.output[-2000:]
-                with watch.lock:
-                    last = watch.steps[-1]
-                assert last[1] > 0 and not last[2], f"env stopped between episodes: {last}"
-                trained = watch.summary_list()[-1].training_episodes
-                time.sleep(0.5)
-                assert agent.alive()
-                env = start("env", tmp_path, ns, f"env{i + 1}", **ENV)
-                procs.append(env)
-                n = watch.n_summaries()
-                wait_for(lambda: watch.n_summaries() >= n + 3, 60, f"training after the {how} restart",
-                         process=agent)
-                new = watch.summary_list()[n:]
-                assert [s.episode for s in new[:3]] == [0, 1, 2]              # the new env's episodes
-                assert [s.training_episodes for s in new[:3]] == [trained + 1, trained + 2, trained + 3]
+
+            def evaluator_records(env):
+                """Wait until the evaluator records env's run (discovery may match it late)."""
+                run = wait_for(lambda: re.search(r"run id ([0-9a-f]{16});", env.output), 30, "the env's run id",
+                               process=env).group(1)
+                wait_for(lambda: f"recording run {run} " in ev.output, 90, f"the evaluator to record run {run}",
+                         process=ev)
+            evaluator_records(env)
+            # Each way of stopping the env must land inside an episode once. The kill is sent when
+            # the test sees a step 2, but on a starved machine the test's callback can lag the loop
+            # by an episode: a kill right after a terminal step leaves no partial episode (the
+            # agent then counts an 'episode_jump', not a 'restart'), and is tried again.
+            starts, between_episodes = 1, 0
+            for how in ("sigint", "sigkill"):
+                for _ in range(4):
+                    code = watch.kill_mid_episode(env, signal.SIGINT if how == "sigint" else signal.SIGKILL)
+                    assert code == (0 if how == "sigint" else -signal.SIGKILL), env.output[-2000:]
+                    with watch.lock:
+                        last = watch.steps[-1]
+                    trained = watch.summary_list()[-1].training_episodes
+                    time.sleep(0.5)
+                    assert agent.alive()
+                    env = start("env", tmp_path, ns, f"env{starts}", **ENV)
+                    starts += 1
+                    procs.append(env)
+                    n = watch.n_summaries()
+                    wait_for(lambda: watch.n_summaries() >= n + 3, 60, f"training after the {how} restart",
+                             process=agent)
+                    evaluator_records(env)
+                    new = watch.summary_list()[n:]
+                    assert [s.episode for s in new[:3]] == [0, 1, 2]              # the new env's episodes
+                    assert [s.training_episodes for s in new[:3]] == [trained + 1, trained + 2, trained + 3]
+                    if not last[2]:     # stopped inside an episode (its step 0 answered at least)
+                        break
+                    between_episodes += 1
+                assert not last[2], f"no {how} landed inside an episode in 4 tries"
             assert agent.interrupt() == 0
             env.interrupt()
             assert ev.interrupt() == 0
@@ -373,14 +459,19 @@ def test_env_restart_resynchronises_the_agent(tmp_path):
     shutdown = re.search(r"shutting down: .*", agent.output).group(0)
     unexpected, abandoned = shutdown.split("abandoned episodes: ")
     assert "'restart': 2" in unexpected and "'restart': 2" in abandoned, shutdown
+    assert between_episodes == 0 or f"'episode_jump': {between_episodes}" in unexpected, shutdown
     [bag] = sorted(bags.glob("*.mcap"))
     contents = read_bag(bag)
     assert not contents.problems, contents.problems   # no episode key seen again
     run_ids = [int(r["run_id"]) for r in contents.runs]
-    assert len(run_ids) == 3 and len(set(run_ids)) == 3 and 0 not in run_ids, contents.runs
+    assert len(run_ids) == starts and len(set(run_ids)) == starts and 0 not in run_ids, contents.runs
     assert contents.run_ids == run_ids                # the bag's episodes come from those runs
-    for run_id in run_ids:                            # each run's episodes count from 0 again
-        assert (run_id, 0, 0) in contents.episodes and (run_id, 0, 1) in contents.episodes
+    # each run's episodes count from 0 again (seen by the test above); in the bag each run's
+    # episodes are keyed under its own run id, a contiguous range from where the evaluator joined
+    # it (discovery may match a restarted env some episodes late)
+    for run_id in run_ids:
+        episodes = sorted(e for (run, _, e) in contents.episodes if run == run_id)
+        assert episodes == list(range(episodes[0], episodes[-1] + 1)), (run_id, episodes)
     summaries = [ep.summary for ep in contents.episodes.values() if ep.summary is not None]
     assert all(s["run_id"] == key[0] for key, s in
                ((k, ep.summary) for k, ep in contents.episodes.items() if ep.summary is not None))
