@@ -3,15 +3,19 @@
 Measures, on this machine and at this moment (2 shared cores: compare the ratios, not the figures):
   1. ping-pong, per message size N (num_envs 1, 8, 64): one process publishes an EnvStep of N
      CartPole entries, another answers each with an Action of N entries (both as thin as rclpy
-     allows, spun by a plain SingleThreadedExecutor); round trips per second -- the ceiling of any
-     lockstep loop over DDS with that message;
+     allows); round trips per second -- the ceiling of any lockstep loop over DDS with that
+     message -- once spun by rclpy's SingleThreadedExecutor (the reference of the targets) and
+     once by its experimental EventsExecutor;
   2. inference only: env_node + agent_node (mode eval, frozen fresh weights) in separate processes,
      lockstep, 200-step cap, num_envs N: round trips/s (messages answered) and env-steps/s
-     (N entries answered per round trip), timed between EpisodeSummary messages;
-     targets: round trips >= 0.8 x ping-pong (N = 1), env-steps >= 0.8 N x ping-pong (N = 8, 64);
+     (N entries answered per round trip), timed between EpisodeSummary messages, with the nodes'
+     `executor` parameter at each value of --executors;
+     targets: round trips >= 1.0 x ping-pong (N = 1), env-steps >= 6 x (N = 8), 40 x (N = 64);
   3. training over topics (R-REINFORCE, R-AC; num_envs 1): steps/s (actions applied) next to the
-     same agents in-process (rsrl_agent_node.local_loop); target topics / in-process >= 0.5.
-Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 40] [--json bench/out/ros_loop.json]
+     same agents in-process (rsrl_agent_node.local_loop) and to the ping-pong of one entry;
+     targets: R-REINFORCE >= 0.8 x ping-pong (one round trip per step), R-AC >= 0.5 x in-process.
+Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 40] [--executors single events]
+       [--json bench/out/ros_loop.json]
 DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
@@ -34,6 +38,7 @@ for pkg in ("rsrl_agent_node", "rsrl_env_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 
 SIZES = (1, 8, 64)
+EXECUTORS = ("single", "events")
 CONFIGS = {"r_reinforce": dict(beta=-0.1, lr_actor=0.01),
            "r_ac": dict(beta=-0.001, lr_actor=0.002, lr_critic=0.002)}
 
@@ -55,8 +60,9 @@ def _step_message(n: int):
 
 
 def _executor(kind: str, context=None):
-    # only rclpy's plain SingleThreadedExecutor: rclpy 7.1's experimental EventsExecutor spun a
-    # core at 100 % without delivering here (tried for issue 9)
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
     from rclpy.executors import SingleThreadedExecutor
     return SingleThreadedExecutor(context=context)
 
@@ -80,8 +86,11 @@ def pong(kind: str) -> None:
         publisher.publish(out)
 
     node.create_subscription(EnvStep, "bench/" + ENV_STEP, answer, STREAM_QOS)
+    executor = _executor(kind)
+    executor.add_node(node)
     try:
-        rclpy.spin(node, executor=_executor(kind))
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):  # SIGTERM from the parent
         pass
 
@@ -92,7 +101,9 @@ def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:
     from rsrl_common import arrays
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
     from rsrl_msgs.msg import Action, EnvStep
-    child = subprocess.Popen([sys.executable, __file__, "--pong", kind], env=os.environ.copy())
+    # the child must join this process's domain, not claim one of its own
+    child = subprocess.Popen([sys.executable, __file__, "--pong", kind],
+                             env=dict(os.environ, RSRL_BENCH_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"]))
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("bench_ping", context=context)
@@ -193,7 +204,7 @@ def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
     return summaries
 
 
-def ros_inference(n: int, seconds: float) -> dict:
+def ros_inference(n: int, seconds: float, executor: str) -> dict:
     """Eval-mode loop with num_envs n, timed over `seconds` after the first summaries."""
     state = {}
 
@@ -202,29 +213,30 @@ def ros_inference(n: int, seconds: float) -> dict:
             state["t0"] = summaries[0][0]
         return bool(summaries) and summaries[-1][0] - state["t0"] >= seconds
 
-    summaries = _graph(f"/bench_eval_{n}", {"max_episode_steps": 200, "num_envs": n, "seed": 0},
-                       {"mode": "eval", "seed": 0, "log_every": 1000000}, until)
+    summaries = _graph(f"/bench_eval_{n}", {"max_episode_steps": 200, "num_envs": n, "seed": 0, "executor": executor},
+                       {"mode": "eval", "seed": 0, "log_every": 1000000, "executor": executor}, until)
     if len(summaries) < 3:
         raise RuntimeError(f"num_envs {n}: only {len(summaries)} episode summaries arrived")
     t0, t1 = summaries[0][0], summaries[-1][0]
     # every entry of every episode finished inside the window was answered: its actions + the final entry
     entries = sum(m.length + 1 for _, m in summaries[1:])
-    return {"num_envs": n, "episodes": len(summaries) - 1, "seconds": t1 - t0,
+    return {"num_envs": n, "executor": executor, "episodes": len(summaries) - 1, "seconds": t1 - t0,
             "env_steps_per_s": entries / (t1 - t0), "round_trips_per_s": entries / n / (t1 - t0)}
 
 
-def ros_training(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
-    agent_params = {"algorithm": algorithm, "seed": seed, "max_episodes": episodes, "log_every": 1000000, **params}
-    summaries = _graph(f"/bench_{algorithm}", {"max_episode_steps": 200, "seed": seed}, agent_params,
-                       lambda s: len(s) >= episodes)
+def ros_training(algorithm: str, episodes: int, params: dict, seed: int, executor: str) -> dict:
+    agent_params = {"algorithm": algorithm, "seed": seed, "max_episodes": episodes, "log_every": 1000000,
+                    "executor": executor, **params}
+    summaries = _graph(f"/bench_{algorithm}", {"max_episode_steps": 200, "seed": seed, "executor": executor},
+                       agent_params, lambda s: len(s) >= episodes)
     if len(summaries) < 3:
         raise RuntimeError(f"{algorithm}: only {len(summaries)} episode summaries arrived")
     lengths = [m.length for _, m in summaries]
     steps = sum(lengths[1:])                       # the episodes after the first summary
     seconds = summaries[-1][0] - summaries[0][0]
     round_trips = steps + len(lengths) - 1         # + the answered final entry of each episode
-    return {"episodes": len(lengths), "steps": steps, "seconds": seconds, "steps_per_s": steps / seconds,
-            "round_trips_per_s": round_trips / seconds}
+    return {"executor": executor, "episodes": len(lengths), "steps": steps, "seconds": seconds,
+            "steps_per_s": steps / seconds, "round_trips_per_s": round_trips / seconds}
 
 
 def in_process(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
@@ -253,37 +265,56 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=6.0, help="timed window of each inference loop")
     parser.add_argument("--round-trips", type=int, default=3000)
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
+    parser.add_argument("--executors", nargs="+", default=["single", "events"], choices=EXECUTORS,
+                        help="the nodes' `executor` parameter values to measure the graph with")
     parser.add_argument("--no-training", action="store_true")
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
-    parser.add_argument("--pong", choices=("single",), help=argparse.SUPPRESS)
+    parser.add_argument("--pong", choices=EXECUTORS, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
         pong(args.pong)
         return 0
     result = {"machine_note": "2 shared cores; figures vary with load, ratios are the point",
               "ping_pong": {}, "inference": {}, "targets": []}
+    goals = {1: 1.0, 8: 6.0, 64: 40.0}
     for n in args.sizes:
-        pp = ping_pong(n, args.round_trips if n < 64 else args.round_trips // 2)
-        inf = ros_inference(n, args.seconds)
-        inf["ratio_to_ping_pong"] = inf["env_steps_per_s"] / pp
-        result["ping_pong"][str(n)] = {"round_trips_per_s": pp}
-        result["inference"][str(n)] = inf
-        goal = 0.8 * n
-        label = "round trips" if n == 1 else "env-steps"
-        result["targets"].append(target(f"ros_loop: eval num_envs {n} {label}/s vs ping-pong", inf["env_steps_per_s"] / pp, goal))
-        print(f"num_envs {n:3d}: ping-pong {pp:6.0f} round trips/s; env+agent (eval) {inf['round_trips_per_s']:6.0f} "
-              f"round trips/s = {inf['env_steps_per_s']:7.0f} env-steps/s = {inf['ratio_to_ping_pong']:.2f} x ping-pong "
-              f"(target {goal:g})", flush=True)
+        trips = args.round_trips if n < 64 else args.round_trips // 2
+        pp = {kind: ping_pong(n, trips, kind) for kind in EXECUTORS}
+        result["ping_pong"][str(n)] = {f"{kind}_round_trips_per_s": v for kind, v in pp.items()}
+        print(f"num_envs {n:3d}: ping-pong {pp['single']:6.0f} round trips/s (SingleThreadedExecutor), "
+              f"{pp['events']:6.0f} (EventsExecutor)", flush=True)
+        for executor in args.executors:
+            inf = ros_inference(n, args.seconds, executor)
+            inf["ratio_to_ping_pong"] = inf["env_steps_per_s"] / pp["single"]
+            inf["ratio_to_events_ping_pong"] = inf["env_steps_per_s"] / pp["events"]
+            result["inference"][f"{n}_{executor}"] = inf
+            goal = goals.get(n, 0.8 * n)
+            label = "round trips" if n == 1 else "env-steps"
+            result["targets"].append(target(f"ros_loop: eval num_envs {n} {label}/s vs ping-pong (nodes: {executor})",
+                                            inf["ratio_to_ping_pong"], goal))
+            print(f"  env+agent (eval, executor {executor}): {inf['round_trips_per_s']:6.0f} round trips/s = "
+                  f"{inf['env_steps_per_s']:7.0f} env-steps/s = {inf['ratio_to_ping_pong']:.2f} x ping-pong "
+                  f"(target {goal:g}); {inf['ratio_to_events_ping_pong']:.2f} x the EventsExecutor ping-pong", flush=True)
     if not args.no_training:
+        pp1 = result["ping_pong"].get("1", {}).get("single_round_trips_per_s") or ping_pong(1, args.round_trips)
         for algorithm, params in CONFIGS.items():
-            over_topics = ros_training(algorithm, args.episodes, params, seed=0)
             local = in_process(algorithm, args.episodes, params, seed=0)
-            ratio = over_topics["steps_per_s"] / local["steps_per_s"]
-            over_topics["ratio_to_in_process"] = ratio
-            result[algorithm] = {"over_topics": over_topics, "in_process": local}
-            result["targets"].append(target(f"ros_loop: {algorithm} training topics vs in-process", ratio, 0.5))
-            print(f"{algorithm:12s} training over topics: {over_topics['steps_per_s']:.0f} steps/s; in-process: "
-                  f"{local['steps_per_s']:.0f} steps/s (topics / in-process = {ratio:.3f}, target 0.5)", flush=True)
+            result[algorithm] = {"in_process": local}
+            for executor in args.executors:
+                over_topics = ros_training(algorithm, args.episodes, params, seed=0, executor=executor)
+                ratio = over_topics["steps_per_s"] / local["steps_per_s"]
+                over_topics["ratio_to_in_process"] = ratio
+                over_topics["ratio_to_ping_pong"] = over_topics["steps_per_s"] / pp1
+                result[algorithm][f"over_topics_{executor}"] = over_topics
+                if algorithm == "r_reinforce":
+                    name, value, goal = "training topics vs ping-pong", over_topics["ratio_to_ping_pong"], 0.8
+                else:
+                    name, value, goal = "training topics vs in-process", ratio, 0.5
+                result["targets"].append(target(f"ros_loop: {algorithm} {name} (nodes: {executor})", value, goal))
+                print(f"{algorithm:12s} training over topics (executor {executor}): {over_topics['steps_per_s']:.0f} "
+                      f"steps/s = {over_topics['ratio_to_ping_pong']:.2f} x ping-pong; in-process: "
+                      f"{local['steps_per_s']:.0f} steps/s (topics / in-process = {ratio:.3f}); target: {name} >= {goal:g}",
+                      flush=True)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.json}")

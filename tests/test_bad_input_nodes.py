@@ -51,7 +51,7 @@ RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}
 
 # --- agent_node: rules from its descriptors --------------------------------------------------
 AGENT_FIXED = ["algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "critic_hidden", "seed", "env",
-               "checkpoint", "checkpoint_dir", "max_episodes"]   # "Fixed while the node runs (read-only)."
+               "checkpoint", "checkpoint_dir", "max_episodes", "executor"]   # "Fixed while the node runs (read-only)."
 AGENT_INTS = {"checkpoint_every": (0, 1_000_000), "keep_checkpoints": (1, 1_000_000),
               "log_every": (1, 1_000_000)}
 AGENT_CHOICES = {"mode": ("train", "eval"), "after_training": ("exit", "eval")}
@@ -112,7 +112,7 @@ def _double_array(value):
 
 
 def _eval_rules(name, value, current):
-    if name in ("bag_dir", "sweep_autostart", "max_bag_episodes", "max_bag_size_mb"):   # read-only
+    if name in ("bag_dir", "sweep_autostart", "max_bag_episodes", "max_bag_size_mb", "executor"):   # read-only
         return None
     if name == "alphas":   # "each in (0, 1]", at least one level
         values = _double_array(value)
@@ -141,7 +141,7 @@ def _eval_rules(name, value, current):
 def test_eval_node_parameter_fuzz(tmp_path):
     names = ["bag_dir", "alphas", "report_period", "sweep_pole_lengths", "sweep_episodes",
              "env_node", "env_timeout", "sweep_autostart", "exit_when_done", "max_bag_episodes",
-             "max_bag_size_mb"]
+             "max_bag_size_mb", "executor"]
     ev = start_node("rsrl_eval_node", "eval_node", tmp_path,
                     ros_args=["-p", f"bag_dir:={tmp_path / 'bags'}"])
     try:

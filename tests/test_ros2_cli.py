@@ -276,6 +276,30 @@ def test_kind_mismatch_is_reported_once(tmp_path):
     assert "malformed" not in agent.output.split("shutting down")[0]
 
 
+@pytest.mark.parametrize("executor", ["single", "events"])
+def test_training_and_parameters_under_either_executor(tmp_path, executor):
+    """The nodes' `executor` parameter: training goes on over topics, `ros2 param` is answered
+    (the parameter services are spun by the same executor) and Ctrl-C ends both nodes with 0."""
+    namespace = f"/executor_{executor}"
+    common = ["--ros-args", "-r", f"__ns:={namespace}", "-p", f"executor:={executor}"]
+    env = Typed([ROS2, "run", "rsrl_env_node", "env_node", *common, "-p", SHORT_EPISODES],
+                tmp_path / "env.log")
+    agent = Typed([ROS2, "run", "rsrl_agent_node", "agent_node", *common, "-p", "log_every:=1"],
+                  tmp_path / "agent.log")
+    try:
+        agent.wait_for_output(r"train episode 5:", timeout=90)
+        assert param_get(f"{namespace}/rsrl_env", "executor") == f"String value is: {executor}"
+        assert param_set(f"{namespace}/rsrl_env", "pole_length", "0.7") == "Set parameter successful"
+        assert "read-only parameter: executor" in param_set(f"{namespace}/rsrl_agent", "executor", "single")
+        agent.wait_for_output(r"train episode 8:", timeout=60)   # still training after the calls
+    finally:
+        codes = [agent.ctrl_c(), env.ctrl_c()]
+    assert codes == [0, 0], agent.output[-2000:] + env.output[-2000:]
+    assert "pole_length 0.7 m from the next episode on" in env.output
+    for out in (agent.output, env.output):
+        assert "shutting down" in out and "Traceback" not in out and "terminate called" not in out, out[-2000:]
+
+
 @pytest.mark.parametrize("package, executable, parameters, message", [
     ("rsrl_env_node", "env_node", ["num_envs:=0"], "error: parameter num_envs must be within [1, 4096], got 0"),
     ("rsrl_env_node", "env_node", ["pole_length:=abc"], "error: parameter pole_length must be a number, got 'abc'"),
@@ -288,6 +312,8 @@ def test_kind_mismatch_is_reported_once(tmp_path):
     ("rsrl_agent_node", "agent_node", ["hidden:=0"], "error: parameter hidden must be within [1, 4096], got 0"),
     ("rsrl_eval_node", "eval_node", ["report_period:=0.0"],
      "error: parameter report_period must be within [0.05, 3600], got 0.0"),
+    ("rsrl_eval_node", "eval_node", ["executor:=fast"],
+     "error: parameter executor must be one of ['single', 'events'], got 'fast'"),
 ])
 def test_bad_start_up_values_give_one_line_and_exit_2(package, executable, parameters, message):
     args = ["run", package, executable, "--ros-args"]

@@ -8,16 +8,25 @@ the node gets `on_shutdown()` while its context is still valid, then the executo
 rclpy are shut down in that order; the exit code is 0 (a node that stops itself with
 SystemExit(code) exits with that code). The handler is installed even if SIGINT was inherited as
 ignored (a background job of a non-interactive shell), as rclpy's own would be.
+
+Every node gets a read-only `executor` parameter: 'single' (rclpy's SingleThreadedExecutor,
+which rebuilds its wait set of every entity at each spin) or 'events' (rclpy's experimental
+EventsExecutor, which is woken per event by the middleware); the default is the environment
+variable RSRL_EXECUTOR, else 'single'.
 """
 from __future__ import annotations
 
+import os
 import signal
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from .parameters import check_choice, declare, describe
+
 SPIN_TIMEOUT = 0.2  # s
+EXECUTORS = ("single", "events")
 
 
 _stop_requested = False
@@ -26,6 +35,24 @@ _stop_requested = False
 def _request_stop(signum, frame):
     global _stop_requested
     _stop_requested = True
+
+
+def make_executor(kind: str) -> Executor:
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def declare_executor_parameter(node) -> str:
+    default = os.environ.get("RSRL_EXECUTOR", "single")
+    if default not in EXECUTORS:
+        raise SystemExit(f"RSRL_EXECUTOR must be one of {list(EXECUTORS)}, got {default!r}")
+    return declare(node, "executor", default, describe(
+        "Which rclpy executor spins this node: 'single' (SingleThreadedExecutor) or 'events' "
+        "(the experimental EventsExecutor, faster per message). Default: $RSRL_EXECUTOR, else "
+        "'single'. Fixed while the node runs (read-only).", read_only=True, choices=EXECUTORS),
+        check=check_choice(EXECUTORS))
 
 
 def run(node_factory, args=None) -> int:
@@ -39,7 +66,7 @@ def run(node_factory, args=None) -> int:
     code = 0
     try:
         node = node_factory()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(declare_executor_parameter(node))
         executor.add_node(node)
         while rclpy.ok() and not _stop_requested:
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
