@@ -49,7 +49,9 @@ viewer=$(python -c 'import os, rerun_cli; print(os.path.join(os.path.dirname(rer
 shoot() {  # shoot RECORDING OUT.png
   local disp=$(( 300 + RANDOM % 300 )) xpid
   "$viewer" rrd optimize "$1" -o "$work/compact.rrd" >/dev/null 2>&1
-  Xvfb ":$disp" -screen 0 1600x1000x24 -nolisten tcp >/dev/null 2>&1 & xpid=$!
+  # The pointer of a fresh X server sits at the screen's centre; a screen twice the window's
+  # height keeps it below the window, so no hover tooltip covers a view.
+  Xvfb ":$disp" -screen 0 1600x2200x24 -nolisten tcp >/dev/null 2>&1 & xpid=$!
   sleep 1
   DISPLAY=":$disp" WGPU_BACKEND=vulkan XDG_RUNTIME_DIR="$(mktemp -d)" \
     timeout 120 "$viewer" -j 1 --window-size 1600x1000 --screenshot-to "$work/raw.png" "$work/compact.rrd" >/dev/null 2>&1 || true
