@@ -38,7 +38,7 @@ for pkg in ("rsrl_agent_node", "rsrl_env_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 
 SIZES = (1, 8, 64)
-EXECUTORS = ("single", "events")
+EXECUTORS = ("single", "events")   # = rsrl_common.lifecycle.EXECUTORS (not imported here: it loads rclpy)
 CONFIGS = {"r_reinforce": dict(beta=-0.1, lr_actor=0.01),
            "r_ac": dict(beta=-0.001, lr_actor=0.002, lr_critic=0.002)}
 
@@ -60,11 +60,8 @@ def _step_message(n: int):
 
 
 def _executor(kind: str, context=None):
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor(context=context)
+    from rsrl_common.lifecycle import make_executor  # the nodes' own choice of executor
+    return make_executor(kind, context)
 
 
 def pong(kind: str) -> None:

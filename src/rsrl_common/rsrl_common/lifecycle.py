@@ -37,11 +37,12 @@ def _request_stop(signum, frame):
     _stop_requested = True
 
 
-def make_executor(kind: str) -> Executor:
+def make_executor(kind: str, context=None) -> Executor:
+    """The executor named by an `executor` parameter value ('single' or 'events')."""
     if kind == "events":
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def declare_executor_parameter(node) -> str:
