@@ -29,9 +29,8 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import torch
 
-from .algorithms.policy import BatchedMLP
+from .algorithms.policy import NumpyMLP
 from .algorithms.rng import choose_actions, mixed_seeds, uniform_block
 from .episode_stats import EpisodeAccumulator, EpisodeRecord
 
@@ -136,15 +135,20 @@ class EnvSync:
         self.expected, self.in_episode = None, False
 
 
+UNIFORM_BLOCK = 64
+_NO_DRAWS = np.zeros(0)
+
+
 class FrozenPolicy:
     """Frozen copies of the agent, one per environment, refreshed when the agent learnt.
 
-    Environment i acts exactly as a K = 1 copy of the agent whose seed is seed + i would (the
-    core's act() with train off): the copy's weights are the agent's at the time, its sampling
-    stream starts at the agent's draw counter then and advances by one per action (greedy too).
-    A copy is only its draw counter here, and the forward pass runs once for all environments of
-    a message (act_many) with the core's kernels -- the same per-row bmm/softmax/sampling as
-    K = 1 copies, so the same actions, at the cost of one call instead of N.
+    Environment i acts as a K = 1 copy of the agent whose seed is seed + i would (the core's
+    act() with train off): the copy's weights are the agent's at the time, its sampling stream
+    starts at the agent's draw counter then and advances by one per action (greedy too).
+    A copy is only its draw counter here; the weights are one numpy copy of the agent's actor
+    (policy.NumpyMLP), evaluated once for all environments of a message. Its probabilities equal
+    the core's torch ones to 1e-12 and the draws are the same numbers, so the actions are the
+    core's unless a probability lies within ~1e-15 of its uniform draw (tests/test_frozen_policy.py).
     Whoever makes the agent learn calls invalidate() afterwards (OnlineAgent does, after every
     observe() that updated or ended an episode); the copies are then rebuilt if the agent's
     update or episode count changed.
@@ -156,23 +160,23 @@ class FrozenPolicy:
         self.copies: Dict[int, int] = {}     # env_id -> draw counter of its copy
         self._version: Optional[Tuple[int, int]] = None   # None: check whether the agent learnt (invalidate)
         self._checked: Optional[Tuple[int, int]] = None   # the (updates, episodes) the copies belong to
-        self._params: Sequence[torch.Tensor] = ()         # the agent's actor weights [1, ...] of this version
-        self._expanded: Dict[int, list] = {}  # n -> those weights broadcast to n rows
+        self._policy: Optional[NumpyMLP] = None           # the agent's actor at this version
         self._mixed: Dict[int, np.ndarray] = {}
+        self._uniforms: Dict[int, Tuple[int, np.ndarray]] = {}   # env_id -> (first counter, its draws)
 
     def invalidate(self) -> None:
         """The agent may have learnt (an update or an episode end): check at the next action."""
         self._version = None
 
-    def _refresh(self) -> None:
-        if self._version is not None:   # nothing learnt since the last check (see invalidate)
-            return
-        version = (int(self.agents.updates_done.sum()), int(self.agents.episodes_completed.sum()))
-        if version != self._checked:
-            self.copies, self._checked = {}, version
-            self._params = self.agents.actor.detached_params(torch.zeros(1, dtype=torch.int64))
-            self._expanded = {}
-        self._version = version
+    def _refresh(self) -> NumpyMLP:
+        if self._version is None:   # something may have been learnt since the last check
+            version = (int(self.agents.updates_done.sum()), int(self.agents.episodes_completed.sum()))
+            if version != self._checked or self._policy is None:
+                self.copies, self._checked = {}, version
+                self._policy = self.agents.actor.numpy_copy(0)
+            self._version = version
+        assert self._policy is not None
+        return self._policy
 
     def _counter(self, env_id: int) -> int:
         if env_id not in self.copies:
@@ -190,20 +194,22 @@ class FrozenPolicy:
 
     def act_many(self, env_ids: Sequence[int], observations: np.ndarray) -> np.ndarray:
         """Actions (int64 [n]) for distinct environments env_ids at observations [n, D]."""
-        self._refresh()
+        policy = self._refresh()
         n = len(env_ids)
-        counters = np.array([self._counter(i) for i in env_ids], dtype=np.int64)
-        mixed = np.concatenate([self._mixed[i] for i in env_ids])
-        x = torch.from_numpy(np.array(observations, dtype=np.float64).reshape(n, 1, -1))
-        params = self._expanded.get(n)
-        if params is None:
-            params = self._expanded[n] = [p.expand(n, *p.shape[1:]) for p in self._params]
-        p = torch.softmax(BatchedMLP.forward_detached(x, params)[1], dim=-1).numpy().reshape(n, -1)
-        u = uniform_block(mixed, counters, 1)[:, 0]
-        actions = choose_actions(p, u, greedy=self.greedy)
-        for i, c in zip(env_ids, counters):
-            self.copies[i] = int(c) + 1
-        return actions
+        p = policy.probs(np.asarray(observations, dtype=np.float64).reshape(n, -1))
+        u = np.array([self._uniform(i) for i in env_ids])
+        return choose_actions(p, u, greedy=self.greedy)
+
+    def _uniform(self, env_id: int) -> float:
+        """The next draw of environment env_id's copy (drawn UNIFORM_BLOCK at a time: draw i is a
+        pure function of (seed, i), so drawing ahead changes no number)."""
+        counter = self._counter(env_id)
+        first, block = self._uniforms.get(env_id, (-1, _NO_DRAWS))
+        if not 0 <= counter - first < len(block):
+            first, block = counter, uniform_block(self._mixed[env_id], np.array([counter]), UNIFORM_BLOCK)[0]
+            self._uniforms[env_id] = (first, block)
+        self.copies[env_id] = counter + 1
+        return float(block[counter - first])
 
 
 class OnlineAgent:

@@ -106,6 +106,11 @@ class BatchedMLP:
         h = torch.relu(torch.bmm(x, w1) + b1)
         return h, torch.bmm(h, w2) + b2
 
+    def numpy_copy(self, k: int = 0) -> NumpyMLP:
+        """A frozen numpy copy of agent k's network (acting without torch's per-call overhead)."""
+        w1, b1, w2, b2 = (t[k].numpy().copy() for t in self.unflatten(self._detached))
+        return NumpyMLP(w1, b1, w2, b2)
+
     def backward(self, x: torch.Tensor, h: torch.Tensor, grad_y: torch.Tensor, params) -> np.ndarray:
         """d loss / d flat (numpy [n, P]) given d loss / d y (grad_y [n, T, out]) of forward_detached(x, params).
 
@@ -130,3 +135,27 @@ class BatchedMLP:
 def _bias_grad(g: torch.Tensor) -> torch.Tensor:
     """Gradient of a bias broadcast over the T axis: autograd's sum_to_size (no reduction if T == 1)."""
     return g.sum(dim=1) if g.shape[1] != 1 else g.squeeze(1)
+
+
+class NumpyMLP:
+    """One frozen MLP of a BatchedMLP in numpy: in -> h (ReLU) -> out, then softmax.
+
+    For acting in a lockstep loop, where one torch call per tiny op costs more than the maths.
+    Its probabilities equal the torch kernels' to within a few ulps (numpy's matmul and exp
+    round differently from torch's); tests/test_frozen_policy.py checks 1e-12.
+    """
+
+    def __init__(self, w1: np.ndarray, b1: np.ndarray, w2: np.ndarray, b2: np.ndarray):
+        self.w1, self.b1, self.w2, self.b2 = w1, b1, w2, b2   # [in, h], [h], [h, out], [out]
+
+    def probs(self, x: np.ndarray) -> np.ndarray:
+        """x [n, in] -> softmax of the output [n, out]."""
+        h = x @ self.w1
+        h += self.b1
+        np.maximum(h, 0.0, out=h)
+        y = h @ self.w2
+        y += self.b2
+        y -= y.max(axis=-1, keepdims=True)
+        np.exp(y, out=y)
+        y /= y.sum(axis=-1, keepdims=True)
+        return y
