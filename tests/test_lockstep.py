@@ -83,3 +83,24 @@ def test_equals_the_per_entry_reading_on_random_messages(is_lockstep):
             entries = [(i, int(episode[i]), int(step[i]), int(rng.integers(0, 2))) for i in range(n)] + entries[:1]
         args = (episode, step, answered, ending, 2, is_lockstep)
         assert apply(entries, *args) == reference(entries, *args), entries
+
+
+@pytest.mark.parametrize("is_lockstep", [True, False])
+def test_one_entry_messages_follow_the_same_rules(is_lockstep):
+    """classify() reads a one-entry message on plain ints; the rules must not differ."""
+    rng = np.random.default_rng(11)
+    seen = set()
+    for _ in range(3000):
+        n = int(rng.integers(1, 4))
+        episode, step = rng.integers(0, 3, n), rng.integers(0, 3, n)
+        answered, ending = rng.random(n) < 0.3, rng.random(n) < 0.3
+        i = int(rng.integers(-1, n + 1))
+        if rng.random() < 0.5 and 0 <= i < n:   # often the current step, with any action
+            entry = (i, int(episode[i]), int(step[i]), int(rng.integers(-1, 4)))
+        else:
+            entry = (i, int(rng.integers(0, 3)), int(rng.integers(0, 3)), int(rng.integers(-1, 4)))
+        args = (episode, step, answered, ending, 2, is_lockstep)
+        got = apply([entry], *args)
+        assert got == reference([entry], *args), entry
+        seen.add(got[0][0])
+    assert seen == set(range(len(lockstep.REASONS) + 1)) - ({4} if not is_lockstep else set())

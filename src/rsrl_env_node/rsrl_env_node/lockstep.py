@@ -27,6 +27,10 @@ def classify(env_id, episode, step, action, *, current_episode: np.ndarray, curr
 
     current_episode, current_step, answered, ending: per environment of the node.
     """
+    if len(env_id) == 1:   # the usual message of one environment: the same rules on plain ints
+        return np.array([_classify_one(int(env_id[0]), int(episode[0]), int(step[0]), int(action[0]),
+                                       current_episode, current_step, answered, ending, num_actions,
+                                       lockstep)], dtype=np.int64)
     env_id, episode, step, action = (np.asarray(a, dtype=np.int64) for a in (env_id, episode, step, action))
     num_envs = len(current_episode)
     known = (env_id >= 0) & (env_id < num_envs)
@@ -47,6 +51,23 @@ def classify(env_id, episode, step, action, *, current_episode: np.ndarray, curr
         later = current & (np.arange(len(env_id)) > first_answer[index])
         codes[later] = 1 + REASONS.index("duplicate")
     return codes
+
+
+def _classify_one(env_id: int, episode: int, step: int, action: int, current_episode, current_step,
+                  answered, ending, num_actions: int, lockstep: bool) -> int:
+    """classify() of a one-entry message (numpy calls on one element cost more than the rules)."""
+    if not 0 <= env_id < len(current_episode):
+        return 1
+    at_episode, at_step = int(current_episode[env_id]), int(current_step[env_id])
+    if episode < at_episode or (episode == at_episode and step < at_step):
+        return 2
+    if episode > at_episode or step > at_step:
+        return 3
+    if lockstep and answered[env_id]:
+        return 4
+    if not ending[env_id] and not 0 <= action < num_actions:
+        return 5
+    return ACCEPTED
 
 
 def last_per_env(env_id, accepted: np.ndarray) -> np.ndarray:
