@@ -66,6 +66,7 @@ class AgentNode(Node):
         self.finished = False         # max_episodes reached
 
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
+        self.action_msg = Action()
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS)
         self.get_logger().info(
@@ -251,23 +252,22 @@ class AgentNode(Node):
             return
         mode = self.online.mode
         answers = self.online.answer_all(entries)   # eval: one batched forward pass for all envs
-        self.publish_actions(entries, [a for a, _ in answers], msg.run_id)
+        self.publish_actions(msg, [a for a, _ in answers])
         self.progress.add_steps(len(entries))
         for record in (r for _, r in answers if r is not None):
             self.publish_summary(record, mode, msg.run_id)  # an episode ends in its run's last step
             if mode == "train":
                 self.after_training_episode(record)
 
-    def publish_actions(self, entries, actions, run_id: int):
-        msg = Action()
-        msg.run_id = run_id
+    def publish_actions(self, step: EnvStep, actions):
+        """Answer every entry of `step`, in its order (so its env/episode/step arrays are the answer's)."""
+        msg = self.action_msg   # reused: publish() serialises it before returning
+        msg.run_id = step.run_id
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.env_id = arrays.uint32s([e.env_id for e in entries])
-        msg.episode = arrays.uint32s([e.episode for e in entries])
-        msg.step = arrays.uint32s([e.step for e in entries])
+        msg.env_id, msg.episode, msg.step = step.env_id, step.episode, step.step
         msg.action = arrays.int32s(actions)
         self.action_publisher.publish(msg)
-        self.published["action entries"] += len(entries)
+        self.published["action entries"] += len(actions)
 
     def publish_summary(self, record, mode: str, run_id: int):
         msg = EpisodeSummary()

@@ -71,7 +71,13 @@ class EnvNode(Node):
         self.steps_taken = 0
         self.last_publish = time.monotonic()
 
-        self._env_ids = arrays.uint32s(np.arange(n))   # the same in every message
+        # One step message, reused: publish() serialises it before returning, and the fields that
+        # never change (kind, env ids, observation size, run) are set once.
+        self.step_msg = EnvStep()
+        self.step_msg.header.frame_id = self.kind
+        self.step_msg.env_id = arrays.uint32s(np.arange(n))
+        self.step_msg.observation_size = self.env.observation_size
+        self.step_msg.run_id, self.step_msg.run_started = self.run_id, self.run_started
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_PUBLISH_QOS)
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS)
         self.create_service(Reset, RESET_SERVICE, self.on_reset_request)
@@ -201,19 +207,15 @@ class EnvNode(Node):
         self.publish_step()
 
     def publish_step(self):
-        msg = EnvStep()
+        msg = self.step_msg
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = self.kind
-        msg.env_id = self._env_ids
         msg.episode = arrays.uint32s(self.episode)
         msg.step = arrays.uint32s(self.env.episode_steps)
-        msg.observation_size = self.env.observation_size
         msg.observation = arrays.float64s(self.observation.reshape(-1))
         msg.reward = arrays.float64s(self.reward)
         msg.terminated = arrays.bools(self.terminated)
         msg.truncated = arrays.bools(self.truncated)
         msg.pole_length = arrays.float64s(self.env.pole_length)
-        msg.run_id, msg.run_started = self.run_id, self.run_started
         self.step_publisher.publish(msg)
         self.last_publish = time.monotonic()
 
