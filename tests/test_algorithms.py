@@ -272,7 +272,7 @@ def test_closed_form_gradients_equal_autograd(algorithm):
     """The hot path differentiates the MLPs in closed form; here every update's gradients are
     recomputed with torch.autograd on the same losses (K = 3, mixed beta) and must be bit-identical
     (the closed form runs autograd's own backward kernels in its order)."""
-    from rsrl_agent_node.algorithms.weights import r_reinforce_unit, r_reinforce_weights, reward_to_go, td_error
+    from torch_weights import r_reinforce_unit, r_reinforce_weights, reward_to_go, td_error
     betas = [0.0, 0.0, 0.0] if algorithm == "reinforce_baseline" else [-0.6, 0.0, 0.6]
     extra = {"weight_form": "centred"} if algorithm == "r_reinforce" else {}  # alg1: see the Alg. 1 tests
     ag = make_agents(algorithm, D, A, H, beta=betas, gamma=0.9, lr_actor=0.05, lr_critic=0.05, seed=[41, 42, 43],

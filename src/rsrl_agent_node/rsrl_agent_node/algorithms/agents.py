@@ -330,6 +330,9 @@ class BatchedAgents:
         log_softmax = torch.log_softmax(logits, dim=-1)
         grad_log_pi = torch.from_numpy(-w).unsqueeze(-1)                      # d loss / d log pi
         grad_ls = torch.zeros_like(logits).scatter_add_(-1, act.unsqueeze(-1), grad_log_pi)
+        # The op autograd itself runs for log_softmax's backward, called directly: that is what keeps
+        # this gradient bit-identical to autograd's (reference.py). The same formula in public ops,
+        # g - exp(log_softmax) * g.sum(-1), rounds differently in 4-15 % of the entries.
         grad_logits = torch._log_softmax_backward_data(grad_ls, log_softmax, -1, DTYPE)
         return self.actor.backward(x, h, grad_logits.reshape(h.shape[0], h.shape[1], -1), params)
 

@@ -77,38 +77,6 @@ def phi(x: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     return torch.where(beta == 0, x, torch.expm1(beta * x) / _safe_beta(beta))
 
 
-def phi_scaled(x: torch.Tensor, beta: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-    """phi_beta(x) * e^{-c} without forming e^{beta x} or e^{-c} separately when they are huge.
-
-    For beta x > 1 it is (e^{beta x - c} - e^{-c}) / beta (no cancellation: e^{beta x} > e);
-    otherwise expm1(beta x) e^{-c} / beta (expm1 is bounded by e - 1 there and exact near 0).
-    beta == 0 gives x e^{-c}. All arguments broadcast.
-    """
-    beta = beta.expand_as(x)
-    c = c.expand_as(x)
-    bx = beta * x
-    big = bx > 1.0
-    bs = _safe_beta(beta)
-    # keep the unused branch finite so torch.where's backward/forward never meets inf * 0
-    bx_small = torch.where(big, torch.zeros_like(bx), bx)
-    bx_big = torch.where(big, bx, torch.zeros_like(bx))
-    small_val = torch.expm1(bx_small) * torch.exp(-c) / bs
-    big_val = (torch.exp(bx_big - c) - torch.exp(-c)) / bs
-    nonzero_beta = torch.where(big, big_val, small_val)
-    return torch.where(beta == 0, x * torch.exp(-c), nonzero_beta)
-
-
-def reward_to_go(rewards: torch.Tensor, valid: torch.Tensor, gamma: float) -> torch.Tensor:
-    """R_t = sum_{t'>=t} gamma^{t'-t} r_{t'} over the valid (unpadded) steps; rewards, valid [K, T]."""
-    r = torch.where(valid, rewards, torch.zeros_like(rewards))
-    R = torch.zeros_like(r)
-    running = torch.zeros_like(r[:, 0])
-    for t in range(r.shape[1] - 1, -1, -1):
-        running = r[:, t] + gamma * running
-        R[:, t] = running
-    return torch.where(valid, R, torch.zeros_like(R))
-
-
 def reward_to_go_prefix(rewards: np.ndarray, lengths: np.ndarray, gamma: float) -> np.ndarray:
     """reward_to_go() for episodes that occupy the first lengths[k] steps of row k (numpy [n, T]).
 
@@ -137,26 +105,11 @@ def reward_to_go_prefix(rewards: np.ndarray, lengths: np.ndarray, gamma: float) 
     return R
 
 
-def r_reinforce_unit(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
-    """Per-episode unit c_k = max(0, max_t beta_k R_t) over valid steps; R [K, T], beta [K]."""
-    bR = torch.where(valid, beta.unsqueeze(1) * R, torch.full_like(R, -float("inf")))
-    return bR.max(dim=1).values.clamp(min=0.0)
-
-
-def r_reinforce_weights(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor, gamma: float,
-                        c: torch.Tensor) -> torch.Tensor:
-    """Normalised R-REINFORCE weights gamma^t phi_beta(R_t) e^{-c_k} (0 on padding); [K, T]."""
-    T = R.shape[1]
-    gamma_t = gamma ** torch.arange(T, dtype=R.dtype)
-    w = gamma_t.unsqueeze(0) * phi_scaled(R, beta.unsqueeze(1), c.unsqueeze(1))
-    return torch.where(valid, w, torch.zeros_like(w))
-
-
 _GAMMA_POWERS: dict = {}
 
 
 def gamma_powers(gamma: float, T: int) -> np.ndarray:
-    """gamma^t for t < T, as r_reinforce_weights() forms it (memoised per (gamma, T))."""
+    """gamma^t for t < T, formed as torch's gamma ** arange(T) (memoised per (gamma, T))."""
     key = (float(gamma), int(T))
     g = _GAMMA_POWERS.get(key)
     if g is None:
@@ -168,11 +121,14 @@ def gamma_powers(gamma: float, T: int) -> np.ndarray:
 
 def r_reinforce_weights_np(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamma: float,
                            c: np.ndarray) -> np.ndarray:
-    """r_reinforce_weights() on numpy arrays, value for value (the same bits).
+    """Normalised R-REINFORCE weights gamma^t phi_beta(R_t) e^{-c_k} (0 on padding); [K, T].
 
-    phi_scaled() evaluates every branch everywhere and selects with torch.where; here each
-    element's value comes from the same operations, but a branch no element selects is skipped
-    (typically the beta x > 1 branch and the beta == 0 one). exp and expm1 stay torch calls.
+    phi_beta(x) e^{-c} without forming e^{beta x} or e^{-c} separately when they are huge: for
+    beta x > 1 it is (e^{beta x - c} - e^{-c}) / beta (no cancellation: e^{beta x} > e);
+    otherwise expm1(beta x) e^{-c} / beta (expm1 is bounded by e - 1 there and exact near 0);
+    beta == 0 gives x e^{-c}. A branch no element selects is skipped. exp and expm1 stay torch
+    calls, so the same formula in torch (tests/torch_weights.py) gives the same bits, which the
+    closed-form-vs-autograd test relies on.
     """
     emc = torch.exp(torch.from_numpy(-c)).numpy()[:, None]          # e^{-c}
     zero = beta == 0
@@ -201,10 +157,3 @@ def alg1_constant_np(valid: np.ndarray, beta: np.ndarray, gamma: float, c: np.nd
     or on padding), so that gamma^t phi_beta(R_t) e^{-c} + this = gamma^t (1/beta) e^{beta R_t - c}."""
     per_agent = np.where(beta != 0, np.exp(-c) / np.where(beta == 0, 1.0, beta), 0.0)
     return np.where(valid, gamma_powers(gamma, valid.shape[1]) * per_agent[:, None], 0.0)
-
-
-def td_error(r: torch.Tensor, v_s: torch.Tensor, v_next: torch.Tensor, terminated: torch.Tensor,
-             gamma: float) -> torch.Tensor:
-    """delta = r + gamma v(s') - v(s), with v(s') := 0 (Vbar = 1) at a true terminal state."""
-    v_next = torch.where(terminated, torch.zeros_like(v_next), v_next)
-    return r + gamma * v_next - v_s
