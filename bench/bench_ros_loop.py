@@ -90,6 +90,9 @@ def pong(kind: str) -> None:
             executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):  # SIGTERM from the parent
         pass
+    except RuntimeError:   # rclpy's RCLError: the SIGTERM shut the context down inside a wait
+        if rclpy.ok():
+            raise
 
 
 def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:

@@ -9,10 +9,11 @@ rclpy are shut down in that order; the exit code is 0 (a node that stops itself 
 SystemExit(code) exits with that code). The handler is installed even if SIGINT was inherited as
 ignored (a background job of a non-interactive shell), as rclpy's own would be.
 
-Every node gets a read-only `executor` parameter: 'single' (rclpy's SingleThreadedExecutor,
-which rebuilds its wait set of every entity at each spin) or 'events' (rclpy's experimental
-EventsExecutor, which is woken per event by the middleware); the default is the environment
-variable RSRL_EXECUTOR, else 'single'.
+Every node gets a read-only `executor` parameter: 'events' (rclpy's experimental EventsExecutor,
+which is woken per event by the middleware) or 'single' (rclpy's SingleThreadedExecutor, which
+rebuilds its wait set of every entity at each spin); the default is the environment variable
+RSRL_EXECUTOR, else 'events' (bench/bench_ros_loop.py measures both; the test suite passes
+under either).
 """
 from __future__ import annotations
 
@@ -46,13 +47,13 @@ def make_executor(kind: str, context=None) -> Executor:
 
 
 def declare_executor_parameter(node) -> str:
-    default = os.environ.get("RSRL_EXECUTOR", "single")
+    default = os.environ.get("RSRL_EXECUTOR", "events")
     if default not in EXECUTORS:
         raise SystemExit(f"RSRL_EXECUTOR must be one of {list(EXECUTORS)}, got {default!r}")
     return declare(node, "executor", default, describe(
-        "Which rclpy executor spins this node: 'single' (SingleThreadedExecutor) or 'events' "
-        "(the experimental EventsExecutor, faster per message). Default: $RSRL_EXECUTOR, else "
-        "'single'. Fixed while the node runs (read-only).", read_only=True, choices=EXECUTORS),
+        "Which rclpy executor spins this node: 'events' (the experimental EventsExecutor, faster "
+        "per message) or 'single' (SingleThreadedExecutor). Default: $RSRL_EXECUTOR, else "
+        "'events'. Fixed while the node runs (read-only).", read_only=True, choices=EXECUTORS),
         check=check_choice(EXECUTORS))
 
 
