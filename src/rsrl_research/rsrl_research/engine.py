@@ -12,7 +12,9 @@ own environment inside ONE VectorEnv of K environments:
            length at a time: a VectorEnv of K x E environments, the core's actor on
            [K, E, D] observations, actions sampled with the core's counter-based sampler.
 
-Seeds (so that agent k of a batch equals a single-agent run with the same seed):
+Seeds (so that agent k of a batch draws the random numbers of a single-agent run with the same
+seed; R-AC's arithmetic is batch-independent too, R-REINFORCE's batched update is not quite,
+see ray_sweep.RUN_WHOLE):
     agent seed        s = base_seed + seed_index           (same for every lr/beta: common init)
     training env      gymnasium reset stream of seed TRAIN_ENV_OFFSET + s
     test episode e    env seed and sampling seed test_seed(s, length_index, e)
@@ -566,11 +568,8 @@ def test_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepProg
     return {"returns": out, **timing}
 
 
-def run_group(spec: GroupSpec, group_dir: Path, progress: Optional[SweepProgress] = None,
-              stop: Callable[[], bool] = lambda: False,
-              stop_after_episodes: Optional[int] = None) -> Dict[str, Any]:
-    """Train then test one group in group_dir (resuming whatever is there). Returns arrays + timing."""
-    group_dir = Path(group_dir)
+def check_group_dir(spec: GroupSpec, group_dir: Path) -> None:
+    """Claim group_dir for spec: write its spec.json, or refuse a folder holding another configuration."""
     group_dir.mkdir(parents=True, exist_ok=True)
     spec_path = group_dir / "spec.json"
     if spec_path.is_file():
@@ -580,6 +579,14 @@ def run_group(spec: GroupSpec, group_dir: Path, progress: Optional[SweepProgress
                              f"(differences: {_diff(old, spec.to_dict())})")
     else:
         atomic_write_json(spec_path, spec.to_dict())
+
+
+def run_group(spec: GroupSpec, group_dir: Path, progress: Optional[SweepProgress] = None,
+              stop: Callable[[], bool] = lambda: False,
+              stop_after_episodes: Optional[int] = None) -> Dict[str, Any]:
+    """Train then test one group in group_dir (resuming whatever is there). Returns arrays + timing."""
+    group_dir = Path(group_dir)
+    check_group_dir(spec, group_dir)
     ckpt = Checkpointer(group_dir)
     train = train_group(spec, ckpt, progress, stop, stop_after_episodes)
     test = test_group(spec, ckpt, progress, stop)

@@ -4,6 +4,7 @@
     rsrl sweep --quick                                                    # same pipeline, ~2 min
     rsrl sweep --preset paper --max-episode-steps 500 --length-convention consistent
     rsrl sweep --config my_sweep.json --out runs/mine                     # JSON merged over the preset
+    rsrl sweep --quick --ray                                              # the same, sharded on a local Ray
 
 Each (env, algorithm) group is one batch of the algorithm core (see engine.py). Output in
 --out (default runs/sweep-<preset>-<timestamp>): per group a folder with its checkpoints and raw
@@ -57,6 +58,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--checkpoint-every", type=int, help="training checkpoint period in episodes per agent")
     parser.add_argument("--out", help="output directory (default runs/sweep-<preset>-<timestamp>); reuse it to resume")
     parser.add_argument("--progress-period", type=float, default=10.0, help="seconds between progress lines")
+    parser.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
+                        help="run the groups as shards (chunks of seeds) on a Ray cluster: ADDRESS is its head "
+                             "(HOST:6379); without ADDRESS a local Ray instance on 127.0.0.1. Same results, bit for bit")
+    parser.add_argument("--shard-seeds", type=int, metavar="N",
+                        help="with --ray: seed indices per shard (default: about one shard per CPU of the cluster)")
     parser.add_argument("--report-only", action="store_true", help="only rebuild table/figures/report of a finished --out")
     parser.add_argument("--compare", metavar="DIR",
                         help="with --report-only: compare the verdicts with another finished run of the same "
@@ -205,8 +211,17 @@ def main(args) -> int:
         atomic_write_json(timing_path, timing)
 
     try:
-        for s in specs:
-            groups.append(run_group(s, out / s.name, progress, stop=lambda: stop["requested"]))
+        if args.ray is not None:
+            from . import ray_sweep
+
+            sharded = ray_sweep.run(specs, out, args.ray or None, args.shard_seeds, stop=lambda: stop["requested"])
+            if sharded is None:
+                save_timing()
+                return 130
+            groups.extend(sharded)
+        else:
+            for s in specs:
+                groups.append(run_group(s, out / s.name, progress, stop=lambda: stop["requested"]))
     except Interrupted as e:
         save_timing()
         print(f"rsrl sweep: {e}; state saved. Resume with the same command and --out {out}", file=sys.stderr)

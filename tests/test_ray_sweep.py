@@ -1,0 +1,192 @@
+"""`rsrl sweep --ray`: the sweep sharded over a (local) Ray cluster gives the local run's numbers.
+
+Every test compares against one local run of the same small sweep (quick preset, 2 seeds): the
+Ray run's table.csv must be the same text and its training curves the same arrays, also after a
+worker is killed mid-shard and after a Ctrl-C and a resume. The local Ray instance binds to
+127.0.0.1; a capture on every other interface finds no packet while it runs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+from ros_support import Process, node_executable, wait_for
+
+CONFIG = {"seeds": 2, "train_episodes": 150, "test_episodes": 8, "selection_window": 5,
+          "moving_average": 5, "checkpoint_every": 20}
+SHARDS = 3   # r_reinforce whole (see ray_sweep.RUN_WHOLE) + r_ac in 2 shards of one seed
+
+
+def sweep(tmp_path: Path, out: Path, *extra: str, name: str) -> Process:
+    config = tmp_path / "config.json"
+    config.write_text(json.dumps(CONFIG))
+    return Process([node_executable("rsrl_bringup", "rsrl"), "sweep", "--quick", "--config", str(config),
+                    "--out", str(out), "--progress-period", "0", *extra], tmp_path / f"{name}.log")
+
+
+def finish(run: Process, timeout: float = 240) -> str:
+    wait_for(lambda: not run.alive(), timeout, f"{run.args[-1]} to finish", poll=0.2)
+    assert run.popen.returncode == 0, run.output[-3000:]
+    return run.output
+
+
+def assert_same_results(out: Path, reference: Path) -> None:
+    assert (out / "table.csv").read_text() == (reference / "table.csv").read_text()
+    with np.load(out / "curves.npz") as a, np.load(reference / "curves.npz") as b:
+        assert sorted(a.files) == sorted(b.files)
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("local")
+    finish(sweep(tmp, tmp / "out", name="local"))
+    return tmp / "out"
+
+
+class PacketCount:
+    """Counts every frame on one interface (raw AF_PACKET socket; needs root)."""
+
+    def __init__(self, interface: str):
+        self.interface, self.frames = interface, []
+        self.sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))
+        self.sock.bind((interface, 0))
+        self.sock.settimeout(0.2)
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        while not self.stop.is_set():
+            try:
+                self.frames.append(self.sock.recv(128))
+            except TimeoutError:
+                continue
+
+    def close(self) -> int:
+        self.stop.set()
+        self.thread.join(2)
+        self.sock.close()
+        return len(self.frames)
+
+
+def _up_interfaces():
+    return [name for _, name in socket.if_nameindex()
+            if name == "lo" or (Path("/sys/class/net") / name / "operstate").read_text().strip() != "down"]
+
+
+def listening_addresses(pid: int) -> set:
+    """(process name, address) of every listening TCP socket of pid and its descendants."""
+    found = set()
+    try:
+        procs = [psutil.Process(pid), *psutil.Process(pid).children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return found
+    for proc in procs:
+        try:
+            for c in proc.net_connections(kind="tcp"):
+                if c.status == psutil.CONN_LISTEN:
+                    found.add((proc.name(), c.laddr.ip))
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+    return found
+
+
+LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="raw packet capture needs root")
+def test_ray_sweep_equals_the_local_sweep_and_stays_on_loopback(tmp_path, local_run):
+    captures = {name: PacketCount(name) for name in _up_interfaces()}
+    listening = set()
+    try:
+        run = sweep(tmp_path, tmp_path / "out", "--ray", "--shard-seeds", "1", name="ray")
+        while run.alive():   # what Ray's processes listen on, sampled while they run
+            listening |= listening_addresses(run.popen.pid)
+            time.sleep(0.2)
+        out = finish(run)
+    finally:
+        counts = {name: c.close() for name, c in captures.items()}
+    assert f"{SHARDS} shards of 1 seed(s) (cartpole_r_reinforce whole" in out, out[-3000:]
+    assert out.count(" done on ") == SHARDS, out[-3000:]
+    assert_same_results(tmp_path / "out", local_run)
+    assert counts.pop("lo") > 0, "the capture saw nothing on loopback: it does not work"
+    assert all(n == 0 for n in counts.values()), counts
+    assert {name for name, _ in listening} >= {"gcs_server", "raylet"}, listening
+    assert {ip for _, ip in listening} <= LOOPBACK, listening
+
+
+def _shard_workers():
+    found = []
+    for proc in psutil.process_iter(["cmdline"]):
+        cmdline = proc.info["cmdline"] or []
+        if cmdline and cmdline[0].startswith("ray::run_shard"):
+            found.append(proc)
+    return found
+
+
+def test_a_killed_worker_is_retried_and_the_table_is_still_exact(tmp_path, local_run):
+    run = sweep(tmp_path, tmp_path / "out", "--ray", "--shard-seeds", "1", name="ray_kill")
+    try:
+        workers = wait_for(_shard_workers, 90, "a worker running a shard", poll=0.05, process=run)
+        time.sleep(0.5)   # mid-shard: a shard here takes seconds
+        victim = workers[0]
+        victim.kill()
+        victim.wait(10)
+        out = finish(run)
+    finally:
+        run.kill()
+    assert out.count(" done on ") == SHARDS, out[-3000:]
+    assert_same_results(tmp_path / "out", local_run)
+
+
+def test_ctrl_c_keeps_finished_shards_and_a_rerun_skips_them(tmp_path, local_run):
+    out_dir = tmp_path / "out"
+    first = sweep(tmp_path, out_dir, "--ray", "--shard-seeds", "1", name="ray_first")
+    try:
+        wait_for(lambda: " done on " in first.output, 120, "a first finished shard", poll=0.05, process=first)
+        os.kill(first.popen.pid, signal.SIGINT)            # Ctrl-C to the driver
+        first.popen.wait(60)
+    finally:
+        first.kill()
+    assert first.popen.returncode == 130, first.output[-3000:]
+    assert "[ray] stopped:" in first.output and "the same command resumes" in first.output
+    kept = sorted(p.name for p in out_dir.glob("*/shards/*.npz"))
+    assert 1 <= len(kept) < SHARDS, kept
+    second = sweep(tmp_path, out_dir, "--ray", "--shard-seeds", "1", name="ray_second")
+    out = finish(second)
+    assert f"{len(kept)} already done, {SHARDS - len(kept)} to run" in out, out[-3000:]
+    assert out.count(" done on ") == SHARDS - len(kept)
+    assert_same_results(out_dir, local_run)
+
+
+def test_shards_cover_every_agent_once_and_reinforce_groups_stay_whole():
+    import copy
+
+    from rsrl_research import engine, presets, ray_sweep
+    preset = copy.deepcopy(presets.PRESETS["quick"])
+    preset["seeds"] = 5
+    specs = engine.group_specs(preset, ["CartPole"])
+    shards = ray_sweep.plan_shards(specs, 2)
+    assert [(s.group.algorithm, s.first_seed, s.seeds) for s in shards] == [
+        ("r_reinforce", 0, 5), ("r_ac", 0, 2), ("r_ac", 2, 2), ("r_ac", 4, 1)]
+    for spec in specs:
+        rows = np.concatenate([ray_sweep.shard_rows(s) for s in shards if s.group is spec])
+        assert sorted(rows.tolist()) == list(range(spec.K))
+        for s in (s for s in shards if s.group is spec):   # the same agent seeds, lrs and betas
+            full = spec.agents()
+            for local, k in zip(s.spec.agents(), ray_sweep.shard_rows(s)):
+                assert (local["seed"], local["lr"], local["beta"]) == (full[k]["seed"], full[k]["lr"], full[k]["beta"])
+    # about one shard per CPU: r_reinforce takes one, r_ac gets the others
+    assert ray_sweep.default_seeds_per_shard(specs, cpus=2) == 5
+    assert ray_sweep.default_seeds_per_shard(specs, cpus=4) == 2
+    assert ray_sweep.default_seeds_per_shard(specs, cpus=64) == 1
