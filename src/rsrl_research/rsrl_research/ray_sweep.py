@@ -5,8 +5,7 @@ A shard is one group restricted to a chunk [j0, j1) of its seed indices: the gro
 lr and beta) in a smaller batch. Every random number an agent draws depends only on its seed
 (engine.py), and an R-AC agent's arithmetic does not depend on its batch either, so its shard
 ends bit for bit where the whole batch does; REINFORCE-family groups run whole (RUN_WHOLE says
-why). Each shard
-is `engine.run_group` in a Ray task; the driver keeps every finished shard in
+why). Each shard is `engine.run_group` in a Ray task; the driver keeps every finished shard in
 <out>/<group>/shards/, puts the shards' rows back in the group's agent order, and writes the
 group folder a local run writes -- so table, curves, figures and report come from the same code.
 
@@ -34,7 +33,7 @@ import numpy as np
 from .engine import Checkpointer, GroupSpec, atomic_savez, atomic_write_json, check_group_dir
 from .sweep import estimate_seconds
 
-CLOSED_PROXY = "http://127.0.0.1:9"   # the discard port: nothing listens there
+CLOSED_PROXY = "http://127.0.0.1:9"   # port 9 (discard) on loopback: refused, or at worst answered on loopback
 LOCAL_ONLY = {
     # Ray's single-machine mode (its default on macOS and Windows): the node's IP is 127.0.0.1
     "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
