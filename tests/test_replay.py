@@ -691,7 +691,10 @@ def test_rsrl_watch_follows_a_graph(tmp_path):
             episodes = node.create_publisher(EpisodeSummary, "agent/episode", 10)
             wait_for(lambda: steps.get_subscription_count() and episodes.get_subscription_count(),
                      30, "rsrl watch to subscribe", process=watch)
-            for step in range(40):
+            # 1.5 s of steps at 100 per second: the watch draws at most 50 a second, and a
+            # clean-clone CI run once drew only steps 7 and 39 of 40 fed over 0.4 s (the watch
+            # stalled for ~0.3 s), which a window this short cannot absorb
+            for step in range(150):
                 steps.publish(EnvStep(env_id=[0], episode=[1], step=[step], observation_size=4,
                                       observation=[0.0, 0.0, 0.02, 0.0], reward=[1.0],
                                       terminated=[False], truncated=[False], pole_length=[0.5]))
