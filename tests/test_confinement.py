@@ -7,23 +7,13 @@ must see the graph's traffic — proof the capture works — and on every other 
 from __future__ import annotations
 
 import os
-import socket
-import threading
 import time
-from pathlib import Path
 
 import pytest
+from packet_capture import FrameCapture, up_interfaces
 from ros_support import spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros
-
-ETH_P_ALL = 0x0003
-
-
-def _interfaces():
-    return [name for _, name in socket.if_nameindex()
-            if (Path("/sys/class/net") / name / "operstate").read_text().strip() != "down" or name == "lo"]
-
 
 def _rtps_payload(frame: bytes, cooked: bool) -> bool:
     """True if the frame carries a UDP datagram whose payload starts with RTPS (IPv4 or IPv6)."""
@@ -45,35 +35,9 @@ def _rtps_payload(frame: bytes, cooked: bool) -> bool:
     return frame[udp + 8: udp + 12] == b"RTPS"
 
 
-class RtpsCapture:
-    def __init__(self, interface: str):
-        self.interface = interface
-        self.count = 0
-        self.sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(ETH_P_ALL))
-        self.sock.bind((interface, 0))
-        self.sock.settimeout(0.2)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self.run, daemon=True)
-        self.thread.start()
-
-    def run(self):
-        while not self.stop.is_set():
-            try:
-                frame = self.sock.recv(65535)
-            except TimeoutError:
-                continue
-            if _rtps_payload(frame, cooked=False):
-                self.count += 1
-
-    def close(self):
-        self.stop.set()
-        self.thread.join(2)
-        self.sock.close()
-
-
 @pytest.mark.skipif(os.geteuid() != 0, reason="raw packet capture needs root")
 def test_graph_traffic_stays_on_loopback(tmp_path):
-    captures = {name: RtpsCapture(name) for name in _interfaces()}
+    captures = {name: FrameCapture(name, lambda frame: _rtps_payload(frame, cooked=False)) for name in up_interfaces()}
     assert "lo" in captures
     env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "max_episode_steps:=20"])
     received = []

@@ -10,14 +10,13 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import psutil
 import pytest
+from packet_capture import FrameCapture, up_interfaces
 from ros_support import Process, node_executable, wait_for
 
 CONFIG = {"seeds": 2, "train_episodes": 150, "test_episodes": 8, "selection_window": 5,
@@ -53,37 +52,6 @@ def local_run(tmp_path_factory) -> Path:
     return tmp / "out"
 
 
-class PacketCount:
-    """Counts every frame on one interface (raw AF_PACKET socket; needs root)."""
-
-    def __init__(self, interface: str):
-        self.interface, self.frames = interface, []
-        self.sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))
-        self.sock.bind((interface, 0))
-        self.sock.settimeout(0.2)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self):
-        while not self.stop.is_set():
-            try:
-                self.frames.append(self.sock.recv(128))
-            except TimeoutError:
-                continue
-
-    def close(self) -> int:
-        self.stop.set()
-        self.thread.join(2)
-        self.sock.close()
-        return len(self.frames)
-
-
-def _up_interfaces():
-    return [name for _, name in socket.if_nameindex()
-            if name == "lo" or (Path("/sys/class/net") / name / "operstate").read_text().strip() != "down"]
-
-
 def listening_addresses(pid: int) -> set:
     """(process name, address) of every listening TCP socket of pid and its descendants."""
     found = set()
@@ -106,7 +74,7 @@ LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="raw packet capture needs root")
 def test_ray_sweep_equals_the_local_sweep_and_stays_on_loopback(tmp_path, local_run):
-    captures = {name: PacketCount(name) for name in _up_interfaces()}
+    captures = {name: FrameCapture(name) for name in up_interfaces()}
     listening = set()
     try:
         run = sweep(tmp_path, tmp_path / "out", "--ray", "--shard-seeds", "1", name="ray")
