@@ -30,7 +30,14 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .engine import Checkpointer, GroupSpec, atomic_savez, atomic_write_json, check_group_dir
+from .engine import (
+    Checkpointer,
+    GroupSpec,
+    _fmt,  # the sweep's own duration format (0m12s)
+    atomic_savez,
+    atomic_write_json,
+    check_group_dir,
+)
 from .sweep import estimate_seconds
 
 CLOSED_PROXY = "http://127.0.0.1:9"   # port 9 (discard) on loopback: refused, or at worst answered on loopback
@@ -264,9 +271,3 @@ def run(specs: Sequence[GroupSpec], out: Path, address: Optional[str], seeds_per
             continue
         groups.append(merge_group(spec, mine, [done[s.key] for s in mine], out / spec.name))
     return groups
-
-
-def _fmt(seconds: float) -> str:
-    from .engine import _fmt as fmt
-
-    return fmt(seconds)
