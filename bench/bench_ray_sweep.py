@@ -19,6 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
+# The sweep starts no ROS node, but like every benchmark this one keeps DDS on the machine, in
+# a domain of its own, should anything it runs start rclpy.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+from rsrl_common.dds_domain import claim_for_session  # noqa: E402  (env.sh puts it on the path)
+
+DOMAIN_CLAIM = claim_for_session("RSRL_BENCH_DOMAIN_ID")
 REPO = Path(__file__).resolve().parents[1]
 
 
