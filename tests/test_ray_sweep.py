@@ -128,6 +128,7 @@ def test_ctrl_c_keeps_finished_shards_and_a_rerun_skips_them(tmp_path, local_run
         first.kill()
     assert first.popen.returncode == 130, first.output[-3000:]
     assert "[ray] stopped:" in first.output and "the same command resumes" in first.output
+    wait_for(lambda: not _shard_workers(), 30, "the running shards to stop")   # cancelled, not left running
     kept = sorted(p.name for p in out_dir.glob("*/shards/*.npz"))
     assert 1 <= len(kept) < SHARDS, kept
     second = sweep(tmp_path, out_dir, "--ray", "--shard-seeds", "1", name="ray_second")

@@ -240,8 +240,9 @@ def run(specs: Sequence[GroupSpec], out: Path, address: Optional[str], seeds_per
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=poll)
             if stop():
-                for ref in pending:
-                    ray.cancel(ref, force=True)
+                # No ray.cancel(force=True) here: racing a shard that is just finishing, it made
+                # Ray's core worker abort the driver ("Tried to complete task that was not
+                # pending"). ray.shutdown() below ends this job, and Ray stops a job's workers.
                 say(f"[ray] stopped: {len(done)}/{len(shards)} shards are kept in {out}; "
                     "the same command resumes the rest")
                 return None
