@@ -325,3 +325,32 @@ def test_length_randomisation_in_range_reproducible_and_off_the_reset_stream(kin
         vec.set_length_randomization((high, low))
     with pytest.raises(ValueError):
         vec.set_length_randomization((low, 100.0))
+
+
+@pytest.mark.parametrize("convention", ["consistent", "paper"])
+def test_one_environment_fast_path_equals_the_vectorised_step(convention):
+    """num_envs 1 steps on plain floats (cartpole.step_one); environment 0 of a vector env with
+    the same seed must see the same numbers bit for bit, at pole lengths far from nominal too."""
+    one = make_vector_env("CartPole", 1, 80, length_convention=convention, seed=4)
+    two = make_vector_env("CartPole", 2, 80, length_convention=convention, seed=4)
+    rng = np.random.default_rng(0)
+    obs1, obs2 = one.reset(), two.reset()
+    ends = 0
+    for _ in range(5000):
+        np.testing.assert_array_equal(obs1[0], obs2[0])
+        a = rng.integers(0, 2, size=2)
+        obs1, r1, te1, tr1 = one.step(a[:1])
+        obs2, r2, te2, tr2 = two.step(a)
+        assert (r1[0], te1[0], tr1[0]) == (r2[0], te2[0], tr2[0])
+        assert r1.dtype == r2.dtype and obs1.dtype == obs2.dtype and te1.dtype == te2.dtype
+        np.testing.assert_array_equal(one.state[0], two.state[0])
+        done2 = te2 | tr2
+        if done2.any():
+            length = float(rng.uniform(0.1, 3.0))
+            if done2[0]:
+                ends += 1
+                one.set_pole_length(length)
+                two.set_pole_length(length, env_ids=[0])
+                obs1 = one.reset(mask=done2[:1])
+            obs2 = two.reset(mask=done2)
+    assert ends >= 50   # many episodes, each at another length

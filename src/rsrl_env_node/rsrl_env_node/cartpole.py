@@ -108,6 +108,33 @@ def step(state, actions, params):
     return new_state, terminated
 
 
+def step_one(state, action, length, polemass_length):
+    """step() for one environment on plain floats: state (x, x_dot, theta, theta_dot), action 0/1.
+
+    The same equations in the same order; Python floats round every operation as numpy's float64
+    does, and math.cos/sin give numpy's values (tests/test_env_core.py holds both paths to
+    gymnasium's numbers). Numpy's per-call overhead on arrays of one element is ~40 us a step
+    in the one-environment loop, about a third of its Python work; this costs a few us.
+    Returns (new_state tuple, terminated).
+    """
+    x, x_dot, theta, theta_dot = state
+    force = FORCE_MAG if action == 1 else -FORCE_MAG  # N
+    costheta = math.cos(theta)
+    sintheta = math.sin(theta)
+
+    temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS
+    thetaacc = (GRAVITY * sintheta - costheta * temp) / (  # rad/s^2
+        length * (4.0 / 3.0 - MASSPOLE * (costheta * costheta) / TOTAL_MASS)
+    )
+    xacc = temp - polemass_length * thetaacc * costheta / TOTAL_MASS  # m/s^2
+
+    x, x_dot, theta, theta_dot = (x + TAU * x_dot, x_dot + TAU * xacc,
+                                  theta + TAU * theta_dot, theta_dot + TAU * thetaacc)
+    terminated = (x < -X_THRESHOLD or x > X_THRESHOLD
+                  or theta < -THETA_THRESHOLD_RADIANS or theta > THETA_THRESHOLD_RADIANS)
+    return (x, x_dot, theta, theta_dot), terminated
+
+
 def reward(terminated, terminated_before):
     """+1 per step, INCLUDING the terminating step (gymnasium's default reward).
 
