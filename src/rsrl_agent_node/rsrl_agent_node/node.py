@@ -234,8 +234,9 @@ class AgentNode(Node):
                     f"its messages are dropped (start the agent with -p env:={msg.header.frame_id})")
             return
         try:
-            entries = self.protocol.entries_from_arrays(
-                msg.env_id, msg.episode, msg.step, msg.observation_size, arrays.to_numpy(msg.observation, np.float64),
+            step = self.protocol.read_step(
+                *(arrays.to_numpy(a, np.int64) for a in (msg.env_id, msg.episode, msg.step)),
+                msg.observation_size, arrays.to_numpy(msg.observation, np.float64),
                 arrays.to_numpy(msg.reward, np.float64), msg.terminated, msg.truncated,
                 arrays.to_numpy(msg.pole_length, np.float64), ENV_SPACES[self.env_kind][0])
         except self.protocol.MalformedStep as e:
@@ -243,18 +244,18 @@ class AgentNode(Node):
             self.get_logger().error(f"dropped a malformed env step ({e}); malformed so far: {self.malformed}",
                                     throttle_duration_sec=2.0)
             return
-        if self.online.mode == "train" and len(entries) > 1:
+        if self.online.mode == "train" and len(step) > 1:
             self.refused_vectorised += 1
             self.get_logger().error(
-                f"training needs num_envs = 1 on the env node, this message has {len(entries)} "
+                f"training needs num_envs = 1 on the env node, this message has {len(step)} "
                 "environments: dropped (start the env with -p num_envs:=1, or set mode:=eval here)",
                 throttle_duration_sec=5.0)
             return
         mode = self.online.mode
-        answers = self.online.answer_all(entries)   # eval: one batched forward pass for all envs
-        self.publish_actions(msg, [a for a, _ in answers])
-        self.progress.add_steps(len(entries))
-        for record in (r for _, r in answers if r is not None):
+        actions, records = self.online.answer_step(step)   # eval: every environment at once
+        self.publish_actions(msg, actions)
+        self.progress.add_steps(len(step))
+        for record in records:
             self.publish_summary(record, mode, msg.run_id)  # an episode ends in its run's last step
             if mode == "train":
                 self.after_training_episode(record)

@@ -1,8 +1,8 @@
 """The agent side of the env <-> agent step protocol, as a pure core (no rclpy).
 
-The agent node is a thin adapter around `OnlineAgent`: every entry of an EnvStep message goes
-through `OnlineAgent.answer(entry)`, which returns the action to send back and, when an episode
-ended, its EpisodeRecord. The calls it makes on the algorithm core are exactly those of
+The agent node is a thin adapter around `OnlineAgent`: it reads an EnvStep message's arrays
+(read_step) and `OnlineAgent.answer_step` returns the actions to send back and the
+EpisodeRecords of the episodes that ended -- the same answers as `answer(entry)` entry by entry. The calls it makes on the algorithm core are exactly those of
 local_loop.run_episodes (act, observe, act, observe, ...), so a run over topics and an in-process
 run with the same seeds end with the same parameters.
 
@@ -20,29 +20,39 @@ Protocol (per environment, lockstep):
   policy, so the loop never deadlocks -- until the next step 0 resynchronises.
 In eval mode every environment is acted for by a frozen copy of the policy (one K = 1 copy per
 environment: the core's act() takes [K, D] for K agents, so N environments need N copies);
-only complete episodes (seen from step 0) are reported.
+only complete episodes (seen from step 0) are reported. The rules per entry live in env_sync.py;
+eval mode applies them to all the environments of a message at once (env_sync.EnvSyncTable).
 """
 from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
 from .algorithms.policy import NumpyMLP
 from .algorithms.rng import choose_actions, mixed_seeds, uniform_block
+from .env_sync import (  # noqa: F401  (the reasons are part of this module's interface)
+    DUPLICATE,
+    DUPLICATE_KIND,
+    EPISODE_JUMP,
+    FUTURE_EPISODE,
+    GAP,
+    NEXT,
+    OLD_EPISODE,
+    REASONS,
+    RESTART,
+    STALE_STEP,
+    START,
+    UNSYNCHRONISED,
+    EnvSync,
+    EnvSyncTable,
+    RowMap,
+    RowSync,
+)
 from .episode_stats import EpisodeAccumulator, EpisodeRecord
 
-# EnvStep reasons counted per entry
-DUPLICATE = "duplicate"            # the env's resend of the entry answered last
-RESTART = "restart"                # step 0 in the middle of an episode (env reset / restarted)
-EPISODE_JUMP = "episode_jump"      # a new episode with another id than expected (between episodes)
-OLD_EPISODE = "old_episode"        # an entry of an episode before the current one
-FUTURE_EPISODE = "future_episode"  # an entry of a later episode that did not start at step 0
-GAP = "gap"                        # steps missing within the current episode
-STALE_STEP = "stale_step"          # an older step of the current episode (not the last answered)
-UNSYNCHRONISED = "unsynchronised"  # mid-episode entry while waiting for a step 0
 MODE_SWITCH = "mode_switch"        # train <-> eval switch (abandons the partial episode)
 RESUMED = "resumed"                # a partial episode inside a loaded checkpoint
 
@@ -67,14 +77,35 @@ class Entry:
         return self.terminated or self.truncated
 
 
-def entries_from_arrays(env_id, episode, step, observation_size, observation, reward, terminated,
-                        truncated, pole_length, expected_observation_size: int) -> List[Entry]:
-    """Split one EnvStep's arrays into entries; MalformedStep says what is wrong."""
+@dataclass(frozen=True)
+class StepArrays:
+    """One EnvStep's entries as arrays (n entries, distinct environments)."""
+    env_id: np.ndarray        # int64 [n]
+    episode: np.ndarray       # int64 [n]
+    step: np.ndarray          # int64 [n]
+    observation: np.ndarray   # float64 [n, D]
+    reward: np.ndarray        # float64 [n]
+    terminated: np.ndarray    # bool [n]
+    truncated: np.ndarray     # bool [n]
+    pole_length: np.ndarray   # float64 [n]
+
+    def __len__(self) -> int:
+        return len(self.env_id)
+
+    def entries(self) -> List[Entry]:
+        return [Entry(int(self.env_id[i]), int(self.episode[i]), int(self.step[i]), self.observation[i],
+                      float(self.reward[i]), bool(self.terminated[i]), bool(self.truncated[i]),
+                      float(self.pole_length[i])) for i in range(len(self.env_id))]
+
+
+def read_step(env_id, episode, step, observation_size, observation, reward, terminated, truncated,
+              pole_length, expected_observation_size: int) -> StepArrays:
+    """Check one EnvStep's arrays and return them as StepArrays; MalformedStep says what is wrong."""
     n = len(env_id)
-    lengths = {"episode": len(episode), "step": len(step), "reward": len(reward),
-               "terminated": len(terminated), "truncated": len(truncated), "pole_length": len(pole_length)}
     if n == 0:
         raise MalformedStep("no environments in the message")
+    lengths = {"episode": len(episode), "step": len(step), "reward": len(reward),
+               "terminated": len(terminated), "truncated": len(truncated), "pole_length": len(pole_length)}
     bad = {k: v for k, v in lengths.items() if v != n}
     if bad:
         raise MalformedStep(f"arrays of different lengths: env_id {n}, " +
@@ -85,58 +116,18 @@ def entries_from_arrays(env_id, episode, step, observation_size, observation, re
     obs = np.asarray(observation, dtype=np.float64)
     if obs.size != n * expected_observation_size:
         raise MalformedStep(f"observation has {obs.size} values, expected {n} x {expected_observation_size}")
-    obs = obs.reshape(n, expected_observation_size)
     rew = np.asarray(reward, dtype=np.float64)
     if not (np.isfinite(obs).all() and np.isfinite(rew).all()):
         raise MalformedStep("observation or reward contains inf/NaN")
-    if len(set(int(i) for i in env_id)) != n:
+    ids = np.asarray(env_id, dtype=np.int64)
+    if n > 1 and len(np.unique(ids)) != n:
         raise MalformedStep("an env_id appears twice")
-    return [Entry(int(env_id[i]), int(episode[i]), int(step[i]), obs[i], float(rew[i]),
-                  bool(terminated[i]), bool(truncated[i]), float(pole_length[i])) for i in range(n)]
-
-
-class EnvSync:
-    """Where one environment's episode stands from the agent's point of view."""
-
-    def __init__(self) -> None:
-        self.expected: Optional[Tuple[int, int]] = None   # None: waiting for a step 0
-        self.last: Optional[Tuple[int, int, int]] = None  # (episode, step, action) answered last
-        self.in_episode = False                           # an episode is being played from step 0
-
-    def classify(self, e: int, t: int) -> Tuple[str, Optional[str]]:
-        """('duplicate'|'next'|'start'|'unexpected', reason or None)."""
-        if self.last is not None and (e, t) == self.last[:2]:
-            return "duplicate", DUPLICATE
-        if self.expected is not None and (e, t) == self.expected:
-            return ("start" if t == 0 else "next"), None
-        if t == 0:
-            if self.in_episode:
-                return "start", RESTART
-            return "start", (EPISODE_JUMP if self.expected is not None else None)
-        if self.expected is None:
-            return "unexpected", UNSYNCHRONISED
-        exp_e, exp_t = self.expected
-        if e < exp_e:
-            return "unexpected", OLD_EPISODE
-        if e > exp_e:
-            return "unexpected", FUTURE_EPISODE
-        return "unexpected", (GAP if t > exp_t else STALE_STEP)
-
-    def answered(self, e: int, t: int, action: int, done: bool, synced: bool) -> None:
-        self.last = (e, t, int(action))
-        if not synced:
-            self.expected, self.in_episode = None, False
-        elif done:
-            self.expected, self.in_episode = (e + 1, 0), False
-        else:
-            self.expected, self.in_episode = (e, t + 1), True
-
-    def desync(self) -> None:
-        self.expected, self.in_episode = None, False
+    return StepArrays(ids, np.asarray(episode, dtype=np.int64), np.asarray(step, dtype=np.int64),
+                      obs.reshape(n, expected_observation_size), rew, np.asarray(terminated, dtype=bool),
+                      np.asarray(truncated, dtype=bool), np.asarray(pole_length, dtype=np.float64))
 
 
 UNIFORM_BLOCK = 64
-_NO_DRAWS = np.zeros(0)
 
 
 class FrozenPolicy:
@@ -145,24 +136,33 @@ class FrozenPolicy:
     Environment i acts as a K = 1 copy of the agent whose seed is seed + i would (the core's
     act() with train off): the copy's weights are the agent's at the time, its sampling stream
     starts at the agent's draw counter then and advances by one per action (greedy too).
-    A copy is only its draw counter here; the weights are one numpy copy of the agent's actor
-    (policy.NumpyMLP), evaluated once for all environments of a message. Its probabilities equal
-    the core's torch ones to 1e-12 and the draws are the same numbers, so the actions are the
-    core's unless a probability lies within ~1e-15 of its uniform draw (tests/test_frozen_policy.py).
-    Whoever makes the agent learn calls invalidate() afterwards (OnlineAgent does, after every
-    observe() that updated or ended an episode); the copies are then rebuilt if the agent's
-    update or episode count changed.
+    A copy is only its draw counter here (one row per environment); the weights are one numpy
+    copy of the agent's actor (policy.NumpyMLP), evaluated once for all environments of a message.
+    Its probabilities equal the core's torch ones to 1e-12 and the draws are the same numbers, so
+    the actions are the core's unless a probability lies within ~1e-15 of its uniform draw
+    (tests/test_frozen_policy.py). Whoever makes the agent learn calls invalidate() afterwards
+    (OnlineAgent does, after every observe() that updated or ended an episode); the copies are
+    then rebuilt if the agent's update or episode count changed.
     """
 
     def __init__(self, agents, greedy: bool = False):
         self.agents = agents
         self.greedy = bool(greedy)
-        self.copies: Dict[int, int] = {}     # env_id -> draw counter of its copy
         self._version: Optional[Tuple[int, int]] = None   # None: check whether the agent learnt (invalidate)
         self._checked: Optional[Tuple[int, int]] = None   # the (updates, episodes) the copies belong to
         self._policy: Optional[NumpyMLP] = None           # the agent's actor at this version
-        self._mixed: Dict[int, np.ndarray] = {}
-        self._uniforms: Dict[int, Tuple[int, np.ndarray]] = {}   # env_id -> (first counter, its draws)
+        self._rows = RowMap()
+        self._ids = np.zeros(0, dtype=np.int64)          # per row: env id,
+        self._has_copy = np.zeros(0, dtype=bool)          # a copy at this version,
+        self._counter = np.zeros(0, dtype=np.int64)       # its draw counter,
+        self._mixed = np.zeros(0, dtype=np.uint64)        # its stream (seed + env id),
+        self._first = np.zeros(0, dtype=np.int64)         # and its pre-drawn block: draws
+        self._block = np.zeros((0, UNIFORM_BLOCK))        # first .. first + UNIFORM_BLOCK - 1
+
+    @property
+    def copies(self) -> Dict[int, int]:
+        """env_id -> draw counter of its copy, for the environments with a copy at this version."""
+        return {int(i): int(c) for i, c, has in zip(self._ids, self._counter, self._has_copy) if has}
 
     def invalidate(self) -> None:
         """The agent may have learnt (an update or an episode end): check at the next action."""
@@ -172,19 +172,12 @@ class FrozenPolicy:
         if self._version is None:   # something may have been learnt since the last check
             version = (int(self.agents.updates_done.sum()), int(self.agents.episodes_completed.sum()))
             if version != self._checked or self._policy is None:
-                self.copies, self._checked = {}, version
+                self._has_copy[:] = False
+                self._checked = version
                 self._policy = self.agents.actor.numpy_copy(0)
             self._version = version
         assert self._policy is not None
         return self._policy
-
-    def _counter(self, env_id: int) -> int:
-        if env_id not in self.copies:
-            self.copies[env_id] = int(self.agents.rng_counter[0])
-            if env_id not in self._mixed:
-                # environment i samples from its own counter-based stream (seed + i), weights unchanged
-                self._mixed[env_id] = mixed_seeds(self.agents.seed[:1] + env_id)
-        return self.copies[env_id]
 
     def set_greedy(self, greedy: bool) -> None:
         self.greedy = bool(greedy)
@@ -192,24 +185,44 @@ class FrozenPolicy:
     def act(self, env_id: int, observation: np.ndarray) -> int:
         return int(self.act_many([env_id], np.asarray(observation)[None])[0])
 
-    def act_many(self, env_ids: Sequence[int], observations: np.ndarray) -> np.ndarray:
-        """Actions (int64 [n]) for distinct environments env_ids at observations [n, D]."""
+    def act_many(self, env_ids, observations: np.ndarray) -> np.ndarray:
+        """Actions (int64 [n]) for distinct environments env_ids (ints) at observations [n, D]."""
         policy = self._refresh()
         n = len(env_ids)
         p = policy.probs(np.asarray(observations, dtype=np.float64).reshape(n, -1))
-        u = np.array([self._uniform(i) for i in env_ids])
-        return choose_actions(p, u, greedy=self.greedy)
+        return choose_actions(p, self._uniforms(env_ids), greedy=self.greedy)
 
-    def _uniform(self, env_id: int) -> float:
-        """The next draw of environment env_id's copy (drawn UNIFORM_BLOCK at a time: draw i is a
+    def _uniforms(self, env_ids) -> np.ndarray:
+        """The next draw of each environment's copy (drawn UNIFORM_BLOCK at a time: draw i is a
         pure function of (seed, i), so drawing ahead changes no number)."""
-        counter = self._counter(env_id)
-        first, block = self._uniforms.get(env_id, (-1, _NO_DRAWS))
-        if not 0 <= counter - first < len(block):
-            first, block = counter, uniform_block(self._mixed[env_id], np.array([counter]), UNIFORM_BLOCK)[0]
-            self._uniforms[env_id] = (first, block)
-        self.copies[env_id] = counter + 1
-        return float(block[counter - first])
+        rows = self._rows.rows(env_ids)
+        if len(self._rows) > len(self._ids):
+            self._add_rows(np.asarray(env_ids, dtype=np.int64))
+        fresh = ~self._has_copy[rows]
+        if fresh.any():   # a new copy starts at the agent's draw counter
+            self._counter[rows[fresh]] = int(self.agents.rng_counter[0])
+            self._has_copy[rows[fresh]] = True
+        counter = self._counter[rows]
+        offset = counter - self._first[rows]
+        outside = (offset < 0) | (offset >= UNIFORM_BLOCK)
+        if outside.any():
+            refill = rows[outside]
+            self._block[refill] = uniform_block(self._mixed[refill], counter[outside], UNIFORM_BLOCK)
+            self._first[refill] = counter[outside]
+            offset[outside] = 0
+        self._counter[rows] = counter + 1
+        return self._block[rows, offset]
+
+    def _add_rows(self, env_ids: np.ndarray) -> None:
+        new = [i for i in dict.fromkeys(env_ids.tolist()) if self._rows.row_of[i] >= len(self._ids)]
+        ids = np.array(new, dtype=np.int64)
+        self._ids = np.concatenate([self._ids, ids])
+        self._has_copy = np.concatenate([self._has_copy, np.zeros(len(ids), dtype=bool)])
+        self._counter = np.concatenate([self._counter, np.zeros(len(ids), dtype=np.int64)])
+        # environment i samples from its own counter-based stream (seed + i), weights unchanged
+        self._mixed = np.concatenate([self._mixed, mixed_seeds(int(self.agents.seed[0]) + ids)])
+        self._first = np.concatenate([self._first, np.full(len(ids), -UNIFORM_BLOCK, dtype=np.int64)])
+        self._block = np.concatenate([self._block, np.zeros((len(ids), UNIFORM_BLOCK))])
 
 
 class OnlineAgent:
@@ -224,8 +237,7 @@ class OnlineAgent:
         self.mode = mode
         self.train_sync = EnvSync()
         self.train_episode = EpisodeAccumulator(gamma)
-        self.eval_syncs: Dict[int, EnvSync] = {}
-        self.eval_episodes: Dict[int, EpisodeAccumulator] = {}
+        self.eval_table = EnvSyncTable(gamma)   # eval: every environment's EnvSync + episode sums
         self.counts: Counter = Counter()      # unexpected entries by reason
         self.abandoned: Counter = Counter()   # training episodes abandoned by reason
         self.steps = 0                        # entries answered with a real action choice
@@ -245,39 +257,28 @@ class OnlineAgent:
         if mode == self.mode:
             return
         self.abandon(MODE_SWITCH)
-        for sync in self.eval_syncs.values():
-            sync.desync()
+        self.eval_table.desync()
         self.mode = mode
 
     def answer(self, entry: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
+        """The action answering one entry, and the EpisodeRecord of the episode it ended (or None)."""
         if self.mode == "train":
             return self._answer_training(entry)
-        return self._answer_eval(entry)
+        actions, records = self._answer_eval(StepArrays(
+            np.array([entry.env_id]), np.array([entry.episode]), np.array([entry.step]),
+            np.asarray(entry.observation, dtype=np.float64)[None], np.array([entry.reward]),
+            np.array([entry.terminated]), np.array([entry.truncated]), np.array([entry.pole_length])))
+        return int(actions[0]), (records[0] if records else None)
 
-    def answer_all(self, entries: Sequence[Entry]) -> List[Tuple[int, Optional[EpisodeRecord]]]:
-        """answer() for every entry of one message (distinct environments), in order.
-
-        The same answers as calling answer() entry by entry; in eval mode the frozen policy
-        acts for all the message's environments in one batched call."""
-        if self.mode == "train" or len(entries) == 1:
-            return [self.answer(entry) for entry in entries]
-        no_action: Tuple[int, Optional[EpisodeRecord]] = (0, None)   # placeholder, filled below
-        answers: List[Tuple[int, Optional[EpisodeRecord]]] = []
-        acting = []                        # (position, entry, synced) of entries needing an action
-        for x in entries:
-            answer, synced = self._eval_bookkeeping(x)
-            if answer is None:
-                acting.append((len(answers), x, synced))
-            answers.append(no_action if answer is None else answer)
-        if acting:
-            actions = self.frozen.act_many([x.env_id for _, x, _ in acting],
-                                           np.stack([x.observation for _, x, _ in acting]))
-            for (i, x, synced), action in zip(acting, actions):
-                action = int(action)
-                self.steps += 1
-                self.eval_syncs[x.env_id].answered(x.episode, x.step, action, done=False, synced=synced)
-                answers[i] = (action, None)
-        return answers
+    def answer_step(self, step: StepArrays) -> Tuple[np.ndarray, List[EpisodeRecord]]:
+        """The actions (int64 [n]) answering every entry of one message, in its order, and the
+        records of the episodes it ended. The same as answer() entry by entry; in eval mode all
+        the message's environments are answered at once (EnvSyncTable, one policy evaluation)."""
+        if self.mode == "train":
+            answers = [self.answer(entry) for entry in step.entries()]
+            return (np.array([a for a, _ in answers], dtype=np.int64),
+                    [r for _, r in answers if r is not None])
+        return self._answer_eval(step)
 
     # --- training: the core learns ------------------------------------------------------------
     def _answer_training(self, x: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
@@ -318,37 +319,69 @@ class OnlineAgent:
         return action, None
 
     # --- evaluation: frozen policy, every environment -----------------------------------------
-    def _answer_eval(self, x: Entry) -> Tuple[int, Optional[EpisodeRecord]]:
-        answer, synced = self._eval_bookkeeping(x)
-        if answer is not None:
-            return answer
-        action = self.frozen.act(x.env_id, x.observation)
-        self.steps += 1
-        self.eval_syncs[x.env_id].answered(x.episode, x.step, action, done=False, synced=synced)
-        return action, None
+    def _answer_eval(self, x: StepArrays) -> Tuple[np.ndarray, List[EpisodeRecord]]:
+        """EnvSync's rules and EpisodeAccumulator's sums for every entry at once (EnvSyncTable);
+        the frozen policy acts for the entries that are neither duplicates nor final."""
+        table = self.eval_table
+        rows = table.rows(x.env_id)
+        if len(rows) == 1:
+            return self._answer_eval_one(x, int(rows[0]))
+        kind, reason = table.classify(rows, x.episode, x.step)
+        if reason is not None:
+            for code, count in zip(*np.unique(reason[reason != 0], return_counts=True)):
+                self.counts[REASONS[code]] += int(count)
+        duplicate = kind == DUPLICATE_KIND
+        start, following = kind == START, kind == NEXT
+        if start.any():
+            table.start_episodes(rows[start], x.pole_length[start])
+        if following.any():
+            table.add_rewards(rows[following], x.reward[following])
+        synced = start | following
+        done = (x.terminated | x.truncated) & ~duplicate
+        acting = ~duplicate & ~done
+        if acting.all():   # the usual message: every environment acts
+            actions = self.frozen.act_many(x.env_id, x.observation)
+            self.steps += len(actions)
+        else:
+            actions = np.where(duplicate, table.last_action[rows], 0)
+            if acting.any():
+                actions[acting] = self.frozen.act_many(x.env_id[acting], x.observation[acting])
+                self.steps += int(acting.sum())
+        records = [self._eval_record(x, i, rows[i]) for i in np.flatnonzero(done & synced)]   # seen from step 0
+        if reason is None:   # no duplicates among them: every entry is answered
+            table.answered(rows, x.episode, x.step, actions, done, synced)
+        else:
+            answering = ~duplicate
+            table.answered(rows[answering], x.episode[answering], x.step[answering], actions[answering],
+                           done[answering], synced[answering])
+        return actions, records
 
-    def _eval_bookkeeping(self, x: Entry) -> Tuple[Optional[Tuple[int, Optional[EpisodeRecord]]], bool]:
-        """(answer, synced) of an eval entry; answer None: the frozen policy must act (then the
-        caller records the action with eval_syncs[env_id].answered(..., synced))."""
-        sync = self.eval_syncs.get(x.env_id)
-        if sync is None:
-            sync = self.eval_syncs[x.env_id] = EnvSync()
-        episode = self.eval_episodes.get(x.env_id)
-        if episode is None:
-            episode = self.eval_episodes[x.env_id] = EpisodeAccumulator(self.gamma)
-        kind, reason = sync.classify(x.episode, x.step)
+    def _answer_eval_one(self, x: StepArrays, row: int) -> Tuple[np.ndarray, List[EpisodeRecord]]:
+        """_answer_eval for a message of one environment: the rules on plain values (RowSync)."""
+        table, sync = self.eval_table, RowSync(self.eval_table, row)
+        e, t = int(x.episode[0]), int(x.step[0])
+        kind, reason = sync.classify(e, t)
         if reason is not None:
             self.counts[reason] += 1
         if kind == "duplicate":
             assert sync.last is not None
-            return (sync.last[2], None), False
+            return np.array([sync.last[2]]), []
         if kind == "start":
-            episode.start(x.pole_length)
+            table.start_episodes(row, x.pole_length[0])
         elif kind == "next":
-            episode.add(x.reward)
+            table.add_rewards(row, x.reward[0])
         synced = kind in ("start", "next")
-        if not x.done:
-            return None, synced
-        record = episode.finish(x.env_id, x.episode, x.terminated, self.training_episodes) if synced else None
-        sync.answered(x.episode, x.step, 0, done=True, synced=synced)
-        return (0, record), synced
+        if x.terminated[0] or x.truncated[0]:
+            sync.answered(e, t, 0, done=True, synced=synced)
+            return np.zeros(1, dtype=np.int64), ([self._eval_record(x, 0, row)] if synced else [])
+        actions = self.frozen.act_many(x.env_id, x.observation)
+        self.steps += 1
+        sync.answered(e, t, int(actions[0]), done=False, synced=synced)
+        return actions, []
+
+    def _eval_record(self, x: StepArrays, i, row) -> EpisodeRecord:
+        """The record of the episode that entry i of x ended (its sums are in the table's row)."""
+        table = self.eval_table
+        return EpisodeRecord(int(x.env_id[i]), int(x.episode[i]), float(table.total[row]),
+                             float(table.discounted[row]), self.gamma, int(table.length[row]),
+                             bool(x.terminated[i]), float(table.pole_length[row]), self.training_episodes)
