@@ -36,6 +36,7 @@ def apply(entries, episode, step, answered, ending, num_actions, is_lockstep):
                               answered=answered, ending=ending, num_actions=num_actions,
                               lockstep=is_lockstep)
     kept = lockstep.last_per_env(env_id, codes == lockstep.ACCEPTED)
+    assert len(set(env_id[kept].tolist())) == len(kept)   # one entry kept per environment
     return codes.tolist(), dict(zip(env_id[kept].tolist(), action[kept].tolist()))
 
 
@@ -78,9 +79,18 @@ def test_equals_the_per_entry_reading_on_random_messages(is_lockstep):
         answered, ending = rng.random(n) < 0.3, rng.random(n) < 0.3
         entries = [(int(rng.integers(-1, n + 1)), int(rng.integers(0, 3)), int(rng.integers(0, 3)),
                     int(rng.integers(-1, 4))) for _ in range(int(rng.integers(1, 7)))]
-        # half the time, answer every environment's current step (the usual message)
+        # half the time, answer every environment's current step (the usual message, which
+        # classify() checks in one go), in some order, now and then with one entry more or an
+        # action out of range, and often before any environment is answered
         if rng.random() < 0.5:
-            entries = [(i, int(episode[i]), int(step[i]), int(rng.integers(0, 2))) for i in range(n)] + entries[:1]
+            usual = [(i, int(episode[i]), int(step[i]), int(rng.integers(-1, 3) if rng.random() < 0.2 else
+                                                             rng.integers(0, 2))) for i in range(n)]
+            if n >= 2 and rng.random() < 0.2:   # one environment answered twice, another not at all
+                usual[1] = usual[0][:3] + (int(rng.integers(0, 2)),)
+            order = rng.permutation(n) if rng.random() < 0.3 else range(n)
+            entries = [usual[i] for i in order] + (entries[:1] if rng.random() < 0.3 else [])
+            if rng.random() < 0.6:
+                answered = np.zeros(n, dtype=bool)
         args = (episode, step, answered, ending, 2, is_lockstep)
         assert apply(entries, *args) == reference(entries, *args), entries
 

@@ -33,6 +33,9 @@ def classify(env_id, episode, step, action, *, current_episode: np.ndarray, curr
                                        lockstep)], dtype=np.int64)
     env_id, episode, step, action = (np.asarray(a, dtype=np.int64) for a in (env_id, episode, step, action))
     num_envs = len(current_episode)
+    if _answers_every_step_once(env_id, episode, step, action, current_episode, current_step, answered,
+                                ending, num_actions):
+        return np.zeros(len(env_id), dtype=np.int64)   # the loop's usual message: all accepted
     known = (env_id >= 0) & (env_id < num_envs)
     index = np.where(known, env_id, 0)
     at_episode, at_step = current_episode[index], current_step[index]
@@ -51,6 +54,21 @@ def classify(env_id, episode, step, action, *, current_episode: np.ndarray, curr
         later = current & (np.arange(len(env_id)) > first_answer[index])
         codes[later] = 1 + REASONS.index("duplicate")
     return codes
+
+
+def _answers_every_step_once(env_id, episode, step, action, current_episode, current_step, answered, ending,
+                             num_actions: int) -> bool:
+    """True if every entry answers the current step of an environment not answered yet, with a
+    valid action, and no environment twice: then classify() accepts every entry (a shortcut of
+    the rules for the agent's usual answer; any other message goes through them all)."""
+    num_envs = len(current_episode)
+    if len(env_id) > num_envs or env_id.min() < 0 or env_id.max() >= num_envs:
+        return False
+    if np.bincount(env_id, minlength=num_envs).max() > 1 or answered[env_id].any():
+        return False
+    if not ((episode == current_episode[env_id]) & (step == current_step[env_id])).all():
+        return False
+    return bool((((action >= 0) & (action < num_actions)) | ending[env_id]).all())
 
 
 def _classify_one(env_id: int, episode: int, step: int, action: int, current_episode, current_step,
@@ -75,6 +93,8 @@ def last_per_env(env_id, accepted: np.ndarray) -> np.ndarray:
     env_id = np.asarray(env_id, dtype=np.int64)
     indices = np.flatnonzero(accepted)
     if len(indices) <= 1:
+        return indices
+    if len(indices) == len(env_id) and (np.diff(env_id) > 0).all():   # every entry, ids increasing: distinct
         return indices
     reversed_ids = env_id[indices][::-1]
     _, first_from_end = np.unique(reversed_ids, return_index=True)
