@@ -13,9 +13,13 @@ Measures, on this machine and at this moment (2 shared cores: compare the ratios
      targets: round trips >= 1.0 x ping-pong (N = 1), env-steps >= 6 x (N = 8), 40 x (N = 64);
   3. training over topics (R-REINFORCE, R-AC; num_envs 1): steps/s (actions applied) next to the
      same agents in-process (rsrl_agent_node.local_loop) and to the ping-pong of one entry;
-     targets: R-REINFORCE >= 0.8 x ping-pong (one round trip per step), R-AC >= 0.5 x in-process.
+     targets: R-REINFORCE >= 0.8 x ping-pong (one round trip per step), R-AC >= 0.5 x in-process;
+  4. two probes of the platform (informative, no target): the agent's eval answer to one message
+     back to back and after a 0.3 / 1 ms pause (what waiting does to the code that runs next),
+     and the ping-pong and the num_envs 1 loop with every CPU kept awake by a nice-19 busy loop
+     (how much of a round trip is the waking of idle virtual CPUs).
 Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 40] [--executors single events]
-       [--json bench/out/ros_loop.json]
+       [--no-probes] [--json bench/out/ros_loop.json]
 DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
@@ -147,6 +151,46 @@ def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:
         rclpy.shutdown(context=context)
 
 
+def cold_probe(pauses=(0.0, 0.0003, 0.001), calls: int = 2000) -> dict:
+    """Median time of the agent's eval answer to an 8-environment message (OnlineAgent.answer_step),
+    called back to back and after sleeping `pause` seconds before each call. In the loop every
+    callback runs after its process waited for the other one; on these virtual CPUs code that
+    runs after a wait is several times slower than the same code back to back."""
+    import numpy as np
+    import torch
+
+    from rsrl_agent_node.algorithms import make_agents
+    from rsrl_agent_node.protocol import OnlineAgent, StepArrays
+    torch.set_num_threads(1)
+    n = 8
+    online = OnlineAgent(make_agents("r_ac", 4, 2, 16, beta=-0.01, seed=0), 0.99, mode="eval")
+    ids, zeros = np.arange(n), np.zeros(n, dtype=np.int64)
+    obs, ones, no, half = np.zeros((n, 4)), np.ones(n), np.zeros(n, dtype=bool), np.full(n, 0.5)
+    t = 0
+    out = {}
+    for pause in pauses:
+        times = []
+        for _ in range(calls):
+            step = StepArrays(ids, zeros, np.full(n, t, dtype=np.int64), obs, ones, no, no, half)
+            t += 1
+            if pause:
+                time.sleep(pause)
+            start = time.perf_counter()
+            online.answer_step(step)
+            times.append(time.perf_counter() - start)
+        out[f"{pause * 1e3:g}_ms"] = float(np.median(times)) * 1e6
+    print("cold-start probe: the agent's answer to an 8-environment message takes (median) "
+          + ", ".join(f"{v:.0f} us {'back to back' if k == '0_ms' else 'after sleeping ' + k.replace('_', ' ')}"
+                      for k, v in out.items()), flush=True)
+    return out
+
+
+def keep_cpus_awake() -> list:
+    """One nice-19 busy loop per CPU: it yields to every other runnable thread, but no CPU idles."""
+    return [subprocess.Popen(["nice", "-n", "19", sys.executable, "-c", "while True: pass"])
+            for _ in range(os.cpu_count() or 1)]
+
+
 def _stop(process) -> None:
     if process.poll() is None:
         process.terminate()
@@ -269,6 +313,7 @@ def main() -> int:
                         help="the nodes' `executor` parameter values to measure the graph with")
     parser.add_argument("--no-training", action="store_true")
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
+    parser.add_argument("--no-probes", action="store_true", help="skip the cold-start and awake-CPU probes")
     parser.add_argument("--pong", choices=EXECUTORS, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
@@ -315,6 +360,20 @@ def main() -> int:
                       f"steps/s = {over_topics['ratio_to_ping_pong']:.2f} x ping-pong; in-process: "
                       f"{local['steps_per_s']:.0f} steps/s (topics / in-process = {ratio:.3f}); target: {name} >= {goal:g}",
                       flush=True)
+    if not args.no_probes:
+        result["cold_probe_us"] = cold_probe()
+        spinners = keep_cpus_awake()
+        try:
+            pp = ping_pong(1, args.round_trips, "events")
+            inf = ros_inference(1, args.seconds, "events")
+        finally:
+            for p in spinners:
+                _stop(p)
+        result["cpus_kept_awake"] = {"events_ping_pong_round_trips_per_s": pp, "eval_num_envs_1": inf}
+        as_is = result["inference"].get("1_events", {}).get("round_trips_per_s")
+        print(f"CPUs kept awake (a nice-19 busy loop per CPU): EventsExecutor ping-pong {pp:.0f} round trips/s; "
+              f"env+agent (eval, num_envs 1, events) {inf['round_trips_per_s']:.0f} round trips/s"
+              + (f" = {inf['round_trips_per_s'] / as_is:.2f} x the same loop as is" if as_is else ""), flush=True)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.json}")
