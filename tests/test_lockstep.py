@@ -31,7 +31,7 @@ def reference(entries, episode, step, answered, ending, num_actions, is_lockstep
 
 
 def apply(entries, episode, step, answered, ending, num_actions, is_lockstep):
-    env_id, ep, st, action = (np.array([e[i] for e in entries], dtype=np.int64) for i in range(4))
+    env_id, ep, st, action = (np.array([e[i] for e in entries], dtype=np.int64).reshape(-1) for i in range(4))
     codes = lockstep.classify(env_id, ep, st, action, current_episode=episode, current_step=step,
                               answered=answered, ending=ending, num_actions=num_actions,
                               lockstep=is_lockstep)
@@ -61,6 +61,13 @@ def test_each_rule_on_a_hand_made_message():
     assert codes == [code("out_of_range")]
     codes, _ = apply([(0, 3, 10, 1)], episode, step, np.array([True, False]), ending, 2, True)
     assert codes == [code("duplicate")]   # answered by an earlier message
+
+
+@pytest.mark.parametrize("is_lockstep", [True, False])
+def test_an_empty_message_changes_nothing(is_lockstep):
+    codes, held = apply([], np.array([0, 1]), np.array([3, 0]), np.array([False, True]), np.array([False, False]),
+                        2, is_lockstep)
+    assert codes == [] and held == {}
 
 
 def test_realtime_holds_the_last_of_several_valid_answers():

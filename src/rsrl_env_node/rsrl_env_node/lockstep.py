@@ -62,7 +62,7 @@ def _answers_every_step_once(env_id, episode, step, action, current_episode, cur
     valid action, and no environment twice: then classify() accepts every entry (a shortcut of
     the rules for the agent's usual answer; any other message goes through them all)."""
     num_envs = len(current_episode)
-    if len(env_id) > num_envs or env_id.min() < 0 or env_id.max() >= num_envs:
+    if not 0 < len(env_id) <= num_envs or env_id.min() < 0 or env_id.max() >= num_envs:
         return False
     if np.bincount(env_id, minlength=num_envs).max() > 1 or answered[env_id].any():
         return False
