@@ -78,6 +78,7 @@ def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CA
             wait_for(lambda: agent.popen.poll() is not None, timeout, f"the agent to finish {episodes} episodes",
                      poll=0.2, process=env)
             assert agent.popen.returncode == 0, agent.output[-3000:]
+            assert "FATAL" not in agent.output and "Traceback" not in agent.output, agent.output[-3000:]
             wait_for(lambda: len(summaries) >= episodes, 30, "every episode summary")  # 10 s timed out once on a loaded machine
         finally:
             agent.interrupt()

@@ -36,6 +36,12 @@ def test_a_finished_demo_exits_0_every_time(tmp_path):
         assert ABORT not in out, out[-2000:]
         assert run.popen.returncode == 0, (codes, out[-3000:])
         assert "CVaR_0.1" in out and "eval finished with exit code 0" in out
+        # a normal end is quiet: the evaluator's exit_when_done once logged FATAL and a traceback
+        # (SystemExit raised in a callback, which the EventsExecutor reports before passing it on)
+        logs = [log.read_text() for log in (tmp_path / "bags").glob("demo_*.log")]   # every node's output
+        assert logs
+        for text in [out, *logs]:
+            assert "FATAL" not in text and "Traceback" not in text and "Error occurred" not in text, text[-3000:]
     assert codes == [0] * DEMO_RUNS
 
 

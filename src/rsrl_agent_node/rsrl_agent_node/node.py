@@ -30,7 +30,7 @@ from rclpy.parameter import Parameter
 
 from rsrl_common import arrays
 from rsrl_common.env_spec import ENV_SPECS
-from rsrl_common.lifecycle import run
+from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
@@ -308,7 +308,7 @@ class AgentNode(Node):
             self.get_logger().info(f"training finished after {n} episodes; now in eval mode")
             return
         self.get_logger().info(f"training finished after {n} episodes; exiting")
-        raise SystemExit(0)
+        request_exit(0)
 
     def on_shutdown(self):
         if self.online.training_episodes != self.saved_at:

@@ -5,8 +5,8 @@ longer log its final summary. We take SIGINT/SIGTERM ourselves: the handler only
 request (an exception raised from it could land inside rclpy's C++ calls, e.g. while a message
 is taken, and surface there as a RuntimeError), the spin loop sees it within SPIN_TIMEOUT seconds,
 the node gets `on_shutdown()` while its context is still valid, then the executor, the node and
-rclpy are shut down in that order; the exit code is 0 (a node that stops itself with
-SystemExit(code) exits with that code). The handler is installed even if SIGINT was inherited as
+rclpy are shut down in that order; the exit code is 0 (a node that stops itself -- request_exit(code)
+from a callback, SystemExit(code) while starting -- exits with that code). The handler is installed even if SIGINT was inherited as
 ignored (a background job of a non-interactive shell), as rclpy's own would be.
 
 Every node gets a read-only `executor` parameter: 'events' (rclpy's experimental EventsExecutor,
@@ -31,10 +31,21 @@ EXECUTORS = ("single", "events")
 
 
 _stop_requested = False
+_exit_code = None   # set by request_exit()
 
 
 def _request_stop(signum, frame):
     global _stop_requested
+    _stop_requested = True
+
+
+def request_exit(code: int = 0) -> None:
+    """Stop the node from inside a callback: the spin loop ends once the callback returns, the node
+    gets on_shutdown(), and the process exits with `code`. Raising SystemExit in a callback would
+    end the process too, but the EventsExecutor logs an exception that reaches it as FATAL, with a
+    traceback, before passing it on -- in every run that finishes normally."""
+    global _stop_requested, _exit_code
+    _exit_code = int(code)
     _stop_requested = True
 
 
@@ -58,8 +69,8 @@ def declare_executor_parameter(node) -> str:
 
 
 def run(node_factory, args=None) -> int:
-    global _stop_requested
-    _stop_requested = False
+    global _stop_requested, _exit_code
+    _stop_requested, _exit_code = False, None
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
@@ -72,6 +83,8 @@ def run(node_factory, args=None) -> int:
         executor.add_node(node)
         while rclpy.ok() and not _stop_requested:
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+        if _exit_code is not None:
+            code = _exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as stop:  # a node refusing its start-up parameters

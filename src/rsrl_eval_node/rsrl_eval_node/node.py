@@ -44,7 +44,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from rsrl_common.env_spec import ENV_SPECS
-from rsrl_common.lifecycle import run
+from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import (
     accept_integers_for_doubles,
     check_finite_in_range,
@@ -123,7 +123,7 @@ class EvalNode(Node):
         self._set_client = None
         self._sweep_wait_timer = None
         self._sweep_wait_started = None
-        self._exit_timer = None
+        self._exit_requested = False
         self._shutting_down = False
         self._first_step_logged = False
         self.messages_received = 0
@@ -465,7 +465,7 @@ class EvalNode(Node):
     def start_sweep(self) -> tuple[bool, str]:
         if self.sweep is not None and self.sweep.running:
             return False, f"a sweep is already running ({self.sweep.progress()})"
-        if self._exit_timer is not None:
+        if self._exit_requested:
             return False, "the node is shutting down (exit_when_done)"
         lengths = list(self.get_parameter("sweep_pole_lengths").value)
         if not lengths:
@@ -581,15 +581,11 @@ class EvalNode(Node):
     def _finish_after_sweep(self, failed: bool):
         if self._shutting_down:
             return
-        if self.get_parameter("exit_when_done").value and self._exit_timer is None:
+        if self.get_parameter("exit_when_done").value and not self._exit_requested:
             code = 1 if failed else 0
             self.get_logger().info(f"exit_when_done: shutting down (exit code {code})")
-            # Raised from a timer so it unwinds rclpy.spin, not a future's callback machinery.
-            self._exit_timer = self.create_timer(0.0, lambda: self._exit(code))
-
-    def _exit(self, code: int):
-        if not self._shutting_down:  # already on the way out (draining in on_shutdown)
-            raise SystemExit(code)
+            self._exit_requested = True
+            request_exit(code)   # the spin loop ends after this callback; on_shutdown() drains and closes
 
     # --- shutdown -----------------------------------------------------------------------------
     def _drain(self, budget_s: float = 1.0, quiet_s: float = 0.05):
@@ -598,10 +594,10 @@ class EvalNode(Node):
         summary that ends a sweep can overtake the last steps of its episode."""
         from rclpy.executors import SingleThreadedExecutor
 
-        for timer in (self.report_timer, self._exit_timer, self._sweep_wait_timer):
+        for timer in (self.report_timer, self._sweep_wait_timer):
             if timer is not None:
                 self.destroy_timer(timer)  # a due timer would end the drain early
-        self.report_timer = self._exit_timer = self._sweep_wait_timer = None
+        self.report_timer = self._sweep_wait_timer = None
         executor = SingleThreadedExecutor(context=self.context)
         executor.add_node(self)
         deadline = self.get_clock().now().nanoseconds + int(budget_s * 1e9)
