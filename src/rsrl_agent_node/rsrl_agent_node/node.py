@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.duration import Duration
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -68,6 +69,8 @@ class AgentNode(Node):
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
         self.action_msg = Action()
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
+        self.summary_msg = EpisodeSummary()
+        self.summary_msg.algorithm, self.summary_msg.beta = self.algorithm, self.beta
         self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS)
         self.get_logger().info(
             f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
@@ -255,8 +258,10 @@ class AgentNode(Node):
         actions, records = self.online.answer_step(step)   # eval: every environment at once
         self.publish_actions(msg, actions)
         self.progress.add_steps(len(step))
+        if records:
+            stamp = self.get_clock().now().to_msg()   # the episodes ended in this one message
         for record in records:
-            self.publish_summary(record, mode, msg.run_id)  # an episode ends in its run's last step
+            self.publish_summary(record, mode, msg.run_id, stamp)  # an episode ends in its run's last step
             if mode == "train":
                 self.after_training_episode(record)
 
@@ -270,17 +275,17 @@ class AgentNode(Node):
         self.action_publisher.publish(msg)
         self.published["action entries"] += len(actions)
 
-    def publish_summary(self, record, mode: str, run_id: int):
-        msg = EpisodeSummary()
+    def publish_summary(self, record, mode: str, run_id: int, stamp):
+        msg = self.summary_msg   # reused: publish() serialises it before returning
         msg.run_id = run_id
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp
         msg.env_id, msg.episode, msg.mode = record.env_id, record.episode, mode
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
         msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
-        msg.algorithm, msg.beta, msg.training_episodes = self.algorithm, self.beta, record.training_episodes
+        msg.training_episodes = record.training_episodes
         self.summary_publisher.publish(msg)
         self.published["summaries"] += 1
-        if mode == "eval":
+        if mode == "eval" and self.get_logger().get_effective_level() <= LoggingSeverity.DEBUG:
             self.get_logger().debug(
                 f"eval env {record.env_id} episode {record.episode}: return {record.episode_return:g} "
                 f"at pole length {record.pole_length:g}")
