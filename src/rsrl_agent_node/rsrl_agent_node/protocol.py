@@ -2,9 +2,10 @@
 
 The agent node is a thin adapter around `OnlineAgent`: it reads an EnvStep message's arrays
 (read_step) and `OnlineAgent.answer_step` returns the actions to send back and the
-EpisodeRecords of the episodes that ended -- the same answers as `answer(entry)` entry by entry. The calls it makes on the algorithm core are exactly those of
-local_loop.run_episodes (act, observe, act, observe, ...), so a run over topics and an in-process
-run with the same seeds end with the same parameters.
+EpisodeRecords of the episodes that ended -- the same answers as `answer(entry)` entry by
+entry. The calls it makes on the algorithm core are exactly those of local_loop.run_episodes
+(act, observe, act, observe, ...), so a run over topics and an in-process run with the same
+seeds end with the same parameters.
 
 Protocol (per environment, lockstep):
 - an episode starts with step 0; after answering (e, t) the agent expects (e, t + 1), or
@@ -33,24 +34,7 @@ import numpy as np
 
 from .algorithms.policy import NumpyMLP
 from .algorithms.rng import choose_actions, mixed_seeds, uniform_block
-from .env_sync import (  # noqa: F401  (the reasons are part of this module's interface)
-    DUPLICATE,
-    DUPLICATE_KIND,
-    EPISODE_JUMP,
-    FUTURE_EPISODE,
-    GAP,
-    NEXT,
-    OLD_EPISODE,
-    REASONS,
-    RESTART,
-    STALE_STEP,
-    START,
-    UNSYNCHRONISED,
-    EnvSync,
-    EnvSyncTable,
-    RowMap,
-    RowSync,
-)
+from .env_sync import DUPLICATE_KIND, NEXT, REASONS, RESTART, START, EnvSync, EnvSyncTable, RowMap, RowSync
 from .episode_stats import EpisodeAccumulator, EpisodeRecord
 
 MODE_SWITCH = "mode_switch"        # train <-> eval switch (abandons the partial episode)

@@ -200,8 +200,6 @@ class VectorEnv:
         Returns (obs float32 [N, D], reward float64 [N], terminated bool [N], truncated bool [N]).
         No autoreset: an environment that is done keeps stepping until you reset it.
         """
-        if self.num_envs == 1 and hasattr(self._m, "step_one"):
-            return self._step_one(actions)
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer):
             raise ValueError(f"actions must be integers of shape ({self.num_envs},), got {actions.dtype} {actions.shape}")
@@ -209,6 +207,8 @@ class VectorEnv:
             raise ValueError(f"actions must be in [0, {self.num_actions}), got {actions}")
         if not self._was_reset.all():
             raise RuntimeError("call reset() before step() for every environment")
+        if self.num_envs == 1 and hasattr(self._m, "step_one"):
+            return self._step_one(int(actions[0]))
 
         self.state, terminated = self._m.step(self.state, actions, self._params)
         reward = self._m.reward(terminated, self._terminated_before)
@@ -219,26 +219,18 @@ class VectorEnv:
         return self._obs.copy(), reward, terminated, truncated
 
 
-    def _step_one(self, actions):
-        """step() of a single environment on plain floats (the model's step_one): same numbers."""
-        actions = np.asarray(actions)
-        if actions.shape != (1,) or not np.issubdtype(actions.dtype, np.integer):
-            raise ValueError(f"actions must be integers of shape (1,), got {actions.dtype} {actions.shape}")
-        action = int(actions[0])
-        if not 0 <= action < self.num_actions:
-            raise ValueError(f"actions must be in [0, {self.num_actions}), got {actions}")
-        if not self._was_reset[0]:
-            raise RuntimeError("call reset() before step() for every environment")
+    def _step_one(self, action: int):
+        """step() of a single environment, its physics on plain floats (the model's step_one): the same numbers."""
         state, terminated = self._m.step_one(self.state[0].tolist(), action, float(self._params["length"][0]),
                                              float(self._params["polemass_length"][0]))
         self.state[0] = state
-        before = bool(self._terminated_before[0])
-        self._terminated_before[0] = before or terminated
-        self.episode_steps[0] += 1
+        terminated = np.array([terminated])
+        reward = self._m.reward(terminated, self._terminated_before)
+        self._terminated_before |= terminated
+        self.episode_steps += 1
+        truncated = self.episode_steps >= self.max_episode_steps
         self._obs = self._m.observation(self.state)
-        reward = np.array([0.0 if terminated and before else 1.0])
-        return (self._obs.copy(), reward, np.array([terminated]),
-                np.array([self.episode_steps[0] >= self.max_episode_steps]))
+        return self._obs.copy(), reward, terminated, truncated
 
 
 def make_vector_env(
