@@ -43,6 +43,8 @@ for pkg in ("rsrl_agent_node", "rsrl_env_node"):
 
 SIZES = (1, 8, 64)
 EXECUTORS = ("single", "events")   # = rsrl_common.lifecycle.EXECUTORS (not imported here: it loads rclpy)
+LAYOUTS = ("processes", "one_process")
+LAYOUT_NAMES = {"processes": "two processes", "one_process": "one process"}
 CONFIGS = {"r_reinforce": dict(beta=-0.1, lr_actor=0.01),
            "r_ac": dict(beta=-0.001, lr_actor=0.002, lr_critic=0.002)}
 
@@ -68,16 +70,11 @@ def _executor(kind: str, context=None):
     return make_executor(kind, context)
 
 
-def pong(kind: str) -> None:
-    """Child: answer every EnvStep with an Action of as many entries (as thin as an agent can be)."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
+def _add_pong(node) -> None:
+    """Answer every EnvStep with an Action of as many entries (as thin as an agent can be)."""
     from rsrl_common import arrays
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
     from rsrl_msgs.msg import Action, EnvStep
-    rclpy.init()
-    node = rclpy.create_node("bench_pong")
     publisher = node.create_publisher(Action, "bench/" + ACTION, STREAM_QOS)
 
     def answer(msg):
@@ -87,6 +84,15 @@ def pong(kind: str) -> None:
         publisher.publish(out)
 
     node.create_subscription(EnvStep, "bench/" + ENV_STEP, answer, STREAM_QOS)
+
+
+def pong(kind: str) -> None:
+    """Child: the pong node of a two-process ping-pong."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init()
+    node = rclpy.create_node("bench_pong")
+    _add_pong(node)
     executor = _executor(kind)
     executor.add_node(node)
     try:
@@ -99,18 +105,25 @@ def pong(kind: str) -> None:
             raise
 
 
-def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:
+def ping_pong(n: int, round_trips: int, kind: str = "single", layout: str = "processes") -> float:
+    """Round trips/s of an EnvStep of n entries answered by an Action; the pong node in a child
+    process (layout 'processes'), or in this process under the same executor ('one_process')."""
     import rclpy
 
     from rsrl_common import arrays
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
     from rsrl_msgs.msg import Action, EnvStep
-    # the child must join this process's domain, not claim one of its own
-    child = subprocess.Popen([sys.executable, __file__, "--pong", kind],
-                             env=dict(os.environ, RSRL_BENCH_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"]))
+    child = None
+    if layout == "processes":   # the child must join this process's domain, not claim one of its own
+        child = subprocess.Popen([sys.executable, __file__, "--pong", kind],
+                                 env=dict(os.environ, RSRL_BENCH_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"]))
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("bench_ping", context=context)
+    nodes = [node]
+    if layout == "one_process":
+        nodes.append(rclpy.create_node("bench_pong", context=context))
+        _add_pong(nodes[1])
     publisher = node.create_publisher(EnvStep, "bench/" + ENV_STEP, STREAM_QOS)
     msg = _step_message(n)
     state = {"n": 0, "t0": None, "t1": None}
@@ -129,13 +142,14 @@ def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:
 
     node.create_subscription(Action, "bench/" + ACTION, on_answer, STREAM_QOS)
     executor = _executor(kind, context)
-    executor.add_node(node)
+    for each in nodes:
+        executor.add_node(each)
     try:
         deadline = time.monotonic() + 30
         while publisher.get_subscription_count() == 0 or node.count_publishers("bench/" + ACTION) == 0:
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
-                raise RuntimeError("the pong process did not appear")
+                raise RuntimeError("the pong node did not appear")
         time.sleep(0.5)
         publisher.publish(msg)
         deadline = time.monotonic() + 120
@@ -145,9 +159,11 @@ def ping_pong(n: int, round_trips: int, kind: str = "single") -> float:
                 raise RuntimeError(f"ping-pong of {n} entries did not finish in 120 s")
         return round_trips / (state["t1"] - state["t0"])
     finally:
-        _stop(child)
+        if child is not None:
+            _stop(child)
         executor.shutdown()
-        node.destroy_node()
+        for each in nodes:
+            each.destroy_node()
         rclpy.shutdown(context=context)
 
 
@@ -206,8 +222,9 @@ def _exe(pkg, name):
     return str(Path(get_package_prefix(pkg)) / "lib" / pkg / name)
 
 
-def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
-    """Start env + agent under ns, collect (time, EpisodeSummary) until until(summaries) is true."""
+def _graph(ns: str, env_params: dict, agent_params: dict, until, layout: str = "processes") -> list:
+    """Start env + agent under ns (layout 'processes': `env_node` and `agent_node`; 'one_process':
+    `rsrl_bringup env_agent`), collect (time, EpisodeSummary) until until(summaries) is true."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
@@ -220,8 +237,14 @@ def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
             out += ["-p", f"{k}:={v}"]
         return out
 
-    env = subprocess.Popen([_exe("rsrl_env_node", "env_node")] + args(env_params),
-                           stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    if layout == "one_process":   # both nodes' parameters as `-p NODE:name:=value`
+        pair = args({}) + [a for k, v in env_params.items() for a in ("-p", f"rsrl_env:{k}:={v}")] \
+            + [a for k, v in agent_params.items() for a in ("-p", f"rsrl_agent:{k}:={v}")]
+        env = subprocess.Popen([_exe("rsrl_bringup", "env_agent")] + pair,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    else:
+        env = subprocess.Popen([_exe("rsrl_env_node", "env_node")] + args(env_params),
+                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node("bench_listener", context=context)
@@ -230,8 +253,9 @@ def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
                              lambda m: summaries.append((time.perf_counter(), m)), STREAM_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    agent = subprocess.Popen([_exe("rsrl_agent_node", "agent_node")] + args(agent_params),
-                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    agent = env if layout == "one_process" else subprocess.Popen(
+        [_exe("rsrl_agent_node", "agent_node")] + args(agent_params),
+        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 600
         while not until(summaries) and time.monotonic() < deadline and agent.poll() is None:
@@ -240,7 +264,7 @@ def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
         while not until(summaries) and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
     finally:
-        for p in (agent, env):
+        for p in {agent, env}:
             _stop(p)
         executor.shutdown()
         node.destroy_node()
@@ -248,7 +272,7 @@ def _graph(ns: str, env_params: dict, agent_params: dict, until) -> list:
     return summaries
 
 
-def ros_inference(n: int, seconds: float, executor: str) -> dict:
+def ros_inference(n: int, seconds: float, executor: str, layout: str = "processes") -> dict:
     """Eval-mode loop with num_envs n, timed over `seconds` after the first summaries."""
     state = {}
 
@@ -258,28 +282,29 @@ def ros_inference(n: int, seconds: float, executor: str) -> dict:
         return bool(summaries) and summaries[-1][0] - state["t0"] >= seconds
 
     summaries = _graph(f"/bench_eval_{n}", {"max_episode_steps": 200, "num_envs": n, "seed": 0, "executor": executor},
-                       {"mode": "eval", "seed": 0, "log_every": 1000000, "executor": executor}, until)
+                       {"mode": "eval", "seed": 0, "log_every": 1000000, "executor": executor}, until, layout)
     if len(summaries) < 3:
         raise RuntimeError(f"num_envs {n}: only {len(summaries)} episode summaries arrived")
     t0, t1 = summaries[0][0], summaries[-1][0]
     # every entry of every episode finished inside the window was answered: its actions + the final entry
     entries = sum(m.length + 1 for _, m in summaries[1:])
-    return {"num_envs": n, "executor": executor, "episodes": len(summaries) - 1, "seconds": t1 - t0,
+    return {"num_envs": n, "executor": executor, "layout": layout, "episodes": len(summaries) - 1, "seconds": t1 - t0,
             "env_steps_per_s": entries / (t1 - t0), "round_trips_per_s": entries / n / (t1 - t0)}
 
 
-def ros_training(algorithm: str, episodes: int, params: dict, seed: int, executor: str) -> dict:
+def ros_training(algorithm: str, episodes: int, params: dict, seed: int, executor: str,
+                 layout: str = "processes") -> dict:
     agent_params = {"algorithm": algorithm, "seed": seed, "max_episodes": episodes, "log_every": 1000000,
                     "executor": executor, **params}
     summaries = _graph(f"/bench_{algorithm}", {"max_episode_steps": 200, "seed": seed, "executor": executor},
-                       agent_params, lambda s: len(s) >= episodes)
+                       agent_params, lambda s: len(s) >= episodes, layout)
     if len(summaries) < 3:
         raise RuntimeError(f"{algorithm}: only {len(summaries)} episode summaries arrived")
     lengths = [m.length for _, m in summaries]
     steps = sum(lengths[1:])                       # the episodes after the first summary
     seconds = summaries[-1][0] - summaries[0][0]
     round_trips = steps + len(lengths) - 1         # + the answered final entry of each episode
-    return {"executor": executor, "episodes": len(lengths), "steps": steps, "seconds": seconds,
+    return {"executor": executor, "layout": layout, "episodes": len(lengths), "steps": steps, "seconds": seconds,
             "steps_per_s": steps / seconds, "round_trips_per_s": round_trips / seconds}
 
 
@@ -311,6 +336,9 @@ def main() -> int:
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
     parser.add_argument("--executors", nargs="+", default=["single", "events"], choices=EXECUTORS,
                         help="the nodes' `executor` parameter values to measure the graph with")
+    parser.add_argument("--layouts", nargs="+", default=list(LAYOUTS), choices=LAYOUTS,
+                        help="processes: env_node and agent_node as two processes; one_process: both in "
+                             "`rsrl_bringup env_agent`")
     parser.add_argument("--no-training", action="store_true")
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
     parser.add_argument("--no-probes", action="store_true", help="skip the cold-start and awake-CPU probes")
@@ -324,42 +352,55 @@ def main() -> int:
     goals = {1: 1.0, 8: 6.0, 64: 40.0}
     for n in args.sizes:
         trips = args.round_trips if n < 64 else args.round_trips // 2
-        pp = {kind: ping_pong(n, trips, kind) for kind in EXECUTORS}
-        result["ping_pong"][str(n)] = {f"{kind}_round_trips_per_s": v for kind, v in pp.items()}
-        print(f"num_envs {n:3d}: ping-pong {pp['single']:6.0f} round trips/s (SingleThreadedExecutor), "
-              f"{pp['events']:6.0f} (EventsExecutor)", flush=True)
-        for executor in args.executors:
-            inf = ros_inference(n, args.seconds, executor)
-            inf["ratio_to_ping_pong"] = inf["env_steps_per_s"] / pp["single"]
-            inf["ratio_to_events_ping_pong"] = inf["env_steps_per_s"] / pp["events"]
-            result["inference"][f"{n}_{executor}"] = inf
-            goal = goals.get(n, 0.8 * n)
-            label = "round trips" if n == 1 else "env-steps"
-            result["targets"].append(target(f"ros_loop: eval num_envs {n} {label}/s vs ping-pong (nodes: {executor})",
-                                            inf["ratio_to_ping_pong"], goal))
-            print(f"  env+agent (eval, executor {executor}): {inf['round_trips_per_s']:6.0f} round trips/s = "
-                  f"{inf['env_steps_per_s']:7.0f} env-steps/s = {inf['ratio_to_ping_pong']:.2f} x ping-pong "
-                  f"(target {goal:g}); {inf['ratio_to_events_ping_pong']:.2f} x the EventsExecutor ping-pong", flush=True)
+        pp = {(kind, layout): ping_pong(n, trips, kind, layout) for layout in LAYOUTS for kind in EXECUTORS}
+        result["ping_pong"][str(n)] = {f"{kind}_round_trips_per_s" if layout == "processes"
+                                       else f"{kind}_{layout}_round_trips_per_s": v for (kind, layout), v in pp.items()}
+        print(f"num_envs {n:3d}: ping-pong {pp['single', 'processes']:6.0f} round trips/s (SingleThreadedExecutor, "
+              f"the reference), {pp['events', 'processes']:6.0f} (EventsExecutor); in one process "
+              f"{pp['single', 'one_process']:6.0f} and {pp['events', 'one_process']:6.0f}", flush=True)
+        reference = pp["single", "processes"]
+        for layout in args.layouts:
+            for executor in args.executors:
+                inf = ros_inference(n, args.seconds, executor, layout)
+                inf["ratio_to_ping_pong"] = inf["env_steps_per_s"] / reference
+                inf["ratio_to_events_ping_pong"] = inf["env_steps_per_s"] / pp["events", "processes"]
+                inf["ratio_to_same_layout_ping_pong"] = inf["env_steps_per_s"] / pp[executor, layout]
+                result["inference"][f"{n}_{executor}" + ("" if layout == "processes" else f"_{layout}")] = inf
+                goal = goals.get(n, 0.8 * n)
+                label = "round trips" if n == 1 else "env-steps"
+                result["targets"].append(target(
+                    f"ros_loop: eval num_envs {n} {label}/s vs ping-pong (nodes: {executor}, {LAYOUT_NAMES[layout]})",
+                    inf["ratio_to_ping_pong"], goal))
+                print(f"  env+agent (eval, executor {executor}, {LAYOUT_NAMES[layout]}): "
+                      f"{inf['round_trips_per_s']:6.0f} round trips/s = {inf['env_steps_per_s']:7.0f} env-steps/s = "
+                      f"{inf['ratio_to_ping_pong']:.2f} x ping-pong (target {goal:g}); "
+                      f"{inf['ratio_to_events_ping_pong']:.2f} x the EventsExecutor ping-pong; "
+                      f"{inf['ratio_to_same_layout_ping_pong']:.2f} x the ping-pong of the same executor and layout",
+                      flush=True)
     if not args.no_training:
         pp1 = result["ping_pong"].get("1", {}).get("single_round_trips_per_s") or ping_pong(1, args.round_trips)
         for algorithm, params in CONFIGS.items():
             local = in_process(algorithm, args.episodes, params, seed=0)
             result[algorithm] = {"in_process": local}
-            for executor in args.executors:
-                over_topics = ros_training(algorithm, args.episodes, params, seed=0, executor=executor)
-                ratio = over_topics["steps_per_s"] / local["steps_per_s"]
-                over_topics["ratio_to_in_process"] = ratio
-                over_topics["ratio_to_ping_pong"] = over_topics["steps_per_s"] / pp1
-                result[algorithm][f"over_topics_{executor}"] = over_topics
-                if algorithm == "r_reinforce":
-                    name, value, goal = "training topics vs ping-pong", over_topics["ratio_to_ping_pong"], 0.8
-                else:
-                    name, value, goal = "training topics vs in-process", ratio, 0.5
-                result["targets"].append(target(f"ros_loop: {algorithm} {name} (nodes: {executor})", value, goal))
-                print(f"{algorithm:12s} training over topics (executor {executor}): {over_topics['steps_per_s']:.0f} "
-                      f"steps/s = {over_topics['ratio_to_ping_pong']:.2f} x ping-pong; in-process: "
-                      f"{local['steps_per_s']:.0f} steps/s (topics / in-process = {ratio:.3f}); target: {name} >= {goal:g}",
-                      flush=True)
+            for layout in args.layouts:
+                for executor in args.executors:
+                    over_topics = ros_training(algorithm, args.episodes, params, seed=0, executor=executor,
+                                               layout=layout)
+                    ratio = over_topics["steps_per_s"] / local["steps_per_s"]
+                    over_topics["ratio_to_in_process"] = ratio
+                    over_topics["ratio_to_ping_pong"] = over_topics["steps_per_s"] / pp1
+                    result[algorithm][f"over_topics_{executor}" + ("" if layout == "processes" else f"_{layout}")] \
+                        = over_topics
+                    if algorithm == "r_reinforce":
+                        name, value, goal = "training topics vs ping-pong", over_topics["ratio_to_ping_pong"], 0.8
+                    else:
+                        name, value, goal = "training topics vs in-process", ratio, 0.5
+                    result["targets"].append(target(
+                        f"ros_loop: {algorithm} {name} (nodes: {executor}, {LAYOUT_NAMES[layout]})", value, goal))
+                    print(f"{algorithm:12s} training over topics (executor {executor}, {LAYOUT_NAMES[layout]}): "
+                          f"{over_topics['steps_per_s']:.0f} steps/s = {over_topics['ratio_to_ping_pong']:.2f} x "
+                          f"ping-pong; in-process: {local['steps_per_s']:.0f} steps/s (topics / in-process = "
+                          f"{ratio:.3f}); target: {name} >= {goal:g}", flush=True)
     if not args.no_probes:
         result["cold_probe_us"] = cold_probe()
         spinners = keep_cpus_awake()

@@ -64,19 +64,32 @@ class Summaries:
             return list(self.items)
 
 
-def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CARTPOLE, timeout=240):
-    """Run env + agent until the agent exits at max_episodes; returns (summaries, checkpoint agents)."""
+def start_env_and_agent(tmp_path, namespace, env_params, agent_params):
+    """`rsrl_bringup env_agent`: both nodes in one process, each given its own parameters."""
+    targeted = [arg if arg == "-p" else f"{node}:{arg}"
+                for node, params in (("rsrl_env", env_params), ("rsrl_agent", agent_params))
+                for arg in ros_params(**params)]
+    return start_node("rsrl_bringup", "env_agent", tmp_path, name="env_agent" + namespace.replace("/", "_"),
+                      ros_args=targeted + ["-r", f"__ns:={namespace}"])
+
+
+def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CARTPOLE, timeout=240,
+                      one_process=False):
+    """Run env + agent (two processes, or one: env_agent) until the agent exits at max_episodes;
+    returns (summaries, checkpoint agents, the agent's output)."""
     from rsrl_agent_node.algorithms import latest_checkpoint, load
     ckpt_dir = tmp_path / f"ckpt{namespace.replace('/', '_')}"
+    agent_params = dict(max_episodes=episodes, checkpoint_dir=str(ckpt_dir), checkpoint_every=0, **agent_params)
     with spinning_node("summary_listener" + namespace.replace("/", "_")) as node:
         summaries = Summaries(node, namespace)
-        env = start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params)
-        agent = start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"),
-                            max_episodes=episodes, checkpoint_dir=str(ckpt_dir), checkpoint_every=0,
-                            **agent_params)
+        if one_process:
+            env = agent = start_env_and_agent(tmp_path, namespace, env_params, agent_params)
+        else:
+            env = start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params)
+            agent = start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"), **agent_params)
         try:
             wait_for(lambda: agent.popen.poll() is not None, timeout, f"the agent to finish {episodes} episodes",
-                     poll=0.2, process=env)
+                     poll=0.2, process=None if one_process else env)
             assert agent.popen.returncode == 0, agent.output[-3000:]
             assert "FATAL" not in agent.output and "Traceback" not in agent.output, agent.output[-3000:]
             wait_for(lambda: len(summaries) >= episodes, 30, "every episode summary")  # 10 s timed out once on a loaded machine
@@ -158,6 +171,19 @@ def test_r_ac_over_topics_equals_local_loop(tmp_path):
     assert [s.episode_return for s in summaries] == [r.episode_return for r in records]
     assert int(over_topics.updates_done[0]) == sum(r.length for r in records)  # one update per step
     _assert_same_parameters(over_topics, in_process)
+
+
+def test_r_ac_in_one_process_equals_local_loop(tmp_path):
+    """env_agent (both nodes in one process) is the same loop over the same topics: same run."""
+    hyper = dict(beta=-0.001, gamma=0.99, lr_actor=0.002, lr_critic=0.002)
+    episodes = 15
+    summaries, in_one_process, output = train_over_topics(
+        tmp_path, "/rac_one", episodes, dict(algorithm="r_ac", seed=5, **hyper), env_params=dict(CARTPOLE, seed=5),
+        one_process=True)
+    records, in_process = train_in_process("r_ac", episodes, 5, **hyper)
+    assert [s.episode_return for s in summaries] == [r.episode_return for r in records]
+    _assert_same_parameters(in_one_process, in_process)
+    assert re.search(r"rsrl_env\]: shutting down after \d+ steps", output), output[-2000:]   # the env too
 
 
 def test_resumes_from_checkpoint_after_sigkill(tmp_path):

@@ -300,6 +300,37 @@ def test_training_and_parameters_under_either_executor(tmp_path, executor):
         assert "shutting down" in out and "Traceback" not in out and "terminate called" not in out, out[-2000:]
 
 
+def test_env_and_agent_in_one_process(tmp_path):
+    """`ros2 run rsrl_bringup env_agent`: the two nodes in one process, each with its own parameters
+    (`-p NODE:name:=value`, under a namespace too) and its own `ros2 param` services; Ctrl-C ends both."""
+    namespace = "/one_process"
+    pair = Typed([ROS2, "run", "rsrl_bringup", "env_agent", "--ros-args", "-r", f"__ns:={namespace}",
+                  "-p", "seed:=3", "-p", "rsrl_env:num_envs:=2", "-p", f"rsrl_env:{SHORT_EPISODES}",
+                  "-p", "rsrl_agent:mode:=eval"], tmp_path / "pair.log")
+    env, agent = f"{namespace}/rsrl_env", f"{namespace}/rsrl_agent"
+    try:
+        pair.wait_for_output(r"mode eval; fresh weights", timeout=90)
+        wait_for_nodes(env, agent)
+        assert param_get(env, "num_envs") == "Integer value is: 2"
+        assert param_get(env, "mode") == "String value is: lockstep"     # `mode` went to the agent only
+        assert param_get(agent, "mode") == "String value is: eval"
+        assert param_get(env, "seed") == param_get(agent, "seed") == "Integer value is: 3"   # to both
+        refused = param_set(env, "pole_length", "9")
+        assert refused.startswith("Setting parameter failed") and "out of range" in refused, refused
+        assert param_get(env, "pole_length") == "Double value is: 0.5"
+        assert param_set(env, "pole_length", "0.7") == "Set parameter successful"
+        pair.wait_for_output(r"pole_length 0.7 m from the next episode on", timeout=10)
+        step = ros2("topic", "echo", "--once", f"{namespace}/env/step").stdout
+        assert "pole_length:\n- 0.7\n- 0.7" in step, step[-1500:]   # the loop runs on, with the new length
+    finally:
+        code = pair.ctrl_c()
+    out = pair.output
+    assert code == 0, out[-3000:]
+    assert re.search(r"rsrl_agent\]: shutting down: 0 training episodes.*published: [1-9]\d* action entries", out), out[-2000:]
+    assert re.search(r"rsrl_env\]: shutting down after [1-9]\d* steps.*dropped actions: none", out), out[-2000:]
+    assert "Traceback" not in out and "FATAL" not in out, out[-3000:]
+
+
 @pytest.mark.parametrize("package, executable, parameters, message", [
     ("rsrl_env_node", "env_node", ["num_envs:=0"], "error: parameter num_envs must be within [1, 4096], got 0"),
     ("rsrl_env_node", "env_node", ["pole_length:=abc"], "error: parameter pole_length must be a number, got 'abc'"),
@@ -314,6 +345,12 @@ def test_training_and_parameters_under_either_executor(tmp_path, executor):
      "error: parameter report_period must be within [0.05, 3600], got 0.0"),
     ("rsrl_eval_node", "eval_node", ["executor:=fast"],
      "error: parameter executor must be one of ['single', 'events'], got 'fast'"),
+    ("rsrl_bringup", "env_agent", ["rsrl_env:num_envs:=0"], "error: parameter num_envs must be within [1, 4096], got 0"),
+    ("rsrl_bringup", "env_agent", ["rsrl_agent:executor:=single"],
+     "error: nodes of one process share one executor, but their `executor` parameters differ: "
+     "{'rsrl_env': 'events', 'rsrl_agent': 'single'}"),
+    ("rsrl_bringup", "env_agent", ["rsrl_env:pole_length:=[1"],
+     "error: -p rsrl_env:pole_length:=[1: '[1' is not a YAML value (ROS reads parameter values as YAML)"),
 ])
 def test_bad_start_up_values_give_one_line_and_exit_2(package, executable, parameters, message):
     args = ["run", package, executable, "--ros-args"]

@@ -15,6 +15,7 @@
   <exec_depend>rsrl_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

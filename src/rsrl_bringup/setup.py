@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "rsrl = rsrl_bringup.cli:main",
+            "env_agent = rsrl_bringup.env_agent:main",
         ],
     },
 )

@@ -7,7 +7,8 @@ is taken, and surface there as a RuntimeError), the spin loop sees it within SPI
 the node gets `on_shutdown()` while its context is still valid, then the executor, the node and
 rclpy are shut down in that order; the exit code is 0 (a node that stops itself -- request_exit(code)
 from a callback, SystemExit(code) while starting -- exits with that code). The handler is installed even if SIGINT was inherited as
-ignored (a background job of a non-interactive shell), as rclpy's own would be.
+ignored (a background job of a non-interactive shell), as rclpy's own would be. run_together()
+does the same for several nodes in one process (`ros2 run rsrl_bringup env_agent`).
 
 Every node gets a read-only `executor` parameter: 'events' (rclpy's experimental EventsExecutor,
 which is woken per event by the middleware) or 'single' (rclpy's SingleThreadedExecutor, which
@@ -69,18 +70,28 @@ def declare_executor_parameter(node) -> str:
 
 
 def run(node_factory, args=None) -> int:
+    """Spin the node node_factory() makes until Ctrl-C, SIGTERM or request_exit(); its exit code."""
+    return run_together([node_factory], args)
+
+
+def run_together(node_factories, args=None) -> int:
+    """Several nodes in one process, spun by one executor (made in this order, shut down in the
+    reverse order). In a lockstep loop, a message between two nodes of one process is handed
+    over inside the process and no process waits for another to wake up (bench_ros_loop.py)."""
     global _stop_requested, _exit_code
     _stop_requested, _exit_code = False, None
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
-    node = None
+    nodes: list = []
     executor = None
     code = 0
     try:
-        node = node_factory()
-        executor = make_executor(declare_executor_parameter(node))
-        executor.add_node(node)
+        for factory in node_factories:
+            nodes.append(factory())
+        executor = make_executor(_one_executor_kind(nodes))
+        for node in nodes:
+            executor.add_node(node)
         while rclpy.ok() and not _stop_requested:
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
         if _exit_code is not None:
@@ -93,17 +104,25 @@ def run(node_factory, args=None) -> int:
             print(f"error: {stop.code}", flush=True)
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut the cleanup
-        if node is not None:
+        for node in reversed(nodes):
             shutdown = getattr(node, "on_shutdown", None)
             if shutdown is not None:
                 shutdown()
         # Teardown in order, each before what it uses: the executor (its guard conditions live
-        # in the context), the node (its DDS entities), then the context. Leaving the executor
+        # in the context), the nodes (their DDS entities), then the context. Leaving the executor
         # to the garbage collector at interpreter exit can destroy its guard conditions after
         # the context is gone.
         if executor is not None:
             executor.shutdown()
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _one_executor_kind(nodes) -> str:
+    kinds = {node.get_name(): declare_executor_parameter(node) for node in nodes}
+    if len(set(kinds.values())) > 1:
+        raise SystemExit(f"nodes of one process share one executor, but their `executor` parameters "
+                         f"differ: {kinds}")
+    return next(iter(kinds.values()))
