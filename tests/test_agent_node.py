@@ -186,6 +186,42 @@ def test_r_ac_in_one_process_equals_local_loop(tmp_path):
     assert re.search(r"rsrl_env\]: shutting down after \d+ steps", output), output[-2000:]   # the env too
 
 
+FIRST_COMPARED = 2   # the listener may match the agent after its first summaries went out
+
+
+def eval_episodes(tmp_path, namespace, one_process, per_env=10):
+    """(env_id, episode) -> (return, length, pole length) of `per_env` eval episodes of each of
+    8 environments (fresh weights, seed 2, pole lengths drawn per episode)."""
+    env_params = dict(CARTPOLE, seed=2, num_envs=8, pole_length_range=[0.3, 0.8])
+    agent_params = dict(mode="eval", seed=2, log_every=1000000)
+    with spinning_node("eval_listener" + namespace.replace("/", "_")) as node:
+        summaries = Summaries(node, namespace)
+        if one_process:
+            processes = [start_env_and_agent(tmp_path, namespace, env_params, agent_params)]
+        else:
+            processes = [start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params),
+                         start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"), **agent_params)]
+
+        def episodes():
+            return {(s.env_id, s.episode): (s.episode_return, s.length, s.pole_length)
+                    for s in summaries.snapshot() if FIRST_COMPARED <= s.episode < FIRST_COMPARED + per_env}
+        try:
+            wait_for(lambda: len(episodes()) == 8 * per_env, 120, f"{per_env} eval episodes of each environment",
+                     poll=0.2, process=processes[0])
+        finally:
+            for process in processes:
+                process.interrupt()
+    return episodes()
+
+
+def test_eval_in_one_process_equals_two_processes(tmp_path):
+    """The frozen policy's answers do not depend on the layout: the same episodes, one by one."""
+    apart = eval_episodes(tmp_path, "/eval_apart", one_process=False)
+    together = eval_episodes(tmp_path, "/eval_together", one_process=True)
+    assert together == apart
+    assert len({length for _, _, length in apart.values()}) > 40   # lengths drawn per episode
+
+
 def test_resumes_from_checkpoint_after_sigkill(tmp_path):
     from rsrl_agent_node.algorithms import latest_checkpoint, load
     ns, ckpt = "/resume", tmp_path / "ckpt"

@@ -171,3 +171,4 @@ def test_launcher_wait_gives_up_with_a_reason():
     launcher.say = said.append
     assert launcher.wait("eval", give_up=lambda: "the evaluator refused the sweep") == 1
     assert said == ["[rsrl] the evaluator refused the sweep; stopping the graph"]
+

@@ -46,6 +46,33 @@ def test_launch_train_runs_to_completion(tmp_path):
     assert list((tmp_path / "ckpt").glob("agent_*.pt"))
 
 
+def test_one_process_graph_targets_each_parameter_to_its_node():
+    from rsrl_bringup.launch_graph import apply_overrides, command_line, in_one_process, train_graph
+    graph = train_graph(algorithm="r_ac", beta=-0.001, episodes=40, evaluate=True)
+    apply_overrides(graph, ["agent:lr_actor:=0.005", "env:num_envs:=1"])
+    pair, evaluator = in_one_process(graph)
+    assert (pair.key, pair.package, pair.executable, evaluator.key) == ("env+agent", "rsrl_bringup", "env_agent", "eval")
+    args = command_line(pair, "/ns")
+    assert args[0].endswith("/lib/rsrl_bringup/env_agent")
+    for rule in ("rsrl_env:mode:=lockstep", "rsrl_agent:mode:=train", "rsrl_agent:lr_actor:=0.005",
+                 "rsrl_agent:beta:=-0.001", "rsrl_env:seed:=0", "rsrl_agent:seed:=0"):
+        assert args[args.index(rule) - 1] == "-p", (rule, args)
+    assert args[-2:] == ["-r", "__ns:=/ns"]
+
+
+def test_launch_train_in_one_process(tmp_path):
+    run = rsrl(tmp_path, "--episodes", "5", "--namespace", "/launch_one", "--one-process", "-p", "agent:log_every:=1",
+               name="rsrl_one")
+    wait_for(lambda: not run.alive(), 120, "rsrl launch --one-process to finish 5 episodes", poll=0.2)
+    out = run.output
+    assert run.popen.returncode == 0, out[-3000:]
+    assert "[rsrl] starting env+agent:" in out and "train episode 5:" in out, out[-3000:]
+    assert "[rsrl] training 5/5 episodes (100%), mean return" in out, out[-3000:]
+    assert "launch_one.rsrl_agent" in out and "launch_one.rsrl_env" in out   # both nodes, own names
+    assert "[rsrl] env+agent finished with exit code 0" in out, out[-3000:]
+    assert "shutting down after" in out and "Traceback" not in out, out[-3000:]
+
+
 def test_ctrl_c_stops_every_child(tmp_path):
     run = rsrl(tmp_path, "--episodes", "1000000", "--namespace", "/launch_int", "-p", "agent:log_every:=1",
                name="rsrl_int")

@@ -377,6 +377,21 @@ def test_ros2_launch_trains_to_completion_and_ends_with_the_agent(tmp_path):
     assert "Traceback" not in out
 
 
+def test_ros2_launch_in_one_process(tmp_path):
+    launch = Typed([ROS2, "launch", "rsrl_bringup", "train.launch.py", "episodes:=5", SHORT_EPISODES,
+                    "namespace:=/launched_one", "one_process:=true"], tmp_path / "launch.log")
+    try:
+        code = launch.popen.wait(120)
+    finally:
+        launch.ctrl_c()
+    out = launch.output
+    assert code == 0, out[-3000:]
+    assert "launched_one.rsrl_agent]: training finished after 5 episodes; exiting" in out, out[-3000:]
+    assert "launched_one.rsrl_env]: CartPole x1, lockstep" in out, out[-3000:]
+    assert re.search(r"\[env_agent-\d\]: process has finished cleanly", out), out[-2000:]
+    assert "Traceback" not in out
+
+
 def test_ctrl_c_stops_a_launched_graph_cleanly(tmp_path):
     launch = Typed([ROS2, "launch", "rsrl_bringup", "train.launch.py", "episodes:=100000",
                     SHORT_EPISODES, "namespace:=/interrupted"], tmp_path / "launch.log")

@@ -1,6 +1,7 @@
 """ROS 2 launch file of the training graph (`make setup` installs `ros2 launch`; see the README):
 
     ros2 launch rsrl_bringup train.launch.py env:=CartPole algorithm:=r_ac beta:=-0.001 episodes:=1000   # R-AC reaches the cap after ~550 episodes (README "R-AC")
+    ros2 launch rsrl_bringup train.launch.py one_process:=true   # env and agent nodes in one process
 
 The nodes and their parameters come from rsrl_bringup.launch_graph.train_graph(), the same
 description `rsrl launch train` uses. The launch ends when the agent exits after its episodes.
@@ -12,7 +13,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from rsrl_bringup.launch_graph import train_graph
+from rsrl_bringup.launch_graph import agent_key, in_one_process, ros_value, train_graph
 
 ARGUMENTS = {
     "env": ("CartPole", "CartPole or Acrobot"),
@@ -24,6 +25,7 @@ ARGUMENTS = {
     "eval": ("false", "also start the evaluator node"),
     "checkpoint_dir": ("", "agent checkpoint directory (empty: none)"),
     "namespace": ("", "namespace of the whole graph, e.g. /run1"),
+    "one_process": ("false", "run the env and agent nodes in one process (rsrl_bringup env_agent)"),
 }
 
 
@@ -34,12 +36,20 @@ def _nodes(context):
                         max_episode_steps=int(value["max_episode_steps"]),
                         evaluate=value["eval"].lower() in ("1", "true", "yes"),
                         checkpoint_dir=value["checkpoint_dir"])
+    if value["one_process"].lower() in ("1", "true", "yes"):
+        graph = in_one_process(graph)
     actions = []
     for spec in graph:
-        node = Node(package=spec.package, executable=spec.executable, name=spec.name,
-                    namespace=value["namespace"], parameters=[spec.parameters], output="screen")
+        if "+" in spec.name:   # several nodes in one process: each keeps its name, and gets its
+            # parameters as -p NODE:name:=value (a parameters file would give them to every node)
+            node = Node(package=spec.package, executable=spec.executable, namespace=value["namespace"],
+                        ros_arguments=[a for name, v in spec.parameters.items() for a in ("-p", f"{name}:={ros_value(v)}")],
+                        output="screen")
+        else:
+            node = Node(package=spec.package, executable=spec.executable, name=spec.name,
+                        namespace=value["namespace"], parameters=[spec.parameters], output="screen")
         actions.append(node)
-        if spec.key == "agent":
+        if spec.key == agent_key(graph):
             actions.append(RegisterEventHandler(OnProcessExit(
                 target_action=node, on_exit=[EmitEvent(event=Shutdown(reason="agent finished"))])))
     return actions

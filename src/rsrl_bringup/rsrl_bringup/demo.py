@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from rsrl_bringup.launch_graph import ALGORITHMS, Launcher, NodeSpec, apply_overrides
+from rsrl_bringup.launch_graph import ALGORITHMS, Launcher, NodeSpec, apply_overrides, in_one_process
 
 DEFAULT_LENGTHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
 SPIN_TIMEOUT = 0.1  # s: how soon the watcher's spin thread notices close()
@@ -210,6 +210,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--bag-dir", default="bags", help="where the evaluator writes the bag and report")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",
                         help="set a parameter of one node (env, agent, eval)")
+    parser.add_argument("--one-process", action="store_true",
+                        help="run the env and agent nodes in one process (rsrl_bringup env_agent): the same "
+                             "nodes, topics and results, a faster lockstep loop")
 
 
 def main(args) -> int:
@@ -217,6 +220,8 @@ def main(args) -> int:
     bag_dir.mkdir(parents=True, exist_ok=True)
     graph = demo_graph(args)
     apply_overrides(graph, args.overrides)
+    if args.one_process:
+        graph = in_one_process(graph)
     started_at = time.time()
     log_path = bag_dir / f"demo_{time.strftime('%Y%m%d-%H%M%S')}.log"
     launcher = Launcher(graph, episodes=args.train_episodes, echo=_worth_showing, log_path=log_path)

@@ -5,8 +5,9 @@ For setups without `ros2 launch`. Progress lines come from the agent's EpisodeSu
 (ament index -> <prefix>/lib/<pkg>/<exe>) and started with
 `--ros-args -p name:=value ... [-r __ns:=NAMESPACE]`. Every output line of a child is prefixed
 with its name. `rsrl launch train` exits when the agent has trained its episodes (the agent node
-exits by itself at max_episodes), with the agent's exit code. Ctrl-C (or SIGTERM) stops every
-child: SIGINT to each, a grace period, then SIGKILL for stragglers -- no orphans.
+exits by itself at max_episodes), with the agent's exit code. With --one-process the env and
+agent nodes run in one process (`rsrl_bringup env_agent`, in_one_process()). Ctrl-C (or SIGTERM)
+stops every child: SIGINT to each, a grace period, then SIGKILL for stragglers -- no orphans.
 
 The graph itself (which nodes, which parameters) is `train_graph()`, shared with the ROS 2
 launch file share/rsrl_bringup/launch/train.launch.py.
@@ -60,6 +61,25 @@ def train_graph(env: str = "CartPole", algorithm: str = "r_reinforce", beta: flo
     if evaluate:
         graph.append(NodeSpec("eval", "rsrl_eval_node", "eval_node", "rsrl_eval", {}))
     return graph
+
+
+ONE_PROCESS_KEY = "env+agent"
+
+
+def in_one_process(graph: List[NodeSpec]) -> List[NodeSpec]:
+    """The graph with its env and agent nodes in one process (`ros2 run rsrl_bringup env_agent`):
+    the same two nodes, each parameter given to its node as `-p rsrl_env:name:=value` /
+    `-p rsrl_agent:name:=value`. Apply -p overrides (apply_overrides) before this."""
+    by_key = {spec.key: spec for spec in graph}
+    pair = [by_key["env"], by_key["agent"]]
+    merged = NodeSpec(ONE_PROCESS_KEY, "rsrl_bringup", "env_agent", "+".join(s.name for s in pair),
+                      {f"{spec.name}:{name}": value for spec in pair for name, value in spec.parameters.items()})
+    return [merged] + [spec for spec in graph if spec.key not in ("env", "agent")]
+
+
+def agent_key(graph: List[NodeSpec]) -> str:
+    """The key of the process the agent runs in."""
+    return ONE_PROCESS_KEY if any(spec.key == ONE_PROCESS_KEY for spec in graph) else "agent"
 
 
 def ros_value(value) -> str:
@@ -292,6 +312,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--eval", dest="evaluate", action=argparse.BooleanOptionalAction, default=False,
                         help="also start the evaluator node")
     parser.add_argument("--checkpoint-dir", default="", help="agent checkpoints (resume on restart)")
+    parser.add_argument("--one-process", action="store_true",
+                        help="run the env and agent nodes in one process (rsrl_bringup env_agent): the same "
+                             "nodes and topics, a faster lockstep loop")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",
                         help="set a parameter of one node (NODE: env, agent, eval), e.g. -p agent:lr_actor:=0.005")
     parser.add_argument("--print", dest="print_only", action="store_true",
@@ -307,6 +330,8 @@ def main(args) -> int:
                         seed=args.seed, max_episode_steps=args.max_episode_steps,
                         evaluate=args.evaluate, checkpoint_dir=args.checkpoint_dir)
     apply_overrides(graph, args.overrides)
+    if args.one_process:
+        graph = in_one_process(graph)
     if args.print_only:
         for spec in graph:
             print(" ".join(command_line(spec, args.namespace)))
@@ -318,7 +343,7 @@ def main(args) -> int:
     code = 130
     try:
         launcher.start()
-        code = launcher.wait("agent")
+        code = launcher.wait(agent_key(graph))
     except KeyboardInterrupt:
         launcher.say("[rsrl] interrupted: stopping every node")
         code = 130
