@@ -300,11 +300,12 @@ def ros_training(algorithm: str, episodes: int, params: dict, seed: int, executo
                        agent_params, lambda s: len(s) >= episodes, layout)
     if len(summaries) < 3:
         raise RuntimeError(f"{algorithm}: only {len(summaries)} episode summaries arrived")
-    lengths = [m.length for _, m in summaries]
+    lengths = [m.length for _, m in summaries][:episodes]
     steps = sum(lengths[1:])                       # the episodes after the first summary
     seconds = summaries[-1][0] - summaries[0][0]
     round_trips = steps + len(lengths) - 1         # + the answered final entry of each episode
-    return {"executor": executor, "layout": layout, "episodes": len(lengths), "steps": steps, "seconds": seconds,
+    return {"executor": executor, "layout": layout, "episodes": len(lengths), "lengths": lengths,
+            "steps": steps, "seconds": seconds,
             "steps_per_s": steps / seconds, "round_trips_per_s": round_trips / seconds}
 
 
@@ -312,16 +313,21 @@ def in_process(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
     import torch
 
     from rsrl_agent_node.algorithms import make_agents
+    from rsrl_agent_node.algorithms.defaults import DEFAULTS
     from rsrl_agent_node.local_loop import run_episodes
     from rsrl_env_node.vector_env import make_vector_env
     torch.set_num_threads(1)
-    agents = make_agents(algorithm, 4, 2, 16, seed=seed, **{k: float(v) for k, v in params.items()})
+    # the agent node's critic width (R-AC: 64), so that both sides run the same agent, the same run
+    critic_hidden = int(DEFAULTS[algorithm]["critic_hidden"]) or None
+    agents = make_agents(algorithm, 4, 2, 16, seed=seed, critic_hidden=critic_hidden,
+                         **{k: float(v) for k, v in params.items()})
     env = make_vector_env("CartPole", num_envs=1, max_episode_steps=200, seed=seed)
     t0 = time.perf_counter()
     records = run_episodes(agents, env, episodes)[0]
     seconds = time.perf_counter() - t0
     steps = sum(r.length for r in records)
-    return {"episodes": episodes, "steps": steps, "seconds": seconds, "steps_per_s": steps / seconds}
+    return {"episodes": episodes, "steps": steps, "seconds": seconds, "steps_per_s": steps / seconds,
+            "lengths": [r.length for r in records]}
 
 
 def target(name, ratio, goal):
@@ -387,6 +393,8 @@ def main() -> int:
                     over_topics = ros_training(algorithm, args.episodes, params, seed=0, executor=executor,
                                                layout=layout)
                     ratio = over_topics["steps_per_s"] / local["steps_per_s"]
+                    # the same seeds, hyperparameters and critic: the same episodes, step for step
+                    over_topics["same_run_as_in_process"] = over_topics["lengths"] == local["lengths"]
                     over_topics["ratio_to_in_process"] = ratio
                     over_topics["ratio_to_ping_pong"] = over_topics["steps_per_s"] / pp1
                     result[algorithm][f"over_topics_{executor}" + ("" if layout == "processes" else f"_{layout}")] \
@@ -400,7 +408,8 @@ def main() -> int:
                     print(f"{algorithm:12s} training over topics (executor {executor}, {LAYOUT_NAMES[layout]}): "
                           f"{over_topics['steps_per_s']:.0f} steps/s = {over_topics['ratio_to_ping_pong']:.2f} x "
                           f"ping-pong; in-process: {local['steps_per_s']:.0f} steps/s (topics / in-process = "
-                          f"{ratio:.3f}); target: {name} >= {goal:g}", flush=True)
+                          f"{ratio:.3f}); target: {name} >= {goal:g}; the same episodes as in-process: "
+                          f"{'yes' if over_topics['same_run_as_in_process'] else 'NO'}", flush=True)
     if not args.no_probes:
         result["cold_probe_us"] = cold_probe()
         spinners = keep_cpus_awake()

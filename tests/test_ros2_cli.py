@@ -349,6 +349,9 @@ def test_env_and_agent_in_one_process(tmp_path):
     ("rsrl_bringup", "env_agent", ["rsrl_agent:executor:=single"],
      "error: nodes of one process share one executor, but their `executor` parameters differ: "
      "{'rsrl_env': 'events', 'rsrl_agent': 'single'}"),
+    ("rsrl_bringup", "env_agent", ["mode:=eval"],
+     "error: -p mode:=eval: `mode` is a parameter of both nodes (lockstep | realtime on rsrl_env, train | eval "
+     "on rsrl_agent): give it to one, as -p rsrl_env:mode:=... or -p rsrl_agent:mode:=..."),
     ("rsrl_bringup", "env_agent", ["rsrl_env:pole_length:=[1"],
      "error: -p rsrl_env:pole_length:=[1: '[1' is not a YAML value (ROS reads parameter values as YAML)"),
 ])

@@ -1,7 +1,8 @@
 """`rsrl demo` (`make demo`): the main job, end to end over ROS topics.
 
 1. starts env_node (CartPole, lockstep, the paper's 200-step cap), agent_node (R-REINFORCE,
-   beta = -0.1, risk-averse) and eval_node as separate processes, as `ros2 run` would;
+   beta = -0.1, risk-averse) and eval_node as separate processes, as `ros2 run` would
+   (--one-process: env and agent in one process, `rsrl_bringup env_agent`);
 2. the agent trains for --train-episodes episodes at the nominal pole length 0.5 m, then
    freezes its policy (after_training = eval);
 3. the demo asks the evaluator for a sweep (its `eval/start_sweep` service): the evaluator sets

@@ -22,7 +22,10 @@ from typing import Dict, List, Tuple
 import yaml
 
 NODE_NAMES = ("rsrl_env", "rsrl_agent")   # the nodes' default names (EnvNode, AgentNode)
+# Parameters both nodes have, with different meanings: a rule for both would be refused by one.
+DIFFERENT_MEANINGS = {"mode": "lockstep | realtime on rsrl_env, train | eval on rsrl_agent"}
 _TARGETED = re.compile(r"([A-Za-z_]\w*):([A-Za-z_][\w.]*):=(.*)", re.S)
+_FOR_BOTH = re.compile(r"([A-Za-z_][\w.]*):=(.*)", re.S)
 
 
 def split_targeted(argv: List[str]) -> Tuple[List[str], Dict[str, dict]]:
@@ -30,6 +33,8 @@ def split_targeted(argv: List[str]) -> Tuple[List[str], Dict[str, dict]]:
 
     Returns the remaining argv (for rclpy.init) and {node name: {parameter: value}}, the value
     read as YAML as rcl reads it. Other rules, and everything outside --ros-args, stay as given.
+    Raises ValueError for a value that is not YAML, and for a rule for both nodes of a name that
+    means different things on each (DIFFERENT_MEANINGS).
     """
     rest: List[str] = []
     targeted: Dict[str, dict] = {name: {} for name in NODE_NAMES}
@@ -43,6 +48,12 @@ def split_targeted(argv: List[str]) -> Tuple[List[str], Dict[str, dict]]:
             in_ros_args = False
         elif in_ros_args and arg in ("-p", "--param") and i + 1 < len(argv):
             match = _TARGETED.fullmatch(argv[i + 1])
+            both = _FOR_BOTH.fullmatch(argv[i + 1])
+            if both and both.group(1) in DIFFERENT_MEANINGS:
+                name = both.group(1)
+                raise ValueError(f"-p {argv[i + 1]}: `{name}` is a parameter of both nodes "
+                                 f"({DIFFERENT_MEANINGS[name]}): give it to one, as "
+                                 f"-p rsrl_env:{name}:=... or -p rsrl_agent:{name}:=...")
             if match and match.group(1) in NODE_NAMES:
                 node, name, text = match.groups()
                 try:
