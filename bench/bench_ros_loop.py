@@ -6,20 +6,22 @@ Measures, on this machine and at this moment (2 shared cores: compare the ratios
      allows); round trips per second -- the ceiling of any lockstep loop over DDS with that
      message -- once spun by rclpy's SingleThreadedExecutor (the reference of the targets) and
      once by its experimental EventsExecutor;
-  2. inference only: env_node + agent_node (mode eval, frozen fresh weights) in separate processes,
-     lockstep, 200-step cap, num_envs N: round trips/s (messages answered) and env-steps/s
-     (N entries answered per round trip), timed between EpisodeSummary messages, with the nodes'
+  2. inference only: env_node + agent_node (mode eval, frozen fresh weights), as two processes
+     and in one (`rsrl_bringup env_agent`), lockstep, 200-step cap, num_envs N: round trips/s
+     (messages answered) and env-steps/s (N entries answered per round trip), counted by the env
+     over --seconds while nothing listens to the loop (ros_inference says how), with the nodes'
      `executor` parameter at each value of --executors;
      targets: round trips >= 1.0 x ping-pong (N = 1), env-steps >= 6 x (N = 8), 40 x (N = 64);
   3. training over topics (R-REINFORCE, R-AC; num_envs 1): steps/s (actions applied) next to the
      same agents in-process (rsrl_agent_node.local_loop) and to the ping-pong of one entry;
      targets: R-REINFORCE >= 0.8 x ping-pong (one round trip per step), R-AC >= 0.5 x in-process;
-  4. two probes of the platform (informative, no target): the agent's eval answer to one message
+  4. probes (informative, no target): the num_envs 64 loop timed by a listener of every
+     EpisodeSummary (what observing costs it); the agent's eval answer to one message
      back to back and after a 0.3 / 1 ms pause (what waiting does to the code that runs next),
      and the ping-pong and the num_envs 1 loop with every CPU kept awake by a nice-19 busy loop
      (how much of a round trip is the waking of idle virtual CPUs).
 Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 40] [--executors single events]
-       [--no-probes] [--json bench/out/ros_loop.json]
+       [--layouts processes one_process] [--no-probes] [--json bench/out/ros_loop.json]
 DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
@@ -27,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -222,15 +225,10 @@ def _exe(pkg, name):
     return str(Path(get_package_prefix(pkg)) / "lib" / pkg / name)
 
 
-def _graph(ns: str, env_params: dict, agent_params: dict, until, layout: str = "processes") -> list:
+def _start(ns: str, env_params: dict, agent_params: dict, layout: str, env_output=subprocess.DEVNULL):
     """Start env + agent under ns (layout 'processes': `env_node` and `agent_node`; 'one_process':
-    `rsrl_bringup env_agent`), collect (time, EpisodeSummary) until until(summaries) is true."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
-    from rsrl_msgs.msg import EpisodeSummary
-
+    `rsrl_bringup env_agent`); returns (env process, agent process), the same one in one process.
+    The agent is started by the caller's start_agent() so that a listener can come up between."""
     def args(params):
         out = ["--ros-args", "-r", f"__ns:={ns}"]
         for k, v in params.items():
@@ -240,40 +238,111 @@ def _graph(ns: str, env_params: dict, agent_params: dict, until, layout: str = "
     if layout == "one_process":   # both nodes' parameters as `-p NODE:name:=value`
         pair = args({}) + [a for k, v in env_params.items() for a in ("-p", f"rsrl_env:{k}:={v}")] \
             + [a for k, v in agent_params.items() for a in ("-p", f"rsrl_agent:{k}:={v}")]
-        env = subprocess.Popen([_exe("rsrl_bringup", "env_agent")] + pair,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    else:
-        env = subprocess.Popen([_exe("rsrl_env_node", "env_node")] + args(env_params),
-                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("bench_listener", context=context)
-    summaries = []
-    node.create_subscription(EpisodeSummary, f"{ns}/{EPISODE_SUMMARY}",
-                             lambda m: summaries.append((time.perf_counter(), m)), STREAM_QOS)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    agent = env if layout == "one_process" else subprocess.Popen(
-        [_exe("rsrl_agent_node", "agent_node")] + args(agent_params),
-        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 600
-        while not until(summaries) and time.monotonic() < deadline and agent.poll() is None:
-            executor.spin_once(timeout_sec=0.1)
+        env = subprocess.Popen([_exe("rsrl_bringup", "env_agent")] + pair, stdout=env_output,
+                               stderr=subprocess.STDOUT, text=True)
+        return env, lambda: env
+    env = subprocess.Popen([_exe("rsrl_env_node", "env_node")] + args(env_params), stdout=env_output,
+                           stderr=subprocess.STDOUT, text=True)
+    return env, lambda: subprocess.Popen([_exe("rsrl_agent_node", "agent_node")] + args(agent_params),
+                                         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+
+
+class _Listener:
+    """A node of this process collecting (arrival time, EpisodeSummary) of namespace ns."""
+
+    def __init__(self, ns: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
+        from rsrl_msgs.msg import EpisodeSummary
+        self.summaries: list = []
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("bench_listener", context=self.context)
+        self.subscription = self.node.create_subscription(
+            EpisodeSummary, f"{ns}/{EPISODE_SUMMARY}", lambda m: self.summaries.append((time.perf_counter(), m)),
+            STREAM_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, until, process, timeout: float = 600) -> None:
+        deadline = time.monotonic() + timeout
+        while not until(self.summaries) and time.monotonic() < deadline and process.poll() is None:
+            self.executor.spin_once(timeout_sec=0.1)
         end = time.monotonic() + 3
-        while not until(summaries) and time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
+        while not until(self.summaries) and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.1)
+
+    def stop_listening(self) -> None:
+        self.node.destroy_subscription(self.subscription)
+
+    def close(self) -> None:
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def _graph(ns: str, env_params: dict, agent_params: dict, until, layout: str = "processes") -> list:
+    """Start env + agent, collect (time, EpisodeSummary) until until(summaries) is true."""
+    env, start_agent = _start(ns, env_params, agent_params, layout)
+    listener = _Listener(ns)
+    agent = start_agent()
+    try:
+        listener.spin_until(until, agent)
     finally:
         for p in {agent, env}:
             _stop(p)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
-    return summaries
+        listener.close()
+    return listener.summaries
 
 
 def ros_inference(n: int, seconds: float, executor: str, layout: str = "processes") -> dict:
-    """Eval-mode loop with num_envs n, timed over `seconds` after the first summaries."""
+    """Eval-mode loop with num_envs n, counted by the env itself over `seconds` while nothing else
+    listens: a listener receiving every EpisodeSummary (2-3 per round trip at num_envs 64) took
+    CPU from the loop on these 2 cores and slowed it by a quarter.
+
+    Start: the first summary of an episode 0 that arrives (every environment starts together, so
+    that episode ended when the env had taken `length` steps); then the listener unsubscribes.
+    End: SIGINT to the env after `seconds`; its shutdown line says how many steps it took (one per
+    round trip)."""
+    import re
+    import tempfile
+    with tempfile.TemporaryFile("w+") as env_log:
+        env, start_agent = _start(f"/bench_eval_{n}", {"max_episode_steps": 200, "num_envs": n, "seed": 0,
+                                                      "executor": executor},
+                                  {"mode": "eval", "seed": 0, "log_every": 1000000, "executor": executor},
+                                  layout, env_output=env_log)
+        listener = _Listener(f"/bench_eval_{n}")
+        agent = start_agent()
+        try:
+            listener.spin_until(lambda got: any(m.episode == 0 for _, m in got), agent, timeout=120)
+            listener.stop_listening()
+            first = [(t, m) for t, m in listener.summaries if m.episode == 0]
+            if not first:
+                raise RuntimeError(f"num_envs {n}: no summary of a first episode arrived")
+            t0, start_round_trips = first[0][0], first[0][1].length
+            time.sleep(max(0.0, t0 + seconds - time.perf_counter()))
+            t1 = time.perf_counter()
+            env.send_signal(signal.SIGINT)
+            env.wait(30)
+        finally:
+            for p in {agent, env}:
+                _stop(p)
+            listener.close()
+        env_log.seek(0)
+        found = re.search(r"rsrl_env\]: shutting down after (\d+) steps", env_log.read())
+    if found is None:
+        raise RuntimeError(f"num_envs {n}: the env did not report its steps")
+    round_trips = int(found.group(1)) - start_round_trips
+    return {"num_envs": n, "executor": executor, "layout": layout, "seconds": t1 - t0, "round_trips": round_trips,
+            "env_steps_per_s": round_trips * n / (t1 - t0), "round_trips_per_s": round_trips / (t1 - t0)}
+
+
+def ros_inference_observed(n: int, seconds: float, executor: str, layout: str) -> dict:
+    """The same loop timed by a listener that receives every EpisodeSummary (this benchmark's
+    method until the listener's own cost showed): what listening does to the loop."""
     state = {}
 
     def until(summaries):
@@ -281,14 +350,15 @@ def ros_inference(n: int, seconds: float, executor: str, layout: str = "processe
             state["t0"] = summaries[0][0]
         return bool(summaries) and summaries[-1][0] - state["t0"] >= seconds
 
-    summaries = _graph(f"/bench_eval_{n}", {"max_episode_steps": 200, "num_envs": n, "seed": 0, "executor": executor},
+    summaries = _graph(f"/bench_observed_{n}", {"max_episode_steps": 200, "num_envs": n, "seed": 0,
+                                                "executor": executor},
                        {"mode": "eval", "seed": 0, "log_every": 1000000, "executor": executor}, until, layout)
     if len(summaries) < 3:
         raise RuntimeError(f"num_envs {n}: only {len(summaries)} episode summaries arrived")
     t0, t1 = summaries[0][0], summaries[-1][0]
     # every entry of every episode finished inside the window was answered: its actions + the final entry
     entries = sum(m.length + 1 for _, m in summaries[1:])
-    return {"num_envs": n, "executor": executor, "layout": layout, "episodes": len(summaries) - 1, "seconds": t1 - t0,
+    return {"num_envs": n, "executor": executor, "layout": layout, "summaries_per_s": (len(summaries) - 1) / (t1 - t0),
             "env_steps_per_s": entries / (t1 - t0), "round_trips_per_s": entries / n / (t1 - t0)}
 
 
@@ -411,6 +481,12 @@ def main() -> int:
                           f"{ratio:.3f}); target: {name} >= {goal:g}; the same episodes as in-process: "
                           f"{'yes' if over_topics['same_run_as_in_process'] else 'NO'}", flush=True)
     if not args.no_probes:
+        observed = ros_inference_observed(64, args.seconds, "events", "one_process")
+        as_is = result["inference"].get("64_events_one_process", {}).get("env_steps_per_s")
+        result["listened_to"] = observed
+        print(f"listened to (num_envs 64, events, one process; a listener receives all "
+              f"{observed['summaries_per_s']:.0f} EpisodeSummary messages/s): {observed['env_steps_per_s']:.0f} env-steps/s"
+              + (f" = {observed['env_steps_per_s'] / as_is:.2f} x the same loop unobserved" if as_is else ""), flush=True)
         result["cold_probe_us"] = cold_probe()
         spinners = keep_cpus_awake()
         try:

@@ -331,7 +331,7 @@ class OnlineAgent:
             if acting.any():
                 actions[acting] = self.frozen.act_many(x.env_id[acting], x.observation[acting])
                 self.steps += int(acting.sum())
-        records = [self._eval_record(x, i, rows[i]) for i in np.flatnonzero(done & synced)]   # seen from step 0
+        records = self._eval_records(x, np.flatnonzero(done & synced), rows)   # episodes seen from step 0
         if reason is None:   # no duplicates among them: every entry is answered
             table.answered(rows, x.episode, x.step, actions, done, synced)
         else:
@@ -357,15 +357,21 @@ class OnlineAgent:
         synced = kind in ("start", "next")
         if x.terminated[0] or x.truncated[0]:
             sync.answered(e, t, 0, done=True, synced=synced)
-            return np.zeros(1, dtype=np.int64), ([self._eval_record(x, 0, row)] if synced else [])
+            return np.zeros(1, dtype=np.int64), (self._eval_records(x, [0], [row]) if synced else [])
         actions = self.frozen.act_many(x.env_id, x.observation)
         self.steps += 1
         sync.answered(e, t, int(actions[0]), done=False, synced=synced)
         return actions, []
 
-    def _eval_record(self, x: StepArrays, i, row) -> EpisodeRecord:
-        """The record of the episode that entry i of x ended (its sums are in the table's row)."""
-        table = self.eval_table
-        return EpisodeRecord(int(x.env_id[i]), int(x.episode[i]), float(table.total[row]),
-                             float(table.discounted[row]), self.gamma, int(table.length[row]),
-                             bool(x.terminated[i]), float(table.pole_length[row]), self.training_episodes)
+    def _eval_records(self, x: StepArrays, entries, rows) -> List[EpisodeRecord]:
+        """The records of the episodes that these entries of x ended (their sums are in the
+        table's rows; rows[i] is entry i's row)."""
+        if len(entries) == 0:
+            return []
+        table, trained = self.eval_table, self.training_episodes
+        at = np.asarray(rows)[entries]
+        return [EpisodeRecord(env_id, episode, total, discounted, self.gamma, length, terminated, pole_length, trained)
+                for env_id, episode, total, discounted, length, terminated, pole_length in zip(
+                    x.env_id[entries].tolist(), x.episode[entries].tolist(), table.total[at].tolist(),
+                    table.discounted[at].tolist(), table.length[at].tolist(), x.terminated[entries].tolist(),
+                    table.pole_length[at].tolist())]
