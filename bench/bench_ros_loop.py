@@ -35,6 +35,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from statistics import median
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 from rsrl_common.dds_domain import claim_for_session  # noqa: E402  (env.sh puts it on the path)
@@ -415,6 +416,8 @@ def main() -> int:
     parser.add_argument("--layouts", nargs="+", default=list(LAYOUTS), choices=LAYOUTS,
                         help="processes: env_node and agent_node as two processes; one_process: both in "
                              "`rsrl_bringup env_agent`")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="measure each figure and its reference this many times, close together; medians count")
     parser.add_argument("--no-training", action="store_true")
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
     parser.add_argument("--no-probes", action="store_true", help="skip the cold-start and awake-CPU probes")
@@ -426,21 +429,36 @@ def main() -> int:
     result = {"machine_note": "2 shared cores; figures vary with load, ratios are the point",
               "ping_pong": {}, "inference": {}, "targets": []}
     goals = {1: 1.0, 8: 6.0, 64: 40.0}
+    # The speed of these virtual CPUs drifts by tens of percent within minutes, so a figure and its
+    # reference are measured close together, --repeats times, and the median of the ratios counts.
     for n in args.sizes:
         trips = args.round_trips if n < 64 else args.round_trips // 2
-        pp = {(kind, layout): ping_pong(n, trips, kind, layout) for layout in LAYOUTS for kind in EXECUTORS}
+        repeats = []
+        for _ in range(args.repeats):
+            pp = {(kind, layout): ping_pong(n, trips, kind, layout) for layout in LAYOUTS for kind in EXECUTORS}
+            loops = {(executor, layout): ros_inference(n, args.seconds, executor, layout)
+                     for layout in args.layouts for executor in args.executors}
+            repeats.append((pp, loops))
+        pp_median = {key: median(pp[key] for pp, _ in repeats) for key in repeats[0][0]}
         result["ping_pong"][str(n)] = {f"{kind}_round_trips_per_s" if layout == "processes"
-                                       else f"{kind}_{layout}_round_trips_per_s": v for (kind, layout), v in pp.items()}
-        print(f"num_envs {n:3d}: ping-pong {pp['single', 'processes']:6.0f} round trips/s (SingleThreadedExecutor, "
-              f"the reference), {pp['events', 'processes']:6.0f} (EventsExecutor); in one process "
-              f"{pp['single', 'one_process']:6.0f} and {pp['events', 'one_process']:6.0f}", flush=True)
-        reference = pp["single", "processes"]
+                                       else f"{kind}_{layout}_round_trips_per_s": v
+                                       for (kind, layout), v in pp_median.items()}
+        print(f"num_envs {n:3d}: ping-pong {pp_median['single', 'processes']:6.0f} round trips/s "
+              f"(SingleThreadedExecutor, the reference), {pp_median['events', 'processes']:6.0f} (EventsExecutor); "
+              f"in one process {pp_median['single', 'one_process']:6.0f} and {pp_median['events', 'one_process']:6.0f} "
+              f"(medians of {args.repeats})", flush=True)
         for layout in args.layouts:
             for executor in args.executors:
-                inf = ros_inference(n, args.seconds, executor, layout)
-                inf["ratio_to_ping_pong"] = inf["env_steps_per_s"] / reference
-                inf["ratio_to_events_ping_pong"] = inf["env_steps_per_s"] / pp["events", "processes"]
-                inf["ratio_to_same_layout_ping_pong"] = inf["env_steps_per_s"] / pp[executor, layout]
+                runs = [loops[executor, layout] for _, loops in repeats]
+                ratios = [run["env_steps_per_s"] / pp["single", "processes"] for run, (pp, _) in zip(runs, repeats)]
+                inf = {"num_envs": n, "executor": executor, "layout": layout, "runs": runs,
+                       "round_trips_per_s": median(r["round_trips_per_s"] for r in runs),
+                       "env_steps_per_s": median(r["env_steps_per_s"] for r in runs),
+                       "ratios_to_ping_pong": ratios, "ratio_to_ping_pong": median(ratios),
+                       "ratio_to_events_ping_pong": median(
+                           r["env_steps_per_s"] / pp["events", "processes"] for r, (pp, _) in zip(runs, repeats)),
+                       "ratio_to_same_layout_ping_pong": median(
+                           r["env_steps_per_s"] / pp[executor, layout] for r, (pp, _) in zip(runs, repeats))}
                 result["inference"][f"{n}_{executor}" + ("" if layout == "processes" else f"_{layout}")] = inf
                 goal = goals.get(n, 0.8 * n)
                 label = "round trips" if n == 1 else "env-steps"
@@ -449,37 +467,49 @@ def main() -> int:
                     inf["ratio_to_ping_pong"], goal))
                 print(f"  env+agent (eval, executor {executor}, {LAYOUT_NAMES[layout]}): "
                       f"{inf['round_trips_per_s']:6.0f} round trips/s = {inf['env_steps_per_s']:7.0f} env-steps/s = "
-                      f"{inf['ratio_to_ping_pong']:.2f} x ping-pong (target {goal:g}); "
-                      f"{inf['ratio_to_events_ping_pong']:.2f} x the EventsExecutor ping-pong; "
-                      f"{inf['ratio_to_same_layout_ping_pong']:.2f} x the ping-pong of the same executor and layout",
-                      flush=True)
+                      f"{inf['ratio_to_ping_pong']:.2f} x ping-pong (target {goal:g}; each repeat: "
+                      f"{', '.join(f'{r:.2f}' for r in ratios)}); {inf['ratio_to_events_ping_pong']:.2f} x the "
+                      f"EventsExecutor ping-pong; {inf['ratio_to_same_layout_ping_pong']:.2f} x the ping-pong of the "
+                      f"same executor and layout", flush=True)
     if not args.no_training:
-        pp1 = result["ping_pong"].get("1", {}).get("single_round_trips_per_s") or ping_pong(1, args.round_trips)
         for algorithm, params in CONFIGS.items():
-            local = in_process(algorithm, args.episodes, params, seed=0)
-            result[algorithm] = {"in_process": local}
+            repeats = []
+            for _ in range(args.repeats):
+                local = in_process(algorithm, args.episodes, params, seed=0)
+                pp1 = ping_pong(1, args.round_trips)
+                over = {(executor, layout): ros_training(algorithm, args.episodes, params, seed=0, executor=executor,
+                                                         layout=layout)
+                        for layout in args.layouts for executor in args.executors}
+                repeats.append((local, pp1, over))
+            result[algorithm] = {"in_process": {"runs": [local for local, _, _ in repeats],
+                                                "steps_per_s": median(local["steps_per_s"] for local, _, _ in repeats)},
+                                 "ping_pong_round_trips_per_s": median(pp1 for _, pp1, _ in repeats)}
             for layout in args.layouts:
                 for executor in args.executors:
-                    over_topics = ros_training(algorithm, args.episodes, params, seed=0, executor=executor,
-                                               layout=layout)
-                    ratio = over_topics["steps_per_s"] / local["steps_per_s"]
+                    runs = [over[executor, layout] for _, _, over in repeats]
+                    to_local = [run["steps_per_s"] / local["steps_per_s"] for run, (local, _, _) in zip(runs, repeats)]
+                    to_pp = [run["steps_per_s"] / pp1 for run, (_, pp1, _) in zip(runs, repeats)]
                     # the same seeds, hyperparameters and critic: the same episodes, step for step
-                    over_topics["same_run_as_in_process"] = over_topics["lengths"] == local["lengths"]
-                    over_topics["ratio_to_in_process"] = ratio
-                    over_topics["ratio_to_ping_pong"] = over_topics["steps_per_s"] / pp1
+                    same = all(run["lengths"] == local["lengths"] for run, (local, _, _) in zip(runs, repeats))
+                    over_topics = {"executor": executor, "layout": layout, "runs": runs,
+                                   "steps_per_s": median(r["steps_per_s"] for r in runs),
+                                   "ratio_to_in_process": median(to_local), "ratios_to_in_process": to_local,
+                                   "ratio_to_ping_pong": median(to_pp), "ratios_to_ping_pong": to_pp,
+                                   "same_run_as_in_process": same}
                     result[algorithm][f"over_topics_{executor}" + ("" if layout == "processes" else f"_{layout}")] \
                         = over_topics
                     if algorithm == "r_reinforce":
-                        name, value, goal = "training topics vs ping-pong", over_topics["ratio_to_ping_pong"], 0.8
+                        name, ratios, goal = "training topics vs ping-pong", to_pp, 0.8
                     else:
-                        name, value, goal = "training topics vs in-process", ratio, 0.5
+                        name, ratios, goal = "training topics vs in-process", to_local, 0.5
                     result["targets"].append(target(
-                        f"ros_loop: {algorithm} {name} (nodes: {executor}, {LAYOUT_NAMES[layout]})", value, goal))
+                        f"ros_loop: {algorithm} {name} (nodes: {executor}, {LAYOUT_NAMES[layout]})", median(ratios), goal))
                     print(f"{algorithm:12s} training over topics (executor {executor}, {LAYOUT_NAMES[layout]}): "
                           f"{over_topics['steps_per_s']:.0f} steps/s = {over_topics['ratio_to_ping_pong']:.2f} x "
-                          f"ping-pong; in-process: {local['steps_per_s']:.0f} steps/s (topics / in-process = "
-                          f"{ratio:.3f}); target: {name} >= {goal:g}; the same episodes as in-process: "
-                          f"{'yes' if over_topics['same_run_as_in_process'] else 'NO'}", flush=True)
+                          f"ping-pong; in-process: {result[algorithm]['in_process']['steps_per_s']:.0f} steps/s "
+                          f"(topics / in-process = {over_topics['ratio_to_in_process']:.3f}); target: {name} >= "
+                          f"{goal:g} (each repeat: {', '.join(f'{r:.2f}' for r in ratios)}); the same episodes as "
+                          f"in-process: {'yes' if same else 'NO'}", flush=True)
     if not args.no_probes:
         observed = ros_inference_observed(64, args.seconds, "events", "one_process")
         as_is = result["inference"].get("64_events_one_process", {}).get("env_steps_per_s")
