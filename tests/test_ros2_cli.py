@@ -365,34 +365,33 @@ def test_bad_start_up_values_give_one_line_and_exit_2(package, executable, param
     assert "Traceback" not in result.stdout
 
 
-def test_ros2_launch_trains_to_completion_and_ends_with_the_agent(tmp_path):
-    launch = Typed([ROS2, "launch", "rsrl_bringup", "train.launch.py", "algorithm:=r_reinforce",
-                    "episodes:=5", SHORT_EPISODES, "namespace:=/launched"], tmp_path / "launch.log")
+def launch_to_completion(tmp_path, *arguments: str) -> str:
+    """`ros2 launch rsrl_bringup train.launch.py ARGUMENTS` until it ends by itself; its output."""
+    launch = Typed([ROS2, "launch", "rsrl_bringup", "train.launch.py", *arguments], tmp_path / "launch.log")
     try:
         code = launch.popen.wait(120)
     finally:
         launch.ctrl_c()
     out = launch.output
     assert code == 0, out[-3000:]
+    assert "Traceback" not in out, out[-3000:]
+    return out
+
+
+def test_ros2_launch_trains_to_completion_and_ends_with_the_agent(tmp_path):
+    out = launch_to_completion(tmp_path, "algorithm:=r_reinforce", "episodes:=5", SHORT_EPISODES,
+                               "namespace:=/launched")
     assert "training finished after 5 episodes; exiting" in out, out[-3000:]
     assert re.search(r"\[agent_node-\d\]: process has finished cleanly", out), out[-2000:]
     assert re.search(r"\[env_node-\d\]: process has finished cleanly", out), out[-2000:]   # stopped by the launch
-    assert "Traceback" not in out
 
 
 def test_ros2_launch_in_one_process(tmp_path):
-    launch = Typed([ROS2, "launch", "rsrl_bringup", "train.launch.py", "episodes:=5", SHORT_EPISODES,
-                    "namespace:=/launched_one", "one_process:=true"], tmp_path / "launch.log")
-    try:
-        code = launch.popen.wait(120)
-    finally:
-        launch.ctrl_c()
-    out = launch.output
-    assert code == 0, out[-3000:]
+    out = launch_to_completion(tmp_path, "episodes:=5", SHORT_EPISODES, "namespace:=/launched_one",
+                               "one_process:=true")
     assert "launched_one.rsrl_agent]: training finished after 5 episodes; exiting" in out, out[-3000:]
     assert "launched_one.rsrl_env]: CartPole x1, lockstep" in out, out[-3000:]
     assert re.search(r"\[env_agent-\d\]: process has finished cleanly", out), out[-2000:]
-    assert "Traceback" not in out
 
 
 def test_ctrl_c_stops_a_launched_graph_cleanly(tmp_path):
