@@ -73,6 +73,15 @@ def start_env_and_agent(tmp_path, namespace, env_params, agent_params):
                       ros_args=targeted + ["-r", f"__ns:={namespace}"])
 
 
+def start_graph(tmp_path, namespace, env_params, agent_params, one_process=False):
+    """(env process, agent process): two processes, or env_agent twice (one process)."""
+    if one_process:
+        pair = start_env_and_agent(tmp_path, namespace, env_params, agent_params)
+        return pair, pair
+    return (start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params),
+            start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"), **agent_params))
+
+
 def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CARTPOLE, timeout=240,
                       one_process=False):
     """Run env + agent (two processes, or one: env_agent) until the agent exits at max_episodes;
@@ -82,11 +91,7 @@ def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CA
     agent_params = dict(max_episodes=episodes, checkpoint_dir=str(ckpt_dir), checkpoint_every=0, **agent_params)
     with spinning_node("summary_listener" + namespace.replace("/", "_")) as node:
         summaries = Summaries(node, namespace)
-        if one_process:
-            env = agent = start_env_and_agent(tmp_path, namespace, env_params, agent_params)
-        else:
-            env = start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params)
-            agent = start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"), **agent_params)
+        env, agent = start_graph(tmp_path, namespace, env_params, agent_params, one_process)
         try:
             wait_for(lambda: agent.popen.poll() is not None, timeout, f"the agent to finish {episodes} episodes",
                      poll=0.2, process=None if one_process else env)
@@ -196,20 +201,16 @@ def eval_episodes(tmp_path, namespace, one_process, per_env=10):
     agent_params = dict(mode="eval", seed=2, log_every=1000000)
     with spinning_node("eval_listener" + namespace.replace("/", "_")) as node:
         summaries = Summaries(node, namespace)
-        if one_process:
-            processes = [start_env_and_agent(tmp_path, namespace, env_params, agent_params)]
-        else:
-            processes = [start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params),
-                         start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"), **agent_params)]
+        env, agent = start_graph(tmp_path, namespace, env_params, agent_params, one_process)
 
         def episodes():
             return {(s.env_id, s.episode): (s.episode_return, s.length, s.pole_length)
                     for s in summaries.snapshot() if FIRST_COMPARED <= s.episode < FIRST_COMPARED + per_env}
         try:
             wait_for(lambda: len(episodes()) == 8 * per_env, 120, f"{per_env} eval episodes of each environment",
-                     poll=0.2, process=processes[0])
+                     poll=0.2, process=env)
         finally:
-            for process in processes:
+            for process in {agent, env}:
                 process.interrupt()
     return episodes()
 

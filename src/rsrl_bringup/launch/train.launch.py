@@ -13,7 +13,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from rsrl_bringup.launch_graph import agent_key, in_one_process, ros_value, train_graph
+from rsrl_bringup.launch_graph import ONE_PROCESS_KEY, agent_key, in_one_process, ros_value, train_graph
 
 ARGUMENTS = {
     "env": ("CartPole", "CartPole or Acrobot"),
@@ -40,7 +40,7 @@ def _nodes(context):
         graph = in_one_process(graph)
     actions = []
     for spec in graph:
-        if "+" in spec.name:   # several nodes in one process: each keeps its name, and gets its
+        if spec.key == ONE_PROCESS_KEY:   # two nodes in one process: each keeps its name, and gets its
             # parameters as -p NODE:name:=value (a parameters file would give them to every node)
             node = Node(package=spec.package, executable=spec.executable, namespace=value["namespace"],
                         ros_arguments=[a for name, v in spec.parameters.items() for a in ("-p", f"{name}:={ros_value(v)}")],

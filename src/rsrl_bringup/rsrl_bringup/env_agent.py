@@ -21,10 +21,11 @@ from typing import Dict, List, Tuple
 
 import yaml
 
+from rsrl_bringup.launch_graph import NODE_PARAMETER_RULE
+
 NODE_NAMES = ("rsrl_env", "rsrl_agent")   # the nodes' default names (EnvNode, AgentNode)
 # Parameters both nodes have, with different meanings: a rule for both would be refused by one.
 DIFFERENT_MEANINGS = {"mode": "lockstep | realtime on rsrl_env, train | eval on rsrl_agent"}
-_TARGETED = re.compile(r"([A-Za-z_]\w*):([A-Za-z_][\w.]*):=(.*)", re.S)
 _FOR_BOTH = re.compile(r"([A-Za-z_][\w.]*):=(.*)", re.S)
 
 
@@ -47,7 +48,7 @@ def split_targeted(argv: List[str]) -> Tuple[List[str], Dict[str, dict]]:
         elif arg == "--":
             in_ros_args = False
         elif in_ros_args and arg in ("-p", "--param") and i + 1 < len(argv):
-            match = _TARGETED.fullmatch(argv[i + 1])
+            match = NODE_PARAMETER_RULE.fullmatch(argv[i + 1])
             both = _FOR_BOTH.fullmatch(argv[i + 1])
             if both and both.group(1) in DIFFERENT_MEANINGS:
                 name = both.group(1)

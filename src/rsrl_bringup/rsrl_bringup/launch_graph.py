@@ -116,11 +116,16 @@ def command_line(spec: NodeSpec, namespace: str = "") -> List[str]:
     return args
 
 
+# `-p NODE:name:=value`: a parameter rule for one node (rsrl launch/demo: NODE is a graph key;
+# env_agent: a node name)
+NODE_PARAMETER_RULE = re.compile(r"([A-Za-z_]\w*):([A-Za-z_][\w.]*):=(.*)", re.S)
+
+
 def apply_overrides(graph: List[NodeSpec], overrides: List[str]) -> None:
     """`-p KEY:name:=value` (value kept as text: ROS parses it) onto the graph's nodes."""
     keys = {spec.key: spec for spec in graph}
     for text in overrides:
-        match = re.fullmatch(r"([A-Za-z_]\w*):([A-Za-z_][\w.]*):=(.*)", text)
+        match = NODE_PARAMETER_RULE.fullmatch(text)
         if not match:
             raise SystemExit(f"-p {text!r}: expected NODE:name:=value, NODE one of {sorted(keys)}")
         key, name, value = match.groups()
