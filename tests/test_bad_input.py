@@ -62,6 +62,8 @@ def test_env_node_parameter_fuzz(tmp_path):
 
 
 def test_env_node_survives_an_action_flood_and_applies_only_valid_actions(tmp_path):
+    from rclpy.serialization import serialize_message
+
     from rsrl_common.topics import STREAM_QOS
     from rsrl_env_node.vector_env import make_vector_env
     from rsrl_msgs.msg import Action, EnvStep
@@ -75,6 +77,12 @@ def test_env_node_survives_an_action_flood_and_applies_only_valid_actions(tmp_pa
             node.create_subscription(EnvStep, "env/step",
                                      lambda m: steps.setdefault((m.episode[0], m.step[0]), m), STREAM_QOS)
             wait_for(lambda: (0, 0) in steps, 30, "first step", process=env_proc)
+            # bytes that are no Action (the env reads actions as CDR bytes, rsrl_common.cdr)
+            cut = serialize_message(Action(env_id=[0], episode=[0], step=[0], action=[1]))[:-10]
+            for junk in (cut, b"\x01\x00\x00\x00" + bytes(40), b"\x00\x01\x00\x00\x05"):
+                publisher.publish(junk)
+            wait_for(lambda: "dropped action (malformed: Action: " in env_proc.output, 20,
+                     "the log of an Action that does not decode", process=env_proc)
             for _ in range(3000):
                 n = rng.choice([0, 1, 1, 2, 5])
                 msg = Action()

@@ -4,7 +4,7 @@
   of eval_node, judged by rules written here from the nodes' documented descriptors (ranges,
   choices, read-only / fixed-while-running), not from their code: the node stays up, a refusal
   has a reason and leaves the value unchanged, an accepted value is applied;
-- EnvStep flood: a few thousand random and malformed messages (arrays of different lengths,
+- EnvStep flood: bytes that are no EnvStep, then a few thousand random and malformed messages (arrays of different lengths,
   NaN/inf, wrong observation_size, empty, another env's frame_id, repeated env_ids, random and
   extreme episode/step ids, a duplicate flood), then planted episodes with one corrupted step:
   the agent stays up, answers only with valid actions, never summarises a corrupted episode, and
@@ -278,6 +278,8 @@ def random_env_step(h: Harness, rng: random.Random):
 
 
 def test_agent_survives_an_env_step_flood_and_still_trains(tmp_path):
+    from rclpy.serialization import serialize_message
+
     from rsrl_agent_node.algorithms import latest_checkpoint, load
     ns, ckpt = "/flood", tmp_path / "ckpt"
     agent = start_node("rsrl_agent_node", "agent_node", tmp_path, ros_args=[
@@ -291,6 +293,12 @@ def test_agent_survives_an_env_step_flood_and_still_trains(tmp_path):
             wait_for(lambda: "listening on" in agent.output, 60, "the agent to start", process=agent)
             wait_for(lambda: h.publisher.get_subscription_count() > 0, 30, "the agent to subscribe",
                      process=agent)
+            # bytes that are no EnvStep (the agent reads steps as CDR bytes, rsrl_common.cdr)
+            cut = serialize_message(h.message(0, 0))[:-20]
+            for junk in (cut, b"\x01\x00\x00\x00" + bytes(80), b"\x00\x01\x00\x00\x05"):
+                h.publisher.publish(junk)
+            wait_for(lambda: "dropped an env step that does not decode" in agent.output, 20,
+                     "the log of an EnvStep that does not decode", process=agent)
             # in bursts the queues hold (a faster flood only loses messages on the way); a burst
             # has been worked through once an entry sent after it is answered
             for burst in range(12):

@@ -23,13 +23,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 from rclpy.duration import Duration
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from rsrl_common import arrays
+from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
@@ -66,12 +65,15 @@ class AgentNode(Node):
         self.saved_at = None          # training_episodes of the last checkpoint written
         self.finished = False         # max_episodes reached
 
+        # Steps come in and actions go out as CDR bytes (rsrl_common.cdr: rclpy's conversion of
+        # every message to and from a Python object was most of a round trip).
+        self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
+        self.action_fields = {"header.frame_id": ""}
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
-        self.action_msg = Action()
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.summary_msg = EpisodeSummary()
         self.summary_msg.algorithm, self.summary_msg.beta = self.algorithm, self.beta
-        self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS)
+        self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS, raw=True)
         self.get_logger().info(
             f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
             f"lr_critic {self.lr_critic:g} hidden {self.hidden}"
@@ -228,20 +230,28 @@ class AgentNode(Node):
         self.get_logger().info(f"checkpoint {path} ({why}, {episodes} training episodes)")
 
     # --- the step loop ------------------------------------------------------------------------
-    def on_env_step(self, msg: EnvStep):
-        if msg.header.frame_id and msg.header.frame_id != self.env_kind:
+    def on_env_step(self, data: bytes):
+        """An EnvStep message, as the CDR bytes DDS delivered (rsrl_common.cdr)."""
+        try:
+            msg = self.step_codec.decode(data)
+        except CdrError as e:
+            self.malformed += 1
+            self.get_logger().error(f"dropped an env step that does not decode ({e}); malformed so far: "
+                                    f"{self.malformed}", throttle_duration_sec=2.0)
+            return
+        kind = msg["header.frame_id"]
+        if kind and kind != self.env_kind:
             self.other_kind += 1
             if self.other_kind == 1:
                 self.get_logger().error(
-                    f"the env node runs {msg.header.frame_id}, this agent acts in {self.env_kind}: "
-                    f"its messages are dropped (start the agent with -p env:={msg.header.frame_id})")
+                    f"the env node runs {kind}, this agent acts in {self.env_kind}: "
+                    f"its messages are dropped (start the agent with -p env:={kind})")
             return
         try:
             step = self.protocol.read_step(
-                *(arrays.to_numpy(a, np.int64) for a in (msg.env_id, msg.episode, msg.step)),
-                msg.observation_size, arrays.to_numpy(msg.observation, np.float64),
-                arrays.to_numpy(msg.reward, np.float64), msg.terminated, msg.truncated,
-                arrays.to_numpy(msg.pole_length, np.float64), ENV_SPACES[self.env_kind][0])
+                msg["env_id"], msg["episode"], msg["step"], msg["observation_size"], msg["observation"],
+                msg["reward"], msg["terminated"], msg["truncated"], msg["pole_length"],
+                ENV_SPACES[self.env_kind][0])
         except self.protocol.MalformedStep as e:
             self.malformed += 1
             self.get_logger().error(f"dropped a malformed env step ({e}); malformed so far: {self.malformed}",
@@ -261,18 +271,19 @@ class AgentNode(Node):
         if records:
             stamp = self.get_clock().now().to_msg()   # the episodes ended in this one message
         for record in records:
-            self.publish_summary(record, mode, msg.run_id, stamp)  # an episode ends in its run's last step
+            self.publish_summary(record, mode, msg["run_id"], stamp)  # an episode ends in its run's last step
             if mode == "train":
                 self.after_training_episode(record)
 
-    def publish_actions(self, step: EnvStep, actions):
-        """Answer every entry of `step`, in its order (so its env/episode/step arrays are the answer's)."""
-        msg = self.action_msg   # reused: publish() serialises it before returning
-        msg.run_id = step.run_id
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.env_id, msg.episode, msg.step = step.env_id, step.episode, step.step
-        msg.action = arrays.int32s(actions)
-        self.action_publisher.publish(msg)
+    def publish_actions(self, step: dict, actions):
+        """Answer every entry of `step` (decoded EnvStep fields), in its order (so its
+        env/episode/step arrays are the answer's)."""
+        fields = self.action_fields
+        fields["header.stamp.sec"], fields["header.stamp.nanosec"] = time_fields(self.get_clock())
+        fields["run_id"] = step["run_id"]
+        fields["env_id"], fields["episode"], fields["step"] = step["env_id"], step["episode"], step["step"]
+        fields["action"] = actions
+        self.action_publisher.publish(self.action_codec.encode(fields))
         self.published["action entries"] += len(actions)
 
     def publish_summary(self, record, mode: str, run_id: int, stamp):

@@ -26,7 +26,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from rsrl_common import arrays
+from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
@@ -71,15 +71,15 @@ class EnvNode(Node):
         self.steps_taken = 0
         self.last_publish = time.monotonic()
 
-        # One step message, reused: publish() serialises it before returning, and the fields that
+        # Step messages go out and actions come in as CDR bytes (rsrl_common.cdr: rclpy's conversion
+        # of every message to and from a Python object was most of a round trip). The fields that
         # never change (kind, env ids, observation size, run) are set once.
-        self.step_msg = EnvStep()
-        self.step_msg.header.frame_id = self.kind
-        self.step_msg.env_id = arrays.uint32s(np.arange(n))
-        self.step_msg.observation_size = self.env.observation_size
-        self.step_msg.run_id, self.step_msg.run_started = self.run_id, self.run_started
+        self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
+        self.step_fields = {"header.frame_id": self.kind, "env_id": np.arange(n),
+                            "observation_size": self.env.observation_size, "run_id": self.run_id,
+                            "run_started.sec": self.run_started.sec, "run_started.nanosec": self.run_started.nanosec}
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_PUBLISH_QOS)
-        self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS)
+        self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS, raw=True)
         self.create_service(Reset, RESET_SERVICE, self.on_reset_request)
 
         self.observation[:] = self.env.reset()
@@ -207,16 +207,13 @@ class EnvNode(Node):
         self.publish_step()
 
     def publish_step(self):
-        msg = self.step_msg
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.episode = arrays.uint32s(self.episode)
-        msg.step = arrays.uint32s(self.env.episode_steps)
-        msg.observation = arrays.float64s(self.observation.reshape(-1))
-        msg.reward = arrays.float64s(self.reward)
-        msg.terminated = arrays.bools(self.terminated)
-        msg.truncated = arrays.bools(self.truncated)
-        msg.pole_length = arrays.float64s(self.env.pole_length)
-        self.step_publisher.publish(msg)
+        fields = self.step_fields
+        fields["header.stamp.sec"], fields["header.stamp.nanosec"] = time_fields(self.get_clock())
+        fields["episode"], fields["step"] = self.episode, self.env.episode_steps
+        fields["observation"], fields["reward"] = self.observation.reshape(-1), self.reward
+        fields["terminated"], fields["truncated"] = self.terminated, self.truncated
+        fields["pole_length"] = self.env.pole_length
+        self.step_publisher.publish(self.step_codec.encode(fields))
         self.last_publish = time.monotonic()
 
     def resend(self):
@@ -225,14 +222,19 @@ class EnvNode(Node):
         if not self.answered.all() and waited >= self.get_parameter("resend_period").value:
             self.publish_step()
 
-    def on_action(self, msg: Action):
-        n = len(msg.env_id)
-        if not (len(msg.episode) == len(msg.step) == len(msg.action) == n):
-            self._drop("malformed", n or 1, "arrays of different lengths "
-                       f"(env_id {n}, episode {len(msg.episode)}, step {len(msg.step)}, action {len(msg.action)})")
+    def on_action(self, data: bytes):
+        """An Action message, as the CDR bytes DDS delivered (rsrl_common.cdr)."""
+        try:
+            msg = self.action_codec.decode(data)
+        except CdrError as e:
+            self._drop("malformed", 1, str(e))
             return
-        env_id, episode, step, action = (arrays.to_numpy(a, np.int64)
-                                         for a in (msg.env_id, msg.episode, msg.step, msg.action))
+        env_id, episode, step, action = (msg[name].astype(np.int64) for name in ("env_id", "episode", "step", "action"))
+        n = len(env_id)
+        if not (len(episode) == len(step) == len(action) == n):
+            self._drop("malformed", n or 1, "arrays of different lengths "
+                       f"(env_id {n}, episode {len(episode)}, step {len(step)}, action {len(action)})")
+            return
         codes = lockstep.classify(
             env_id, episode, step, action, current_episode=self.episode,
             current_step=self.env.episode_steps, answered=self.answered,

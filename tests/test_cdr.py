@@ -1,0 +1,142 @@
+"""rsrl_common.cdr against rclpy's own serializer: the bytes the env and agent nodes publish and read.
+
+Both directions, on random messages of the two types the nodes exchange as bytes (EnvStep,
+Action) and on EpisodeSummary (strings, floats, bools): decode(rclpy's bytes) gives the message's
+fields, and rclpy reads encode(fields) back as the same message. No ROS graph is needed.
+"""
+import math
+import random
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from rsrl_common.cdr import CdrError, MessageCodec
+from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport
+
+U32, I32 = 2**32 - 1, 2**31
+
+
+def _get(msg, dotted):
+    for part in dotted.split("."):
+        msg = getattr(msg, part)
+    return msg
+
+
+def _set(msg, dotted, value):
+    *path, last = dotted.split(".")
+    for part in path:
+        msg = getattr(msg, part)
+    setattr(msg, last, value)
+
+
+def _same(a, b) -> bool:
+    """Field values equal, NaN equal to NaN (a sequence as a list of Python numbers)."""
+    a, b = (v.tolist() if hasattr(v, "tolist") else v for v in (a, b))   # numpy, array.array
+    if isinstance(a, float) or isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or a == b
+    if isinstance(a, str | bool | int):
+        return a == b
+    a, b = list(a), list(b)
+    return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+
+
+def _random_value(rng: random.Random, kind: str, n: int):
+    special = [0.0, -0.0, float("nan"), float("inf"), float("-inf"), 1e-300, -1e300, 5e-324]
+    def real():
+        return rng.choice(special) if rng.random() < 0.2 else rng.uniform(-1e3, 1e3)
+    return {
+        "uint32": lambda: rng.choice([0, U32, rng.randint(0, U32)]),
+        "int32": lambda: rng.choice([-I32, I32 - 1, rng.randint(-I32, I32 - 1)]),
+        "uint64": lambda: rng.choice([0, 2**64 - 1, rng.randint(0, 2**64 - 1)]),
+        "double": real,
+        "boolean": lambda: rng.random() < 0.5,
+        "string": lambda: rng.choice(["", "CartPole", "Acrobot", "ü-β ✓", "x" * rng.randint(0, 13)]),
+        "sequence<uint32>": lambda: [rng.randint(0, U32) for _ in range(n)],
+        "sequence<int32>": lambda: [rng.randint(-I32, I32 - 1) for _ in range(n)],
+        "sequence<double>": lambda: [real() for _ in range(n * rng.choice([1, 4, 6]))],
+        "sequence<boolean>": lambda: [rng.random() < 0.5 for _ in range(n)],
+    }[kind]()
+
+
+def random_message(msg_class, rng: random.Random):
+    """A message of msg_class with every field random, sequences of 0-4 (x D) elements."""
+    msg = msg_class()
+    types = {"builtin_interfaces/Time": {"sec": "int32", "nanosec": "uint32"},
+             "std_msgs/Header": {"stamp": "builtin_interfaces/Time", "frame_id": "string"}}
+
+    def fill(target, fields):
+        for name, kind in fields.items():
+            if kind in types:
+                fill(getattr(target, name), types[kind])
+            else:
+                # lengths differ between sequences on purpose: the codec must not assume one n
+                setattr(target, name, _random_value(rng, kind, rng.randint(0, 4)))
+    fill(msg, msg_class.get_fields_and_field_types())
+    return msg
+
+
+CLASSES = [EnvStep, Action, EpisodeSummary]
+
+
+@pytest.mark.parametrize("msg_class", CLASSES, ids=lambda c: c.__name__)
+def test_decode_reads_what_rclpy_serializes(msg_class):
+    codec, rng = MessageCodec(msg_class), random.Random(1)
+    for _ in range(400):
+        msg = random_message(msg_class, rng)
+        fields = codec.decode(serialize_message(msg))
+        assert set(fields) == set(codec.fields)
+        for name in codec.fields:
+            assert _same(fields[name], _get(msg, name)), (name, fields[name], _get(msg, name))
+
+
+@pytest.mark.parametrize("msg_class", CLASSES, ids=lambda c: c.__name__)
+def test_rclpy_reads_what_encode_writes(msg_class):
+    codec, rng = MessageCodec(msg_class), random.Random(2)
+    for _ in range(400):
+        msg = random_message(msg_class, rng)
+        fields = {name: _get(msg, name) for name in codec.fields}
+        back = deserialize_message(codec.encode(fields), msg_class)
+        for name in codec.fields:
+            assert _same(_get(back, name), _get(msg, name)), name
+        # and the bytes are rclpy's, except for the padding, which Fast DDS leaves uninitialised
+        ours, theirs = codec.encode(fields), serialize_message(msg)
+        assert len(ours) <= len(theirs)
+        assert codec.decode(theirs).keys() == codec.decode(ours).keys()
+
+
+def test_encode_takes_the_nodes_numpy_arrays():
+    """The env node passes int64 counters, float32 observations and bool arrays as they are."""
+    codec = MessageCodec(EnvStep)
+    fields = {name: 0 for name in codec.fields}
+    fields.update({"header.frame_id": "CartPole", "env_id": np.arange(2), "episode": np.array([3, 4]),
+                   "step": np.array([0, 199]), "observation_size": 4,
+                   "observation": np.arange(8, dtype=np.float32) / 3, "reward": np.ones(2),
+                   "terminated": np.array([True, False]), "truncated": np.zeros(2, dtype=bool),
+                   "pole_length": np.array([0.5, 0.8]), "run_id": np.uint64(2**63 + 5)})
+    msg = deserialize_message(codec.encode(fields), EnvStep)
+    assert list(msg.episode) == [3, 4] and list(msg.step) == [0, 199]
+    assert list(msg.observation) == [float(v) for v in np.arange(8, dtype=np.float32) / 3]
+    assert msg.terminated == [True, False] and msg.truncated == [False, False]
+    assert msg.run_id == 2**63 + 5 and msg.header.frame_id == "CartPole"
+
+
+def test_bytes_that_are_not_the_message_are_refused_with_the_field():
+    codec = MessageCodec(EnvStep)
+    data = serialize_message(random_message(EnvStep, random.Random(3)))
+    with pytest.raises(CdrError, match="not little-endian CDR"):
+        codec.decode(b"\x00\x00" + data[2:])          # big-endian encapsulation
+    with pytest.raises(CdrError, match="end inside field run_id"):
+        codec.decode(data[:-12])                       # cut inside the run id
+    with pytest.raises(CdrError, match="end inside field header.stamp.sec"):
+        codec.decode(b"\x00\x01\x00\x00")
+    msg = EnvStep()
+    msg.header.frame_id = "CartPole"
+    cut = serialize_message(msg)
+    with pytest.raises(CdrError, match="header.frame_id"):
+        codec.decode(cut[:4 + 8] + (100).to_bytes(4, "little") + cut[16:])   # a string longer than the bytes
+
+
+def test_a_field_type_it_cannot_read_is_named():
+    with pytest.raises(TypeError, match="RiskReport.rows: field type sequence<rsrl_msgs/RiskRow>"):
+        MessageCodec(RiskReport)
