@@ -5,7 +5,8 @@ Measures, on this machine and at this moment (2 shared cores: compare the ratios
      CartPole entries, another answers each with an Action of N entries (both as thin as rclpy
      allows); round trips per second -- the ceiling of any lockstep loop over DDS with that
      message -- once spun by rclpy's SingleThreadedExecutor (the reference of the targets) and
-     once by its experimental EventsExecutor;
+     once by its experimental EventsExecutor; and with the EventsExecutor, both sides taking and
+     publishing CDR bytes as the env and agent nodes do (rsrl_common.cdr): the ceiling of the nodes;
   2. inference only: env_node + agent_node (mode eval, frozen fresh weights), as two processes
      and in one (`rsrl_bringup env_agent`), lockstep, 200-step cap, num_envs N: round trips/s
      (messages answered) and env-steps/s (N entries answered per round trip), counted by the env
@@ -13,14 +14,15 @@ Measures, on this machine and at this moment (2 shared cores: compare the ratios
      `executor` parameter at each value of --executors;
      targets: round trips >= 1.0 x ping-pong (N = 1), env-steps >= 6 x (N = 8), 40 x (N = 64);
   3. training over topics (R-REINFORCE, R-AC; num_envs 1): steps/s (actions applied) next to the
-     same agents in-process (rsrl_agent_node.local_loop) and to the ping-pong of one entry;
+     same agents in-process (rsrl_agent_node.local_loop), measured right before each run over
+     topics, and to the ping-pong of one entry;
      targets: R-REINFORCE >= 0.8 x ping-pong (one round trip per step), R-AC >= 0.5 x in-process;
   4. probes (informative, no target): the num_envs 64 loop timed by a listener of every
      EpisodeSummary (what observing costs it); the agent's eval answer to one message
      back to back and after a 0.3 / 1 ms pause (what waiting does to the code that runs next),
      and the ping-pong and the num_envs 1 loop with every CPU kept awake by a nice-19 busy loop
      (how much of a round trip is the waking of idle virtual CPUs).
-Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 40] [--executors single events]
+Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 100] [--executors single events]
        [--layouts processes one_process] [--no-probes] [--json bench/out/ros_loop.json]
 DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
@@ -74,12 +76,17 @@ def _executor(kind: str, context=None):
     return make_executor(kind, context)
 
 
-def _add_pong(node) -> None:
-    """Answer every EnvStep with an Action of as many entries (as thin as an agent can be)."""
+def _add_pong(node, raw: bool = False) -> None:
+    """Answer every EnvStep with an Action of as many entries (as thin as an agent can be).
+    raw: take and publish the messages as CDR bytes, as the env and agent nodes do (rsrl_common.cdr)."""
     from rsrl_common import arrays
+    from rsrl_common.cdr import MessageCodec
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
     from rsrl_msgs.msg import Action, EnvStep
     publisher = node.create_publisher(Action, "bench/" + ACTION, STREAM_QOS)
+    steps, actions = MessageCodec(EnvStep), MessageCodec(Action)
+    fields = {name: 0 for name in actions.fields}
+    fields["header.frame_id"] = ""
 
     def answer(msg):
         out = Action()
@@ -87,16 +94,22 @@ def _add_pong(node) -> None:
         out.action = arrays.int32s([1] * len(msg.env_id))
         publisher.publish(out)
 
-    node.create_subscription(EnvStep, "bench/" + ENV_STEP, answer, STREAM_QOS)
+    def answer_raw(data):
+        step = steps.decode(data)
+        fields["env_id"], fields["episode"], fields["step"] = step["env_id"], step["episode"], step["step"]
+        fields["action"] = [1] * len(step["env_id"])
+        publisher.publish(actions.encode(fields))
+
+    node.create_subscription(EnvStep, "bench/" + ENV_STEP, answer_raw if raw else answer, STREAM_QOS, raw=raw)
 
 
-def pong(kind: str) -> None:
+def pong(kind: str, raw: bool = False) -> None:
     """Child: the pong node of a two-process ping-pong."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     rclpy.init()
     node = rclpy.create_node("bench_pong")
-    _add_pong(node)
+    _add_pong(node, raw)
     executor = _executor(kind)
     executor.add_node(node)
     try:
@@ -109,17 +122,21 @@ def pong(kind: str) -> None:
             raise
 
 
-def ping_pong(n: int, round_trips: int, kind: str = "single", layout: str = "processes") -> float:
+def ping_pong(n: int, round_trips: int, kind: str = "single", layout: str = "processes", raw: bool = False) -> float:
     """Round trips/s of an EnvStep of n entries answered by an Action; the pong node in a child
-    process (layout 'processes'), or in this process under the same executor ('one_process')."""
+    process (layout 'processes'), or in this process under the same executor ('one_process').
+    raw: both sides take and publish CDR bytes (rsrl_common.cdr), as the env and agent nodes do;
+    otherwise rclpy's message objects (the issue's reference)."""
     import rclpy
+    from rclpy.serialization import serialize_message
 
     from rsrl_common import arrays
+    from rsrl_common.cdr import MessageCodec
     from rsrl_common.topics import ACTION, ENV_STEP, STREAM_QOS
     from rsrl_msgs.msg import Action, EnvStep
     child = None
     if layout == "processes":   # the child must join this process's domain, not claim one of its own
-        child = subprocess.Popen([sys.executable, __file__, "--pong", kind],
+        child = subprocess.Popen([sys.executable, __file__, "--pong", kind] + (["--raw"] if raw else []),
                                  env=dict(os.environ, RSRL_BENCH_DOMAIN_ID=os.environ["ROS_DOMAIN_ID"]))
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -127,9 +144,11 @@ def ping_pong(n: int, round_trips: int, kind: str = "single", layout: str = "pro
     nodes = [node]
     if layout == "one_process":
         nodes.append(rclpy.create_node("bench_pong", context=context))
-        _add_pong(nodes[1])
+        _add_pong(nodes[1], raw)
     publisher = node.create_publisher(EnvStep, "bench/" + ENV_STEP, STREAM_QOS)
     msg = _step_message(n)
+    codec = MessageCodec(EnvStep)
+    fields = codec.decode(serialize_message(msg))
     state = {"n": 0, "t0": None, "t1": None}
     done = threading.Event()
 
@@ -141,10 +160,14 @@ def ping_pong(n: int, round_trips: int, kind: str = "single", layout: str = "pro
             state["t1"] = time.perf_counter()
             done.set()
             return
+        if raw:
+            fields["step"] = [state["n"]] * n
+            publisher.publish(codec.encode(fields))
+            return
         msg.step = arrays.uint32s([state["n"]] * n)
         publisher.publish(msg)
 
-    node.create_subscription(Action, "bench/" + ACTION, on_answer, STREAM_QOS)
+    node.create_subscription(Action, "bench/" + ACTION, on_answer, STREAM_QOS, raw=raw)
     executor = _executor(kind, context)
     for each in nodes:
         executor.add_node(each)
@@ -407,7 +430,7 @@ def target(name, ratio, goal):
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--episodes", type=int, default=40, help="training episodes per algorithm over topics")
+    parser.add_argument("--episodes", type=int, default=100, help="training episodes per algorithm over topics")
     parser.add_argument("--seconds", type=float, default=6.0, help="timed window of each inference loop")
     parser.add_argument("--round-trips", type=int, default=3000)
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
@@ -422,9 +445,10 @@ def main() -> int:
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
     parser.add_argument("--no-probes", action="store_true", help="skip the cold-start and awake-CPU probes")
     parser.add_argument("--pong", choices=EXECUTORS, help=argparse.SUPPRESS)
+    parser.add_argument("--raw", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.pong:
-        pong(args.pong)
+        pong(args.pong, args.raw)
         return 0
     result = {"machine_note": "2 shared cores; figures vary with load, ratios are the point",
               "ping_pong": {}, "inference": {}, "targets": []}
@@ -436,6 +460,8 @@ def main() -> int:
         repeats = []
         for _ in range(args.repeats):
             pp = {(kind, layout): ping_pong(n, trips, kind, layout) for layout in LAYOUTS for kind in EXECUTORS}
+            # the ceiling of the nodes as they are: events, CDR bytes both ways (rsrl_common.cdr)
+            pp.update({("events_raw", layout): ping_pong(n, trips, "events", layout, raw=True) for layout in LAYOUTS})
             loops = {(executor, layout): ros_inference(n, args.seconds, executor, layout)
                      for layout in args.layouts for executor in args.executors}
             repeats.append((pp, loops))
@@ -446,7 +472,8 @@ def main() -> int:
         print(f"num_envs {n:3d}: ping-pong {pp_median['single', 'processes']:6.0f} round trips/s "
               f"(SingleThreadedExecutor, the reference), {pp_median['events', 'processes']:6.0f} (EventsExecutor); "
               f"in one process {pp_median['single', 'one_process']:6.0f} and {pp_median['events', 'one_process']:6.0f} "
-              f"(medians of {args.repeats})", flush=True)
+              f"(medians of {args.repeats}); EventsExecutor, CDR bytes both ways: {pp_median['events_raw', 'processes']:6.0f} "
+              f"between two processes, {pp_median['events_raw', 'one_process']:6.0f} in one", flush=True)
         for layout in args.layouts:
             for executor in args.executors:
                 runs = [loops[executor, layout] for _, loops in repeats]
@@ -458,7 +485,9 @@ def main() -> int:
                        "ratio_to_events_ping_pong": median(
                            r["env_steps_per_s"] / pp["events", "processes"] for r, (pp, _) in zip(runs, repeats)),
                        "ratio_to_same_layout_ping_pong": median(
-                           r["env_steps_per_s"] / pp[executor, layout] for r, (pp, _) in zip(runs, repeats))}
+                           r["env_steps_per_s"] / pp[executor, layout] for r, (pp, _) in zip(runs, repeats)),
+                       "ratio_to_same_layout_raw_ping_pong": median(
+                           r["env_steps_per_s"] / pp["events_raw", layout] for r, (pp, _) in zip(runs, repeats))}
                 result["inference"][f"{n}_{executor}" + ("" if layout == "processes" else f"_{layout}")] = inf
                 goal = goals.get(n, 0.8 * n)
                 label = "round trips" if n == 1 else "env-steps"
@@ -470,28 +499,33 @@ def main() -> int:
                       f"{inf['ratio_to_ping_pong']:.2f} x ping-pong (target {goal:g}; each repeat: "
                       f"{', '.join(f'{r:.2f}' for r in ratios)}); {inf['ratio_to_events_ping_pong']:.2f} x the "
                       f"EventsExecutor ping-pong; {inf['ratio_to_same_layout_ping_pong']:.2f} x the ping-pong of the "
-                      f"same executor and layout", flush=True)
+                      f"same executor and layout; {inf['ratio_to_same_layout_raw_ping_pong']:.2f} x the same layout's "
+                      f"ping-pong of CDR bytes", flush=True)
     if not args.no_training:
         for algorithm, params in CONFIGS.items():
             repeats = []
             for _ in range(args.repeats):
-                local = in_process(algorithm, args.episodes, params, seed=0)
                 pp1 = ping_pong(1, args.round_trips)
-                over = {(executor, layout): ros_training(algorithm, args.episodes, params, seed=0, executor=executor,
-                                                         layout=layout)
+                # each run over topics has its own in-process reference, measured right before it
+                over = {(executor, layout): (in_process(algorithm, args.episodes, params, seed=0),
+                                             ros_training(algorithm, args.episodes, params, seed=0,
+                                                          executor=executor, layout=layout))
                         for layout in args.layouts for executor in args.executors}
-                repeats.append((local, pp1, over))
-            result[algorithm] = {"in_process": {"runs": [local for local, _, _ in repeats],
-                                                "steps_per_s": median(local["steps_per_s"] for local, _, _ in repeats)},
-                                 "ping_pong_round_trips_per_s": median(pp1 for _, pp1, _ in repeats)}
+                repeats.append((pp1, over))
+            locals_ = [local for _, over in repeats for local, _ in over.values()]
+            result[algorithm] = {"in_process": {"runs": locals_,
+                                                "steps_per_s": median(local["steps_per_s"] for local in locals_)},
+                                 "ping_pong_round_trips_per_s": median(pp1 for pp1, _ in repeats)}
             for layout in args.layouts:
                 for executor in args.executors:
-                    runs = [over[executor, layout] for _, _, over in repeats]
-                    to_local = [run["steps_per_s"] / local["steps_per_s"] for run, (local, _, _) in zip(runs, repeats)]
-                    to_pp = [run["steps_per_s"] / pp1 for run, (_, pp1, _) in zip(runs, repeats)]
+                    pairs = [over[executor, layout] for _, over in repeats]
+                    runs = [run for _, run in pairs]
+                    to_local = [run["steps_per_s"] / local["steps_per_s"] for local, run in pairs]
+                    to_pp = [run["steps_per_s"] / pp1 for run, (pp1, _) in zip(runs, repeats)]
                     # the same seeds, hyperparameters and critic: the same episodes, step for step
-                    same = all(run["lengths"] == local["lengths"] for run, (local, _, _) in zip(runs, repeats))
+                    same = all(run["lengths"] == local["lengths"] for local, run in pairs)
                     over_topics = {"executor": executor, "layout": layout, "runs": runs,
+                                   "in_process_steps_per_s": [local["steps_per_s"] for local, _ in pairs],
                                    "steps_per_s": median(r["steps_per_s"] for r in runs),
                                    "ratio_to_in_process": median(to_local), "ratios_to_in_process": to_local,
                                    "ratio_to_ping_pong": median(to_pp), "ratios_to_ping_pong": to_pp,
@@ -506,7 +540,7 @@ def main() -> int:
                         f"ros_loop: {algorithm} {name} (nodes: {executor}, {LAYOUT_NAMES[layout]})", median(ratios), goal))
                     print(f"{algorithm:12s} training over topics (executor {executor}, {LAYOUT_NAMES[layout]}): "
                           f"{over_topics['steps_per_s']:.0f} steps/s = {over_topics['ratio_to_ping_pong']:.2f} x "
-                          f"ping-pong; in-process: {result[algorithm]['in_process']['steps_per_s']:.0f} steps/s "
+                          f"ping-pong; in-process: {median(over_topics['in_process_steps_per_s']):.0f} steps/s "
                           f"(topics / in-process = {over_topics['ratio_to_in_process']:.3f}); target: {name} >= "
                           f"{goal:g} (each repeat: {', '.join(f'{r:.2f}' for r in ratios)}); the same episodes as "
                           f"in-process: {'yes' if same else 'NO'}", flush=True)
