@@ -500,7 +500,7 @@ def main() -> int:
                       f"{', '.join(f'{r:.2f}' for r in ratios)}); {inf['ratio_to_events_ping_pong']:.2f} x the "
                       f"EventsExecutor ping-pong; {inf['ratio_to_same_layout_ping_pong']:.2f} x the ping-pong of the "
                       f"same executor and layout; {inf['ratio_to_same_layout_raw_ping_pong']:.2f} x the same layout's "
-                      f"ping-pong of CDR bytes", flush=True)
+                      f"EventsExecutor ping-pong of CDR bytes", flush=True)
     if not args.no_training:
         for algorithm, params in CONFIGS.items():
             repeats = []

@@ -3,7 +3,9 @@
 A thin rclpy adapter around the algorithm core (rsrl_agent_node.algorithms, K = 1) and the step
 protocol core (protocol.OnlineAgent; read its docstring for the per-entry rules). Subscribes
 `env/step` (rsrl_msgs/EnvStep), publishes `agent/action` (rsrl_msgs/Action) for every message
-and `agent/episode` (rsrl_msgs/EpisodeSummary) after every finished episode.
+and `agent/episode` (rsrl_msgs/EpisodeSummary) after every finished episode. Steps and actions
+are taken and published as their CDR bytes (rsrl_common.cdr), which is faster than rclpy's
+message objects; on the wire they are the same messages.
 
 - mode 'train': learns online (R-AC every step, R-REINFORCE at each episode end); needs
   num_envs = 1 on the env node (a message with more environments is refused and dropped).

@@ -1,7 +1,9 @@
 """env_node: CartPole or Acrobot over topics (a thin rclpy adapter around vector_env).
 
 Publishes `env/step` (rsrl_msgs/EnvStep) after every reset and step, subscribes to
-`agent/action` (rsrl_msgs/Action), serves `env/reset` (rsrl_msgs/Reset).
+`agent/action` (rsrl_msgs/Action), serves `env/reset` (rsrl_msgs/Reset). Steps and actions are
+published and taken as their CDR bytes (rsrl_common.cdr), which is faster than rclpy's message
+objects; on the wire they are the same messages.
 
 Episode flow (both modes, gymnasium's "next-step" autoreset): a step message whose entry is
 terminated or truncated ends that environment's episode; the next step of the node resets it
