@@ -489,3 +489,32 @@ def test_the_compact_chunk_index_gives_back_every_chunk_index(tmp_path):
         indexed = sum(1 for _ in reader.iter_messages())
     assert len(summary.chunk_indexes) == summary.statistics.chunk_count >= 24   # 2 per episode
     assert indexed == summary.statistics.message_count == read_bag(tmp_path / "b.mcap").message_count
+
+
+# ----------------------------------------------------------------------------- the encoder
+def test_the_recorders_codec_encoder_writes_mcap_ros2s_bytes():
+    """The writer encodes EnvStep, Action, EpisodeSummary and JointState with rsrl_common.cdr
+    (faster, so the recorder keeps up with the loop); the bytes must be mcap_ros2's, which stays
+    the encoder of RiskReport and of a plain dict that leaves fields out."""
+    import random
+
+    from mcap_ros2._dynamic import serialize_dynamic
+    from sensor_msgs.msg import JointState
+    from test_cdr import random_message
+
+    from rsrl_eval_node.bag_writer import CodecEncoder, to_plain
+    from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
+    rng = random.Random(4)
+    for msg_class in (EnvStep, Action, EpisodeSummary, JointState):
+        name = f"{msg_class.__module__.split('.')[0]}/msg/{msg_class.__name__}"
+        dynamic = serialize_dynamic(name, ros2_schemas.build_schema_text(name))[name]
+        encoder = CodecEncoder.for_schema(name, dynamic)
+        assert isinstance(encoder, CodecEncoder), name
+        for _ in range(200):
+            plain = to_plain(random_message(msg_class, rng))
+            assert encoder(plain) == dynamic(plain), (name, plain)
+        del plain["header"]["frame_id"]                    # a field left out: the dynamic encoder's defaults
+        assert encoder(plain) == dynamic(plain)
+    report = ros2_schemas.RISK_REPORT
+    dynamic = serialize_dynamic(report, ros2_schemas.build_schema_text(report))[report]
+    assert CodecEncoder.for_schema(report, dynamic) is dynamic   # sequence<RiskRow>: not the codec's

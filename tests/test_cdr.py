@@ -1,8 +1,9 @@
 """rsrl_common.cdr against rclpy's own serializer: the bytes the env and agent nodes publish and read.
 
 Both directions, on random messages of the two types the nodes exchange as bytes (EnvStep,
-Action) and on EpisodeSummary (strings, floats, bools): decode(rclpy's bytes) gives the message's
-fields, and rclpy reads encode(fields) back as the same message. No ROS graph is needed.
+Action), and of EpisodeSummary and JointState, which the evaluator records with it (strings,
+floats, bools, a sequence of strings): decode(rclpy's bytes) gives the message's fields, and rclpy
+reads encode(fields) back as the same message. No ROS graph is needed.
 """
 import math
 import random
@@ -10,6 +11,7 @@ import random
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 
 from rsrl_common.cdr import CdrError, MessageCodec
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport
@@ -56,6 +58,8 @@ def _random_value(rng: random.Random, kind: str, n: int):
         "sequence<int32>": lambda: [rng.randint(-I32, I32 - 1) for _ in range(n)],
         "sequence<double>": lambda: [real() for _ in range(n * rng.choice([1, 4, 6]))],
         "sequence<boolean>": lambda: [rng.random() < 0.5 for _ in range(n)],
+        "sequence<string>": lambda: [rng.choice(["", "cart", "pole", "ü-β ✓", "x" * rng.randint(0, 9)])
+                                     for _ in range(n)],
     }[kind]()
 
 
@@ -76,7 +80,7 @@ def random_message(msg_class, rng: random.Random):
     return msg
 
 
-CLASSES = [EnvStep, Action, EpisodeSummary]
+CLASSES = [EnvStep, Action, EpisodeSummary, JointState]   # JointState: the evaluator's bags
 
 
 @pytest.mark.parametrize("msg_class", CLASSES, ids=lambda c: c.__name__)

@@ -16,7 +16,7 @@ a string as a uint32 length counting its NUL, the bytes, the NUL; a sequence as 
 and, if it has elements, the elements aligned to their size. The codec is made from the message
 class's own field list (get_fields_and_field_types), so a field added to a .msg is picked up.
 It supports the field types our messages use: integers, floats, bools, strings, sequences of
-numbers or bools, and nested messages of those.
+numbers, bools or strings, and nested messages of those.
 """
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ _STRUCT = {"?": "<?", "u1": "<B", "i1": "<b", "<i2": "<h", "<u2": "<H", "<i4": "
            "<i8": "<q", "<u8": "<Q", "<f4": "<f", "<f8": "<d"}
 _COUNT = struct.Struct("<I")
 _PAD = [b"\x00" * k for k in range(8)]
-SCALAR, STRING, SEQUENCE = 0, 1, 2
+SCALAR, STRING, SEQUENCE, STRINGS = 0, 1, 2, 3
 Plan = List[Tuple[str, int, np.dtype, struct.Struct]]
 
 
@@ -61,6 +61,8 @@ def _plan(msg_class, prefix: str = "") -> Plan:
             plan.append((dotted, SCALAR, dtype, struct.Struct(_STRUCT[_PRIMITIVES[kind]])))
         elif kind == "string":
             plan.append((dotted, STRING, np.dtype("u1"), _COUNT))
+        elif kind == "sequence<string>":
+            plan.append((dotted, STRINGS, np.dtype("u1"), _COUNT))
         elif kind.startswith("sequence<") and kind[9:-1] in _PRIMITIVES:
             dtype = np.dtype(_PRIMITIVES[kind[9:-1]])
             plan.append((dotted, SEQUENCE, dtype, _COUNT))
@@ -73,11 +75,19 @@ def _plan(msg_class, prefix: str = "") -> Plan:
     return plan
 
 
+def _read_string(data: bytes, pos: int, count: int, name: str) -> Tuple[str, int]:
+    """The string of `count` bytes (its NUL included) at pos, and the position after it."""
+    raw = data[_HEADER + pos:_HEADER + pos + count]
+    if len(raw) != count or (count and raw[-1:] != b"\x00"):
+        raise CdrError(f"{name}: a string of {count} bytes does not fit or has no NUL")
+    return (raw[:-1].decode("utf-8") if count else ""), pos + count
+
+
 class MessageCodec:
     """decode(bytes) -> {dotted field name: value}; encode({dotted field name: value}) -> bytes.
 
-    Values: a Python int/float/bool for a primitive, str for a string, a numpy array (read-only,
-    on the bytes) for a sequence. encode() takes any array-like for a sequence and does not check
+    Values: a Python int/float/bool for a primitive, str for a string, a list of str for a
+    sequence of strings, a numpy array (read-only, on the bytes) for any other sequence. encode() takes any array-like for a sequence and does not check
     ranges: a value that does not fit its field's type is wrapped, as numpy's cast does.
     """
 
@@ -102,11 +112,16 @@ class MessageCodec:
                 (count,) = _COUNT.unpack_from(data, _HEADER + pos)
                 pos += 4
                 if kind == STRING:
-                    raw = data[_HEADER + pos:_HEADER + pos + count]
-                    if len(raw) != count or (count and raw[-1:] != b"\x00"):
-                        raise CdrError(f"{name}: a string of {count} bytes does not fit or has no NUL")
-                    out[name] = raw[:-1].decode("utf-8") if count else ""
-                    pos += count
+                    out[name], pos = _read_string(data, pos, count, name)
+                    continue
+                if kind == STRINGS:
+                    texts = []
+                    for _ in range(count):
+                        pos += -pos % 4
+                        (length,) = _COUNT.unpack_from(data, _HEADER + pos)
+                        text, pos = _read_string(data, pos + 4, length, name)
+                        texts.append(text)
+                    out[name] = texts
                     continue
                 if count:
                     pos += -pos % dtype.itemsize
@@ -134,6 +149,14 @@ class MessageCodec:
                 text = value.encode("utf-8") + b"\x00"   # type: ignore[attr-defined]
                 parts.append(_PAD[pad] + _COUNT.pack(len(text)) + text)
                 pos += len(text)
+                continue
+            if kind == STRINGS:
+                parts.append(_PAD[pad] + _COUNT.pack(len(value)))   # type: ignore[arg-type]
+                for item in value:   # type: ignore[attr-defined]
+                    text = item.encode("utf-8") + b"\x00"
+                    pad = -pos % 4
+                    parts.append(_PAD[pad] + _COUNT.pack(len(text)) + text)
+                    pos += pad + 4 + len(text)
                 continue
             array = np.ascontiguousarray(value, dtype=dtype)
             count = array.size

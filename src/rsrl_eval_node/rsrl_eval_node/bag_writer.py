@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import array
 import datetime as _dt
+import importlib
 import math
 import os
 import threading
@@ -55,6 +56,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_ros2._dynamic import serialize_dynamic
 
+from rsrl_common.cdr import MessageCodec
 from rsrl_common.env_spec import ENV_SPECS
 
 from . import ros2_schemas as schemas
@@ -82,6 +84,48 @@ _KIND_SCHEMA = {
     "risk_report": schemas.RISK_REPORT,
     "state": schemas.JOINT_STATE,
 }
+
+
+
+class CodecEncoder:
+    """A recorded type's CDR encoder from rsrl_common.cdr, where mcap_ros2's dynamic one is the
+    fallback: the same bytes (tests/test_bag.py checks it), several times faster, so that the
+    recorder keeps up with the lockstep loop. A message without some field (a plain dict may
+    leave fields out) goes to the dynamic encoder, which fills in the defaults."""
+
+    def __init__(self, codec: MessageCodec, fallback: Callable[[Any], bytes]):
+        self.codec, self.fallback = codec, fallback
+
+    def __call__(self, plain: Mapping) -> bytes:
+        flat: Dict[str, Any] = {}
+        _flatten(plain, "", flat)
+        if len(flat) != len(self.codec.fields):
+            return self.fallback(plain)
+        try:
+            return self.codec.encode(flat)
+        except KeyError:
+            return self.fallback(plain)
+
+    @classmethod
+    def for_schema(cls, schema_name: str, fallback: Callable[[Any], bytes]) -> Callable[[Any], bytes]:
+        """CodecEncoder if the type's Python message class is importable (rosidl, no rclpy) and
+        the codec reads all its field types; else the fallback itself."""
+        package, _, name = schema_name.split("/")
+        try:
+            codec = MessageCodec(getattr(importlib.import_module(f"{package}.msg"), name))
+        except (ImportError, AttributeError, TypeError):
+            return fallback
+        return cls(codec, fallback)
+
+
+def _flatten(plain: Mapping, prefix: str, out: Dict[str, Any]) -> None:
+    """{"header": {"stamp": {"sec": 1}}} -> out["header.stamp.sec"] = 1 (the codec's field names)."""
+    for key, value in plain.items():
+        if isinstance(value, Mapping):
+            _flatten(value, f"{prefix}{key}.", out)
+        else:
+            out[prefix + key] = value
+
 
 # rmw's "infinite" duration (RMW_DURATION_INFINITE) as rosbag2 serialises it.
 _INFINITE = (9223372036, 854775807)
@@ -153,12 +197,22 @@ def fresh_bag_path(
     return candidate
 
 
+_PLAIN_SCALARS = frozenset((type(None), bool, int, float, str))
+
+
 def to_plain(obj: Any) -> Any:
     """A message (rclpy object, mcap_ros2 decoded object, namespace or dict) as dicts/lists.
 
     numpy arrays/scalars and array.array become lists/Python numbers (mcap_ros2's encoder
     rejects numpy arrays).
     """
+    kind = type(obj)   # the types of a received message's fields first: the recorder calls this per message
+    if kind in _PLAIN_SCALARS:
+        return obj
+    if kind is array.array or kind is np.ndarray:
+        return obj.tolist()
+    if kind is list and all(type(v) in _PLAIN_SCALARS for v in obj):
+        return list(obj)
     if obj is None or isinstance(obj, bool | int | float | str):
         return obj
     if isinstance(obj, np.generic):
@@ -522,7 +576,7 @@ class BagWriter:
             if name not in enc:
                 raise RuntimeError(f"mcap_ros2 could not parse the schema of {name}")
             self._schemas[name] = s
-            self._encoders[name] = enc[name]
+            self._encoders[name] = CodecEncoder.for_schema(name, enc[name])
         return s
 
     def _channel(self, kind: str, topic: str) -> int:
