@@ -19,9 +19,10 @@ STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
 # What the env and agent publish step, action and summary with: reliable, keep-last 5,000. A
 # reliable KEEP_LAST writer overwrites the oldest sample once `depth` samples are unacknowledged
 # by some reader, so the depth is how far the recorder may fall behind the loop before it loses
-# messages: 5,000 steps is 10-30 s of a lockstep loop on a starved 2-core machine (the recorder
-# costs less CPU per step than the loop, so it catches up once it gets the CPU). Measured with
-# bench/bench_recording.py --hog 2. Not deeper: with depth 10,000 (above Fast DDS's default
+# messages: 5,000 steps is 10-30 s of a lockstep loop on a starved 2-core machine, and the
+# recorder catches up once it gets the CPU (bench/bench_recording.py --hog 2). It must not be
+# slower than the loop for long: the env and agent in one process (rsrl_bringup env_agent) run
+# ~5,000 steps/s, and the recorder keeps up since it encodes with rsrl_common.cdr (bag_writer). Not deeper: with depth 10,000 (above Fast DDS's default
 # max_samples of 5,000, our guess at the cause) an agent's last summaries did not reach a test's
 # listener. KEEP_ALL would make a lagging recorder hold the loop back instead, but a recorder
 # killed with SIGKILL then stalls the loop until DDS times it out (Fast DDS lease: 20 s), and a
