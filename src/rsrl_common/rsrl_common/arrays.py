@@ -1,4 +1,6 @@
-"""numpy <-> rosidl array fields without per-element Python work.
+"""numpy -> rosidl array fields of a message object without per-element Python work (the env
+and agent nodes exchange bytes instead, rsrl_common.cdr; this is for tests and benchmarks that
+publish message objects).
 
 rosidl's generated setters accept array.array of the field's typecode as is; building one from
 numpy bytes is a memcpy, where a list would be checked element by element.
@@ -19,13 +21,3 @@ def uint32s(values) -> array:
 def int32s(values) -> array:
     return array("i", np.ascontiguousarray(values, dtype=np.int32).tobytes())
 
-
-def bools(values) -> list:
-    return np.asarray(values, dtype=bool).tolist()
-
-
-def to_numpy(field, dtype) -> np.ndarray:
-    """A received array field (array.array, list or numpy) as a numpy array of dtype."""
-    if isinstance(field, array):
-        return np.frombuffer(field, dtype=field.typecode).astype(dtype, copy=False)
-    return np.asarray(field, dtype=dtype)
