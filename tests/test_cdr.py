@@ -106,7 +106,9 @@ def test_rclpy_reads_what_encode_writes(msg_class):
         # and the bytes are rclpy's, except for the padding, which Fast DDS leaves uninitialised
         ours, theirs = codec.encode(fields), serialize_message(msg)
         assert len(ours) <= len(theirs)
-        assert codec.decode(theirs).keys() == codec.decode(ours).keys()
+        mine, rclpys = codec.decode(ours), codec.decode(theirs)
+        for name in codec.fields:
+            assert _same(mine[name], rclpys[name]), name
 
 
 def test_encode_takes_the_nodes_numpy_arrays():
@@ -144,3 +146,56 @@ def test_bytes_that_are_not_the_message_are_refused_with_the_field():
 def test_a_field_type_it_cannot_read_is_named():
     with pytest.raises(TypeError, match="RiskReport.rows: field type sequence<rsrl_msgs/RiskRow>"):
         MessageCodec(RiskReport)
+
+
+def _fields_of(msg_class, **values):
+    codec = MessageCodec(msg_class)
+    fields = {name: _get(msg_class(), name) for name in codec.fields}
+    fields.update(values)
+    return codec, fields
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("episode", np.array([2**40], dtype=np.int64), r"episode: 1099511627776 is outside the field's range \[0, 4294967295\]"),
+    ("env_id", [0, -1], r"env_id: -1 is outside the field's range"),
+    ("step", np.array([1.5]), r"step: float64 values given for an integer field"),
+    ("observation_size", 2**32, r"observation_size: 4294967296 does not fit the field"),
+    ("observation_size", 4.0, r"observation_size: 4.0 given for an integer field"),
+    ("run_id", -5, r"run_id: -5 does not fit the field"),
+    ("terminated", [2], r"terminated: int64 values given for a bool field"),
+])
+def test_encode_refuses_a_value_that_does_not_fit_its_field(field, value, message):
+    """numpy's cast would wrap 2**40 into a uint32 (to 0) and a list's -1 raises a bare OverflowError."""
+    codec, fields = _fields_of(EnvStep, **{field: value})
+    with pytest.raises(CdrError, match=message):
+        codec.encode(fields)
+
+
+def test_encode_accepts_the_edges_of_each_range():
+    codec, fields = _fields_of(EnvStep, env_id=np.array([0, U32], dtype=np.int64), run_id=2**64 - 1,
+                               terminated=np.array([1, 0]), observation_size=np.uint32(U32))
+    msg = deserialize_message(codec.encode(fields), EnvStep)
+    assert list(msg.env_id) == [0, U32] and msg.run_id == 2**64 - 1 and msg.terminated == [True, False]
+
+
+def test_decode_refuses_bytes_left_after_the_last_field():
+    codec = MessageCodec(Action)
+    msg = random_message(Action, random.Random(4))
+    msg.env_id, msg.episode, msg.step, msg.action = [1], [2], [3], [1]   # no empty sequence: no slack
+    data = serialize_message(msg)
+    assert codec.decode(data + b"\x00" * 3)["action"].tolist() == [1]      # payload padding to 4
+    with pytest.raises(CdrError, match="4 bytes left after the last field"):
+        codec.decode(data + b"\x00" * 4)
+    with pytest.raises(CdrError, match="bytes left after the last field"):
+        codec.decode(data + serialize_message(msg)[4:])                    # two messages in one
+
+
+def test_decode_accepts_the_slack_fast_dds_leaves_after_empty_sequences():
+    """rclpy's bytes of an EnvStep whose reward sequence is empty end in 8 uninitialised bytes."""
+    msg = random_message(EnvStep, random.Random(5))
+    msg.env_id, msg.episode, msg.step, msg.reward = [0], [1], [2], []
+    msg.observation, msg.terminated, msg.truncated, msg.pole_length = [0.5] * 4, [False], [False], [0.5]
+    codec = MessageCodec(EnvStep)
+    theirs = serialize_message(msg)
+    assert len(theirs) > len(codec.encode(codec.decode(theirs)))        # the slack is there
+    assert codec.decode(theirs)["pole_length"].tolist() == [0.5]

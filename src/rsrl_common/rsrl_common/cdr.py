@@ -17,6 +17,14 @@ and, if it has elements, the elements aligned to their size. The codec is made f
 class's own field list (get_fields_and_field_types), so a field added to a .msg is picked up.
 It supports the field types our messages use: integers, floats, bools, strings, sequences of
 numbers, bools or strings, and nested messages of those.
+
+Checks: encode() refuses a value that does not fit its field (an integer out of the field's
+range, a float given for an integer field) with a CdrError naming the field, where numpy's cast
+would silently wrap it. decode() refuses bytes left over after the last field, beyond the slack
+that Fast DDS's serializer leaves: it sizes a message before writing it with a pessimistic
+alignment of every empty sequence, so a message with empty sequences can carry a few
+uninitialised bytes at its end (8 for an EnvStep with an empty float64 sequence, measured in
+tests/test_cdr.py against rclpy.serialization); the payload is also padded to 4 bytes.
 """
 from __future__ import annotations
 
@@ -36,6 +44,8 @@ _PRIMITIVES = {   # rosidl type -> numpy dtype (little endian)
 _STRUCT = {"?": "<?", "u1": "<B", "i1": "<b", "<i2": "<h", "<u2": "<H", "<i4": "<i", "<u4": "<I",
            "<i8": "<q", "<u8": "<Q", "<f4": "<f", "<f8": "<d"}
 _COUNT = struct.Struct("<I")
+_PAYLOAD_ALIGN = 4              # the payload is padded to a multiple of 4 bytes
+_SLACK_PER_EMPTY_SEQUENCE = 8   # Fast DDS may size an empty sequence as if aligned for 8-byte elements
 _PAD = [b"\x00" * k for k in range(8)]
 SCALAR, STRING, SEQUENCE, STRINGS = 0, 1, 2, 3
 Plan = List[Tuple[str, int, np.dtype, struct.Struct]]
@@ -48,7 +58,36 @@ def time_fields(clock) -> Tuple[int, int]:
 
 
 class CdrError(ValueError):
-    """The bytes are not a message of this type in little-endian CDR."""
+    """The bytes are not a message of this type in little-endian CDR, or a value does not fit its field."""
+
+
+_INT_RANGE = {np.dtype(d): (int(np.iinfo(d).min), int(np.iinfo(d).max))
+              for d in ("u1", "i1", "<i2", "<u2", "<i4", "<u4", "<i8", "<u8")}
+
+
+def _checked_array(name: str, value, dtype: np.dtype) -> np.ndarray:
+    """value as a contiguous array of dtype, refusing values the cast would change (wrap, truncate).
+
+    Cheap on the nodes' hot path: no check when the given dtype casts safely, and the range of a
+    short array is taken on Python ints (numpy's min/max cost microseconds each on tiny arrays)."""
+    given = value if isinstance(value, np.ndarray) else np.asarray(value)
+    if given.dtype == dtype or not given.size or np.can_cast(given.dtype, dtype, "safe"):
+        return np.ascontiguousarray(given, dtype=dtype)
+    if dtype.kind in "iu":
+        if given.dtype.kind not in "iub":
+            raise CdrError(f"{name}: {given.dtype} values given for an integer field ({dtype})")
+        if given.size <= 16:
+            items = given.ravel().tolist()
+            low, high = min(items), max(items)
+        else:
+            low, high = int(given.min()), int(given.max())
+        lowest, highest = _INT_RANGE[dtype]
+        if low < lowest or high > highest:
+            bad = low if low < lowest else high
+            raise CdrError(f"{name}: {bad} is outside the field's range [{lowest}, {highest}]")
+    elif dtype.kind == "b" and (given.dtype.kind not in "iu" or not np.isin(given, (0, 1)).all()):
+        raise CdrError(f"{name}: {given.dtype} values given for a bool field")
+    return np.ascontiguousarray(given, dtype=dtype)
 
 
 def _plan(msg_class, prefix: str = "") -> Plan:
@@ -87,8 +126,9 @@ class MessageCodec:
     """decode(bytes) -> {dotted field name: value}; encode({dotted field name: value}) -> bytes.
 
     Values: a Python int/float/bool for a primitive, str for a string, a list of str for a
-    sequence of strings, a numpy array (read-only, on the bytes) for any other sequence. encode() takes any array-like for a sequence and does not check
-    ranges: a value that does not fit its field's type is wrapped, as numpy's cast does.
+    sequence of strings, a numpy array (read-only, on the bytes) for any other sequence.
+    encode() takes any array-like for a sequence and checks
+    ranges: a value that does not fit its field's type raises CdrError naming the field.
     """
 
     def __init__(self, msg_class):
@@ -101,6 +141,7 @@ class MessageCodec:
             raise CdrError(f"encapsulation {data[:4].hex()} is not little-endian CDR ({ENCAPSULATION_LE.hex()})")
         out: Dict[str, object] = {}
         pos = 0                       # from the end of the encapsulation header
+        empty_sequences = 0
         try:
             for name, kind, dtype, scalar in self.plan:
                 if kind == SCALAR:
@@ -125,12 +166,18 @@ class MessageCodec:
                     continue
                 if count:
                     pos += -pos % dtype.itemsize
+                else:
+                    empty_sequences += 1
                 out[name] = np.frombuffer(data, dtype, count, _HEADER + pos)
                 pos += count * dtype.itemsize
         except (struct.error, ValueError) as e:
             if isinstance(e, CdrError):
                 raise
             raise CdrError(f"{self.msg_class.__name__}: {len(data)} bytes end inside field {name} ({e})") from None
+        trailing = len(data) - _HEADER - pos
+        if trailing > _SLACK_PER_EMPTY_SEQUENCE * empty_sequences + _PAYLOAD_ALIGN - 1:
+            raise CdrError(f"{self.msg_class.__name__}: {trailing} bytes left after the last field "
+                           f"({len(data)} bytes, the fields end at {_HEADER + pos})")
         return out
 
     def encode(self, values: Dict[str, object]) -> bytes:
@@ -140,7 +187,13 @@ class MessageCodec:
             value = values[name]
             if kind == SCALAR:
                 pad = -pos % dtype.itemsize
-                parts.append(_PAD[pad] + scalar.pack(value))
+                if dtype.kind in "iu" and not isinstance(value, int | np.integer):
+                    raise CdrError(f"{name}: {value!r} given for an integer field ({dtype})")
+                try:
+                    packed = scalar.pack(value)
+                except (struct.error, OverflowError) as e:
+                    raise CdrError(f"{name}: {value!r} does not fit the field ({dtype}: {e})") from None
+                parts.append(_PAD[pad] + packed)
                 pos += pad + dtype.itemsize
                 continue
             pad = -pos % 4
@@ -158,7 +211,7 @@ class MessageCodec:
                     parts.append(_PAD[pad] + _COUNT.pack(len(text)) + text)
                     pos += pad + 4 + len(text)
                 continue
-            array = np.ascontiguousarray(value, dtype=dtype)
+            array = _checked_array(name, value, dtype)
             count = array.size
             align = -pos % dtype.itemsize if count else 0
             parts.append(_PAD[pad] + _COUNT.pack(count) + _PAD[align] + array.tobytes())
