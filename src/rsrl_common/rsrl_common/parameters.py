@@ -65,11 +65,10 @@ def declare(node: Node, name: str, default, descriptor: ParameterDescriptor,
     A start-up value of the wrong type, outside the descriptor's range, or refused by `check`
     raises SystemExit with a one-line reason (the node exits with code 2).
     """
-    override = getattr(node, "_parameter_overrides", {}).get(name)  # rclpy has no public accessor
     try:
         value = node.declare_parameter(name, default, descriptor).value
     except InvalidParameterTypeException:
-        given = override.value if override is not None else None
+        given = start_up_value(node, name)
         if isinstance(default, float) and isinstance(given, int) and not isinstance(given, bool):
             value = node.declare_parameter(name, float(given), descriptor, ignore_override=True).value
         elif isinstance(default, list) and isinstance(given, list) and all(
@@ -80,12 +79,25 @@ def declare(node: Node, name: str, default, descriptor: ParameterDescriptor,
         else:
             raise SystemExit(f"parameter {name} must be {_type_text(default)}, got {given!r}") from None
     except InvalidParameterValueException:
-        given = override.value if override is not None else None
+        given = start_up_value(node, name)
         raise SystemExit(f"parameter {name} must be {_range_text(descriptor)}, got {given!r}") from None
     if check is not None:
         reason = check(value)
         if reason is not None:
             raise SystemExit(f"parameter {name} {reason}")
+    return value
+
+
+def start_up_value(node: Node, name: str):
+    """The value given for a not yet declared parameter at start-up (`-p name:=value`), of any
+    type, or None; the parameter is left undeclared.
+
+    rclpy has no public accessor for its overrides, so the parameter is declared once with
+    dynamic typing (which takes an override of any type), read, and undeclared again.
+    """
+    probe = ParameterDescriptor(dynamic_typing=True)
+    value = node.declare_parameter(name, None, probe).value
+    node.undeclare_parameter(name)
     return value
 
 

@@ -50,6 +50,7 @@ from rsrl_common.parameters import (
     check_finite_in_range,
     declare,
     describe,
+    start_up_value,
     validate_changes,
 )
 from rsrl_common.run_id import run_id_text
@@ -237,10 +238,10 @@ class EvalNode(Node):
 
     def _declare_double_array(self, name, default, descriptor):
         """A double array parameter; an integer array override (`-p x:=[1,2]`) is converted."""
-        overrides = getattr(self, "_parameter_overrides", {})
-        override = overrides.get(name)
-        if override is not None and override.type_ == Parameter.Type.INTEGER_ARRAY:
-            value = [float(v) for v in override.value]
+        given = start_up_value(self, name)
+        if isinstance(given, list) and given and all(
+                isinstance(v, int) and not isinstance(v, bool) for v in given):
+            value = [float(v) for v in given]
             self.declare_parameter(name, value, descriptor, ignore_override=True)
             return
         # Declared by type: an empty default list would leave rclpy no type to infer.
