@@ -43,7 +43,7 @@ NUM_ACTIONS = SPEC.num_actions
 # is a stub (in the "paper" convention its centre of mass, fixed at 0.5 m, would lie far beyond
 # its end) and the task degenerates to a single pendulum; above 3 m link 1 dwarfs link 2 and the
 # slow, heavy swing makes the 500-step budget rather than the policy decide the outcome.
-MIN_LENGTH, MAX_LENGTH = SPEC.length_range  # m
+MIN_LENGTH, MAX_LENGTH = SPEC.parameter("pole_length").valid_range  # m
 
 
 def physics_for_length(length, convention):
@@ -89,13 +89,18 @@ def observation(state):
 
 
 def _dsdt(s, torque, params):
-    """Time derivative of states [N, 4] under elbow torques [N] ("book" dynamics)."""
-    m1, m2 = LINK_MASS_1, LINK_MASS_2
+    """Time derivative of states [N, 4] under elbow torques [N] ("book" dynamics).
+
+    ``params`` holds link 1's length, centre of mass and moment of inertia [N]; link masses and
+    link 2's centre of mass and moment of inertia are optional (gymnasium's constants when absent,
+    the same numbers: rsrl_env_node.env_kinds sets them for perturbed masses and link 2's length).
+    """
+    m1, m2 = params.get("link_mass_1", LINK_MASS_1), params.get("link_mass_2", LINK_MASS_2)
     l1 = params["link_length_1"]
     lc1 = params["link_com_pos_1"]
-    lc2 = LINK_COM_POS_2
+    lc2 = params.get("link_com_pos_2", LINK_COM_POS_2)
     I1 = params["link_moi_1"]
-    I2 = LINK_MOI
+    I2 = params.get("link_moi_2", LINK_MOI)
     g = GRAVITY
     a = torque
     theta1, theta2, dtheta1, dtheta2 = s.T

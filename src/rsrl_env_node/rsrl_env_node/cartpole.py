@@ -39,7 +39,7 @@ NUM_ACTIONS = SPEC.num_actions
 # omega = sqrt(g / (l (4/3 - m_p/M))) exceeds ~12.6 1/s, so omega * TAU > 0.25 and the explicit
 # Euler step no longer follows the fall (the integrator, not the physics, would decide the
 # result). Above 5 m the 0.1 kg pole would be a 10 m rod; the range is kept symmetric in log.
-MIN_LENGTH, MAX_LENGTH = SPEC.length_range  # m
+MIN_LENGTH, MAX_LENGTH = SPEC.parameter("pole_length").valid_range  # m
 
 
 def physics_for_length(length, convention):
@@ -75,18 +75,23 @@ def step(state, actions, params):
 
     Equations of motion from Florian, "Correct equations for the dynamics of the cart-pole
     system" (2007), frictionless, written in gymnasium's order of operations.
+    ``params`` holds ``length`` and ``polemass_length`` [N]; ``masspole``, ``total_mass``,
+    ``force_mag`` and ``gravity`` [N] are optional (gymnasium's constants when absent, the same
+    numbers: rsrl_env_node.env_kinds sets them for perturbed masses, force and gravity).
     """
     x, x_dot, theta, theta_dot = state.T
     length, polemass_length = params["length"], params["polemass_length"]
-    force = np.where(actions == 1, FORCE_MAG, -FORCE_MAG)  # N
+    masspole, total_mass = params.get("masspole", MASSPOLE), params.get("total_mass", TOTAL_MASS)
+    force_mag, gravity = params.get("force_mag", FORCE_MAG), params.get("gravity", GRAVITY)
+    force = np.where(actions == 1, force_mag, -force_mag)  # N
     costheta = np.cos(theta)
     sintheta = np.sin(theta)
 
-    temp = (force + polemass_length * np.square(theta_dot) * sintheta) / TOTAL_MASS
-    thetaacc = (GRAVITY * sintheta - costheta * temp) / (  # rad/s^2
-        length * (4.0 / 3.0 - MASSPOLE * np.square(costheta) / TOTAL_MASS)
+    temp = (force + polemass_length * np.square(theta_dot) * sintheta) / total_mass
+    thetaacc = (gravity * sintheta - costheta * temp) / (  # rad/s^2
+        length * (4.0 / 3.0 - masspole * np.square(costheta) / total_mass)
     )
-    xacc = temp - polemass_length * thetaacc * costheta / TOTAL_MASS  # m/s^2
+    xacc = temp - polemass_length * thetaacc * costheta / total_mass  # m/s^2
 
     # Explicit Euler (gymnasium's default "euler" integrator): positions use the OLD velocities.
     new_state = np.stack(
@@ -108,7 +113,8 @@ def step(state, actions, params):
     return new_state, terminated
 
 
-def step_one(state, action, length, polemass_length):
+def step_one(state, action, length, polemass_length, masspole=MASSPOLE, total_mass=TOTAL_MASS,
+             force_mag=FORCE_MAG, gravity=GRAVITY):
     """step() for one environment on plain floats: state (x, x_dot, theta, theta_dot), action 0/1.
 
     The same equations in the same order; Python floats round every operation as numpy's float64
@@ -118,15 +124,15 @@ def step_one(state, action, length, polemass_length):
     Returns (new_state tuple, terminated).
     """
     x, x_dot, theta, theta_dot = state
-    force = FORCE_MAG if action == 1 else -FORCE_MAG  # N
+    force = force_mag if action == 1 else -force_mag  # N
     costheta = math.cos(theta)
     sintheta = math.sin(theta)
 
-    temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS
-    thetaacc = (GRAVITY * sintheta - costheta * temp) / (  # rad/s^2
-        length * (4.0 / 3.0 - MASSPOLE * (costheta * costheta) / TOTAL_MASS)
+    temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass
+    thetaacc = (gravity * sintheta - costheta * temp) / (  # rad/s^2
+        length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass)
     )
-    xacc = temp - polemass_length * thetaacc * costheta / TOTAL_MASS  # m/s^2
+    xacc = temp - polemass_length * thetaacc * costheta / total_mass  # m/s^2
 
     x, x_dot, theta, theta_dot = (x + TAU * x_dot, x_dot + TAU * xacc,
                                   theta + TAU * theta_dot, theta_dot + TAU * thetaacc)
