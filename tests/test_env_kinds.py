@@ -63,10 +63,11 @@ def _run_against_gym(kind, num_envs, steps, seed, dtype=np.float32, parameters=N
 
 
 # --- equality with gymnasium -------------------------------------------------------------------
+@pytest.mark.parametrize("num_envs", [1, 3])   # 1: the scalar fast path (pendulum.step_one)
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-def test_pendulum_equals_gymnasium(dtype):
-    counts = _run_against_gym("Pendulum", 3, 1500, seed=5, dtype=dtype, max_episode_steps=120)
-    assert counts["truncated"] >= 30 and counts["terminated"] == 0
+def test_pendulum_equals_gymnasium(dtype, num_envs):
+    counts = _run_against_gym("Pendulum", num_envs, 1500, seed=5, dtype=dtype, max_episode_steps=120)
+    assert counts["truncated"] >= 10 * num_envs and counts["terminated"] == 0
 
 
 def test_pendulum_with_other_m_l_g_equals_gymnasium_with_the_same_attributes():
@@ -75,9 +76,10 @@ def test_pendulum_with_other_m_l_g_equals_gymnasium_with_the_same_attributes():
     def setup(env):
         env.m, env.l, env.g = parameters["m"], parameters["l"], parameters["g"]
 
-    counts = _run_against_gym("Pendulum", 2, 1000, seed=9, parameters=parameters, gym_setup=setup,
-                              max_episode_steps=150)
-    assert counts["truncated"] >= 10
+    for num_envs in (1, 2):
+        counts = _run_against_gym("Pendulum", num_envs, 1000, seed=9, parameters=parameters, gym_setup=setup,
+                                  max_episode_steps=150)
+        assert counts["truncated"] >= 6 * num_envs
 
 
 def test_pendulum_squares_as_gymnasium_does():
@@ -285,7 +287,7 @@ def test_bad_parameter_values_are_refused_with_the_reason_and_change_nothing(kin
         low, high = p.valid_range
         bad = [(math.nan, "nan"), (math.inf, "finite"), (-math.inf, "finite"), ("1.0", "number"),
                (None, "number"), (True, "number"), ([1.0], "number"),
-               (low - max(1e-3, abs(low)) , "outside"), (high * 2 + 1, "outside")]
+               (low - max(1e-3, abs(low)), "outside"), (high * 2 + 1, "outside")]
         for value, word in bad:
             reason = check_parameter(kind, p.name, value)
             assert isinstance(reason, str) and word in reason.lower() and p.name in reason, (p.name, value, reason)

@@ -30,6 +30,7 @@ The interface, the same for all (what ``vector_env.VectorEnv`` offers CartPole/A
 """
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -198,6 +199,7 @@ class _ContinuousEnv:
         self.action_high = np.array(self.spec.action_high)
         self.episode_steps = np.zeros(self.num_envs, dtype=np.int64)
         self._was_reset = np.zeros(self.num_envs, dtype=bool)
+        self._all_reset = False
         self._table = ParameterTable(self.spec, self.spec.parameter_names, self.num_envs)
         for name, value in (parameters or {}).items():
             self._table.set(name, value)
@@ -220,10 +222,12 @@ class _ContinuousEnv:
         if a.shape != (self.num_envs, self.action_size) or a.dtype not in (np.float32, np.float64):
             raise ValueError(f"actions must be float32 or float64 of shape ({self.num_envs}, {self.action_size}), "
                              f"got {a.dtype} {a.shape}")
-        if not np.isfinite(a).all():
+        if not math.isfinite(a.sum()) and not np.isfinite(a).all():   # the sum: one cheap test
             raise ValueError(f"actions must be finite, got {a.tolist()}")
-        if not self._was_reset.all():
-            raise RuntimeError("call reset() before step() for every environment")
+        if not self._all_reset:
+            if not self._was_reset.all():
+                raise RuntimeError("call reset() before step() for every environment")
+            self._all_reset = True
         return a
 
 
@@ -261,11 +265,25 @@ class PendulumEnv(_ContinuousEnv):
 
     def step(self, actions):
         torque = self._checked_actions(actions)[:, 0]
-        self.state, reward = pendulum.step(self.state, torque, self._table.in_force)
+        if self.num_envs == 1:
+            self._step_one(torque[0])
+        else:
+            self.state, reward = pendulum.step(self.state, torque, self._table.in_force)
+            self._obs = pendulum.observation(self.state)
+            self._reward = reward
         self.episode_steps += 1
-        self._obs = pendulum.observation(self.state)
+        reward = self._reward
         terminated = np.zeros(self.num_envs, dtype=bool)
         return self._obs.copy(), reward, terminated, self.episode_steps >= self.max_episode_steps
+
+    def _step_one(self, torque):
+        """One environment on numpy scalars (pendulum.step_one): the same numbers, ~5x faster."""
+        p = self._table.in_force
+        theta, theta_dot, reward = pendulum.step_one(self.state[0, 0], self.state[0, 1], torque,
+                                                     float(p["g"][0]), float(p["m"][0]), float(p["l"][0]))
+        self.state[0] = theta, theta_dot
+        self._obs[0] = np.cos(theta), np.sin(theta), theta_dot   # rounded to float32 on assignment
+        self._reward = np.array([reward])
 
     def joint_state(self):
         return self.state[:, :1].copy(), self.state[:, 1:].copy()

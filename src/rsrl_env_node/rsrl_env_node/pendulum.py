@@ -78,3 +78,20 @@ def step(state, torque, params):
     new_theta_dot = np.clip(new_theta_dot, -MAX_SPEED, MAX_SPEED)
     new_theta = theta + new_theta_dot * DT  # semi-implicit: the angle uses the NEW velocity
     return np.stack((new_theta, new_theta_dot), axis=1), -costs
+
+
+def step_one(theta, theta_dot, torque, g, m, length):
+    """step() for one environment, gymnasium's scalar code itself: numpy scalars and Python floats.
+
+    theta, theta_dot: np.float64; torque: a numpy scalar (its dtype decides the torque terms',
+    as in gymnasium); g, m, length: Python floats (a numpy float64 would not be "weak" and
+    would promote the float32 torque terms to float64, which gymnasium's Python floats do not).
+    Numpy's per-call overhead on arrays of one element is most of a step; this costs a fraction.
+    Returns (new_theta, new_theta_dot, reward) as np.float64.
+    """
+    u = np.clip(torque, -MAX_TORQUE, MAX_TORQUE)
+    costs = angle_normalize(theta) ** 2 + 0.1 * theta_dot**2 + 0.001 * (u**2)
+    new_theta_dot = theta_dot + (3 * g / (2 * length) * np.sin(theta) + 3.0 / (m * length**2) * u) * DT
+    new_theta_dot = np.clip(new_theta_dot, -MAX_SPEED, MAX_SPEED)
+    new_theta = theta + new_theta_dot * DT
+    return new_theta, new_theta_dot, -costs
