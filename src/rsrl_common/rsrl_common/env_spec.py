@@ -175,7 +175,7 @@ _INVERTED_PENDULUM_PARAMETERS = (
     _mass("pole_mass", 5.018591641363306, (0.5, 50.0), "the pole (body 'pole')"),
     _mass("cart_mass", 10.47197551196598, (1.0, 100.0), "the cart (body 'cart')"),
     _gravity(9.81),
-    PhysicalParameter("damping", "N s/m | N m s/rad", 1.0, (0.0, 10.0),
+    PhysicalParameter("damping", "N s/m; N m s/rad", 1.0, (0.0, 10.0),
                       "viscous damping of the slider (N s/m) and the hinge (N m s/rad)"),
     PhysicalParameter("friction", "N", 0.0, (0.0, 100.0),
                       "dry (Coulomb) friction of the cart on its rail: MuJoCo frictionloss of the "
@@ -187,7 +187,7 @@ _INVERTED_DOUBLE_PENDULUM_PARAMETERS = (
     _mass("pole2_mass", 4.1987385815227585, (0.4, 40.0), "the upper pole (body 'pole2')"),
     _mass("cart_mass", 10.47197551196598, (1.0, 100.0), "the cart (body 'cart')"),
     _gravity(9.81),
-    PhysicalParameter("damping", "N s/m | N m s/rad", 0.05, (0.0, 1.0),
+    PhysicalParameter("damping", "N s/m; N m s/rad", 0.05, (0.0, 1.0),
                       "viscous damping of the slider (N s/m) and both hinges (N m s/rad)"),
 )
 _HOPPER_PARAMETERS = (
