@@ -45,7 +45,9 @@ MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
 	src/rsrl_eval_node/rsrl_eval_node/sweep_plan.py src/rsrl_eval_node/rsrl_eval_node/bag_writer.py \
 	src/rsrl_eval_node/rsrl_eval_node/bag_reader.py src/rsrl_research/rsrl_research/claims.py \
 	src/rsrl_research/rsrl_research/engine.py src/rsrl_research/rsrl_research/sweep.py \
-	src/rsrl_research/rsrl_research/ray_sweep.py src/rsrl_agent_node/rsrl_agent_node/env_sync.py
+	src/rsrl_research/rsrl_research/ray_sweep.py src/rsrl_agent_node/rsrl_agent_node/env_sync.py \
+	src/rsrl_env_node/rsrl_env_node/env_kinds.py src/rsrl_env_node/rsrl_env_node/pendulum.py \
+	src/rsrl_env_node/rsrl_env_node/mujoco_tasks.py src/rsrl_bringup/rsrl_bringup/drawing_continuous.py
 
 lint: setup
 	@$(RUN) ruff check . && mypy $(MYPY_FILES)
