@@ -189,6 +189,7 @@ def test_spec_matches_gymnasium(kind):
         low, high = p.valid_range
         assert low <= p.nominal <= high and low < high, p
         assert p.description and p.name in spec.parameter_names
+        assert f"nominal {p.nominal:.6g}" in p.summary() and f"[{p.unit or 'dimensionless'}]" in p.summary()
     if spec.length_range is not None:
         assert spec.nominal_length in (spec.parameter("pole_length").nominal if "pole_length" in spec.parameter_names
                                        else spec.parameter("l").nominal,)

@@ -30,6 +30,12 @@ class PhysicalParameter:
     valid_range: tuple[float, float]      # [low, high], both accepted
     description: str
 
+    def summary(self) -> str:
+        """One line for a parameter descriptor: what it is, unit, nominal, when it applies."""
+        unit = f" {self.unit}" if self.unit else ""
+        return (f"{self.description[0].upper()}{self.description[1:]} [{self.unit or 'dimensionless'}]; "
+                f"nominal {self.nominal:.6g}{unit}. Applied at each environment's next reset.")
+
     def check(self, value) -> str | None:
         """None if ``value`` is acceptable, else the reason (one phrase). Integers are numbers."""
         unit = f" {self.unit}" if self.unit else ""

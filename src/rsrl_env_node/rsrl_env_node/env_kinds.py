@@ -95,7 +95,7 @@ class ClassicControlEnv(VectorEnv):
     ``pole_length`` keeps VectorEnv's behaviour (convention, randomisation). The others change
     constants gymnasium's code holds fixed; each is physically consistent whatever the length
     convention (which concerns ``pole_length`` only, what the paper perturbs):
-    CartPole ``masspole`` (polemass_length = masspole x length), ``masscart``, ``force_mag``,
+    CartPole ``masspole`` (polemass_length = masspole x the length the convention uses), ``masscart``, ``force_mag``,
     ``gravity``; Acrobot ``link_length_2`` (its centre of mass at half its length, inertia ~ l^2),
     ``link_mass_1``, ``link_mass_2`` (inertia ~ m). At nominal values every number is gymnasium's.
     """
