@@ -1,10 +1,17 @@
 """Results of a sweep: learning-rate selection, the tidy table, the per-claim Markdown report.
 
-Input is what engine.run_group returns (or load_group reads back from a run directory):
-the group's spec, agent rows, train returns [K, N] and test returns [K, L, E].
-Confidence intervals are percentile bootstraps across SEEDS (rsrl_eval_node.risk_metrics.
-bootstrap_ci): each seed contributes one number (its statistic over its own test episodes), so
-the interval says how much the result moves with the training seed.
+Input is what engine.run_group returns (or load_group / run_data.load_run read back): the group's
+spec, agent rows, train returns [K, N] and test returns [K, L, E] (None for a results folder
+committed without them: then the per-seed statistics come from its table.csv).
+
+Every number of the report names its statistic:
+  seed-mean X   the mean over seeds of each seed's X over its own test episodes; CIs are percentile
+                bootstraps across SEEDS, so they say how much the result moves with the training seed
+  pooled X      X of all seeds' test episodes together (Acerbi-Tasche CVaR), CI resampling seeds
+  as the authors' plot computes it   their plot script's numbers (authors_plot.py): a conditional
+                mean for "CVaR", the maximum over learning rates taken per length and per metric
+Verdicts rest on the seed-mean statistics with Holm's correction across the items of a claim
+(inference.py); the pooled and the authors'-plot numbers stand beside them.
 """
 from __future__ import annotations
 
@@ -16,23 +23,18 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from . import inference
+from .authors_plot import AUTHORS_PLOT, authors_plot_table
+
+# moving_average and episodes_to_threshold are used here and imported from here by compare.py and figures.py
+from .survival import episodes_to_threshold, failure_fraction, moving_average, reached_by_curve  # noqa: F401
+
 ALPHAS = (0.1, 0.9)
 TABLE_COLUMNS = ["env", "algorithm", "beta", "lr", "seed_index", "seed", "agent", "selected",
                  "pole_length", "n", "mean", "std", "var_0.1", "var_0.9", "cvar_0.1", "cvar_0.9",
                  "cvar_cond_mean_0.1", "cvar_cond_mean_0.9", "entropic_risk_beta", "train_last_avg"]
 
 
-
-def moving_average(x: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over the last `window` entries of the last axis (fewer at the start)."""
-    x = np.asarray(x, dtype=float)
-    c = np.cumsum(x, axis=-1)
-    out = c.copy()
-    w = int(window)
-    if x.shape[-1] > w:
-        out[..., w:] = c[..., w:] - c[..., :-w]
-    n = np.minimum(np.arange(1, x.shape[-1] + 1), w)
-    return out / n
 
 def load_group(group_dir: Path) -> Dict[str, Any]:
     """The finished group in group_dir (spec.json, train_returns.npz, test_returns.npz, timings)."""
@@ -95,6 +97,9 @@ def tidy_rows(group: Dict[str, Any]) -> List[Dict[str, Any]]:
 
     spec, rows, test = group["spec"], group["agents"], group["test_returns"]
     chosen = select_lrs(group)
+    if test is None:   # a committed folder without raw test returns: its table is the data
+        return [{**group["seed_table"][(r["agent"], length)], "selected": int(chosen[r["beta"]] == r["lr"])}
+                for length in spec.test_lengths for r in rows]
     last = last_window_average(group["train_returns"], spec.selection_window)
     out = []
     for li, length in enumerate(spec.test_lengths):
@@ -140,8 +145,12 @@ def write_curves(groups: Sequence[Dict[str, Any]], path: Path) -> None:
     np.savez_compressed(path, **arrays)
 
 
-# ------------------------------------------------------------------ claims
+# ------------------------------------------------------------------ statistics of the test returns
+SEED_MEAN, POOLED = "seed-mean", "pooled (Acerbi-Tasche)"
+
+
 def _ci(values: np.ndarray, seed: int = 0) -> Dict[str, float]:
+    """Seed-mean of `values` (one per seed) with its 95 % seed-bootstrap CI."""
     from rsrl_eval_node.risk_metrics import bootstrap_ci
 
     values = np.asarray(values, dtype=float)
@@ -152,10 +161,18 @@ def _ci(values: np.ndarray, seed: int = 0) -> Dict[str, float]:
     return {"estimate": float(ci.estimate), "low": float(ci.low), "high": float(ci.high), "n": int(values.size)}
 
 
-def _fmt_ci(c: Dict[str, float], digits: int = 1) -> str:
+def _fmt_ci(c: Optional[Dict[str, float]], digits: int = 1) -> str:
+    if c is None:
+        return "n/a"
+    if math.isnan(c["estimate"]):
+        return "-"
     if math.isnan(c["low"]):
         return f"{c['estimate']:.{digits}f} (n={c['n']}, no CI)"
     return f"{c['estimate']:.{digits}f} [{c['low']:.{digits}f}, {c['high']:.{digits}f}]"
+
+
+def _fmt_p(p: float) -> str:
+    return "-" if p is None or math.isnan(p) else (f"{p:.3f}" if p >= 0.001 else "<0.001")
 
 
 def per_seed_cvar(test: np.ndarray, alpha: float) -> np.ndarray:
@@ -164,67 +181,234 @@ def per_seed_cvar(test: np.ndarray, alpha: float) -> np.ndarray:
     return np.asarray(cvar(test, alpha))
 
 
-def claim_robustness(group: Dict[str, Any]) -> Dict[str, Any]:
-    """Claim 1: risk aversion (beta < 0) keeps CVaR_0.1 up at the extreme test lengths vs beta = 0."""
-    from rsrl_eval_node.risk_metrics import cvar
+def has_test_returns(group: Dict[str, Any]) -> bool:
+    return group.get("test_returns") is not None
 
-    spec, test = group["spec"], group["test_returns"]
+
+def seed_statistic(group: Dict[str, Any], agents: Sequence[int], li: int, name: str) -> np.ndarray:
+    """[len(agents)] each agent's `name` ("mean", "cvar_0.1", "cvar_0.9") over its own test episodes
+    at length index li: computed from the raw test returns, or read from the committed table."""
+    test = group.get("test_returns")
+    if test is not None:
+        x = test[list(agents), li]
+        return x.mean(axis=-1) if name == "mean" else per_seed_cvar(x, float(name.split("_")[1]))
+    length = group["spec"].test_lengths[li]
+    return np.array([float(group["seed_table"][(k, length)][name]) for k in agents])
+
+
+def _pooled_cvar_from_counts(values: np.ndarray, counts: np.ndarray, alpha: float) -> np.ndarray:
+    """Acerbi-Tasche CVaR_alpha of samples given as counts [..., V] of sorted distinct values [V]."""
+    n = counts.sum(axis=-1, keepdims=True)
+    mass = alpha * n
+    before = np.cumsum(counts, axis=-1) - counts
+    weight = np.clip(mass - before, 0.0, counts)
+    return (weight * values).sum(axis=-1) / mass[..., 0]
+
+
+def pooled_cvar_difference(test_a: np.ndarray, test_b: Optional[np.ndarray], alpha: float = 0.1,
+                           seed: int = 0, n_boot: int = 2000) -> Dict[str, float]:
+    """Pooled CVaR_alpha of test_a [S, E] (minus that of test_b, paired by seed index, if given), with
+    a 95 % CI and p-value that resample seeds (each drawn seed brings all its episodes). Exact
+    Acerbi-Tasche on every resample, computed on counts of the distinct returns (fast for the
+    integer returns of CartPole / Acrobot, right for any)."""
+    samples = [test_a] if test_b is None else [test_a[:min(len(test_a), len(test_b))],
+                                                 test_b[:min(len(test_a), len(test_b))]]
+    values = np.unique(np.concatenate([x.ravel() for x in samples]))
+    counts = [np.stack([np.bincount(np.searchsorted(values, row), minlength=values.size) for row in x]).astype(float)
+              for x in samples]                                                        # [S, V] each
+    S = counts[0].shape[0]
+    w = np.zeros((n_boot, S))
+    idx = np.random.default_rng(seed).integers(0, S, (n_boot, S))
+    np.add.at(w, (np.arange(n_boot)[:, None], idx), 1.0)                               # seed multiplicities
+    est = [float(_pooled_cvar_from_counts(values, c.sum(axis=0), alpha)) for c in counts]
+    boots = [_pooled_cvar_from_counts(values, w @ c, alpha) for c in counts]
+    estimate = est[0] - (est[1] if test_b is not None else 0.0)
+    b = boots[0] - (boots[1] if test_b is not None else 0.0)
+    low, high = np.percentile(b, [2.5, 97.5]) if S > 1 else (float("nan"), float("nan"))
+    return {"estimate": estimate, "low": float(low), "high": float(high), "n": S,
+            "p": inference.bootstrap_p_value(b) if (test_b is not None and S > 1) else float("nan")}
+
+
+def _lengths(ls) -> str:
+    return ", ".join(f"{v:g}" for v in ls)
+
+
+# ------------------------------------------------------------------ claim 1
+def claim_robustness(group: Dict[str, Any]) -> Dict[str, Any]:
+    """Claim 1: risk aversion (beta < 0) keeps CVaR_0.1 up at the extreme test lengths vs beta = 0.
+
+    One item per (extreme length, beta < 0). Verdict: the paired difference of the seed-mean
+    CVaR_0.1, Holm-corrected over the items. Beside it: the pooled CVaR_0.1 (Acerbi-Tasche, its own
+    Holm family) and CVaR_0.1 as the authors' plot computes it (no test: their plot has none)."""
+    spec = group["spec"]
     if 0.0 not in spec.betas or not any(b < 0 for b in spec.betas):
         return {"measured": False, "why": f"{spec.name} has no beta = 0 and beta < 0 pair"}
+    chosen = select_lrs(group)
     base = selected_agents(group, 0.0)
+    authors = authors_plot_table(group)
     rows_out: List[Dict[str, Any]] = []
-    out: Dict[str, Any] = {"measured": True, "rows": rows_out}
     for length in spec.extreme_lengths or [spec.test_lengths[0], spec.test_lengths[-1]]:
         li = spec.test_lengths.index(length)
-        c0 = per_seed_cvar(test[base, li], 0.1)
+        c0 = seed_statistic(group, base, li, "cvar_0.1")
         for beta in sorted(b for b in spec.betas if b < 0):
             ks = selected_agents(group, beta)
             n = min(len(ks), len(base))
-            cb = per_seed_cvar(test[ks, li], 0.1)
-            diff = _ci(cb[:n] - c0[:n])
-            lr = select_lrs(group)[beta]
-            c0_same = per_seed_cvar(test[agents_at(group, 0.0, lr), li], 0.1)
-            out["rows"].append({"lr": lr, "diff_same_lr": _ci(cb - c0_same),
-                "pole_length": length, "beta": beta,
-                "cvar_beta": _ci(cb), "cvar_zero": _ci(c0), "diff": diff,
-                "pooled_beta": float(cvar(test[ks, li].ravel(), 0.1)),
-                "pooled_zero": float(cvar(test[base, li].ravel(), 0.1)),
-                "supported": bool(diff["low"] > 0), "contradicted": bool(diff["high"] < 0)})
-    return out
+            cb = seed_statistic(group, ks, li, "cvar_0.1")
+            lr = chosen[beta]
+            c0_same = seed_statistic(group, agents_at(group, 0.0, lr), li, "cvar_0.1")
+            row: Dict[str, Any] = {
+                "pole_length": length, "beta": beta, "lr": lr, "cvar_beta": _ci(cb), "cvar_zero": _ci(c0),
+                "diff": inference.mean_difference(cb[:n] - c0[:n]), "diff_same_lr": _ci(cb - c0_same),
+                "pooled_beta": None, "pooled_zero": None, "pooled_diff": None, "authors": None}
+            if has_test_returns(group):
+                test = group["test_returns"]
+                row["pooled_beta"] = pooled_cvar_difference(test[ks, li], None)
+                row["pooled_zero"] = pooled_cvar_difference(test[base, li], None)
+                row["pooled_diff"] = pooled_cvar_difference(test[ks, li], test[base, li])
+            if authors is not None:
+                row["authors"] = {"beta": float(authors[beta]["cvar_0.1"][li]),
+                                  "beta_lr": float(authors[beta]["cvar_0.1_lr"][li]),
+                                  "zero": float(authors[0.0]["cvar_0.1"][li]),
+                                  "zero_lr": float(authors[0.0]["cvar_0.1_lr"][li])}
+            rows_out.append(row)
+    p_holm = inference.holm([r["diff"]["p"] for r in rows_out])
+    pooled_holm = (inference.holm([r["pooled_diff"]["p"] for r in rows_out]) if has_test_returns(group)
+                   else [float("nan")] * len(rows_out))
+    for r, ph, pp in zip(rows_out, p_holm, pooled_holm):
+        r["p_holm"] = float(ph)
+        r["verdict"] = inference.verdict_word(r["diff"], r["p_holm"])
+        r["supported"], r["contradicted"] = r["verdict"] == "supported", r["verdict"] == "contradicted"
+        r["pooled_p_holm"] = float(pp)
+        r["pooled_verdict"] = (inference.verdict_word(r["pooled_diff"], r["pooled_p_holm"])
+                               if r["pooled_diff"] is not None else "n/a")
+        if r["authors"] is not None:
+            d = r["authors"]["beta"] - r["authors"]["zero"]
+            r["authors"]["diff"] = d
+            r["authors"]["verdict"] = "higher" if d > 1e-9 else "lower" if d < -1e-9 else "equal"
+    return {"measured": True, "rows": rows_out}
 
 
-def episodes_to_threshold(train: np.ndarray, threshold: float, window: int) -> np.ndarray:
-    """[K] first episode (1-based) whose trailing moving average reaches threshold; N+1 if never."""
+def _where(rows: Sequence[Dict[str, Any]]) -> str:
+    """'l = 0.2 (beta -0.1, -0.01), l = 0.8 (beta -0.1)'."""
+    by: Dict[float, List[str]] = {}
+    for r in rows:
+        by.setdefault(r["pole_length"], []).append(f"{r['beta']:g}")
+    return ", ".join(f"l = {length:g} (beta {', '.join(b)})" for length, b in by.items())
 
-    ma = moving_average(train, window)
-    hit = ma >= threshold
-    first = np.where(hit.any(axis=1), hit.argmax(axis=1) + 1, train.shape[1] + 1)
-    return first
+
+def verdict_robustness(c: Dict[str, Any]) -> str:
+    """One sentence naming its statistic, its correction and the lengths where it holds."""
+    if not c["measured"]:
+        return "not measured"
+    rows = c["rows"]
+    n = len(rows)
+    lengths = sorted({r["pole_length"] for r in rows})
+    how = f"seed-mean CVaR_0.1, paired by seed, Holm over {n} (length, beta) item{'s' if n != 1 else ''}"
+    sup = [r for r in rows if r["supported"]]
+    con = [r for r in rows if r["contradicted"]]
+    worse = f"; LOWER at {_where(con)}" if con else ""
+    if len(sup) == n:
+        return f"SUPPORTED ({how}) at every extreme length tested (l = {_lengths(lengths)}) and every beta < 0"
+    if sup:
+        return f"PARTLY supported ({how}): higher at {_where(sup)}{worse}; not at the other items"
+    if con:
+        return f"CONTRADICTED ({how}): lower at {_where(con)}; higher at none of l = {_lengths(lengths)}"
+    return f"NOT SUPPORTED ({how}): no significant difference at l = {_lengths(lengths)}"
 
 
+def verdict_robustness_pooled(c: Dict[str, Any]) -> str:
+    if not c["measured"]:
+        return "not measured"
+    rows = c["rows"]
+    if any(r["pooled_diff"] is None for r in rows):
+        return ("not computable from this folder's data (pooled statistics need the raw test returns, "
+                "test_returns.npz, which this run did not keep)")
+    sup = [r for r in rows if r["pooled_verdict"] == "supported"]
+    con = [r for r in rows if r["pooled_verdict"] == "contradicted"]
+    how = f"pooled CVaR_0.1 (Acerbi-Tasche), seeds resampled, Holm over {len(rows)} items"
+    parts = ([f"higher at {_where(sup)}"] if sup else []) + ([f"lower at {_where(con)}"] if con else [])
+    return f"{how}: " + ("; ".join(parts) if parts else
+                         f"no significant difference at l = {_lengths(sorted({r['pole_length'] for r in rows}))}")
+
+
+def verdict_robustness_authors(c: Dict[str, Any]) -> str:
+    if not c["measured"]:
+        return "not measured"
+    rows = c["rows"]
+    if any(r["authors"] is None for r in rows):
+        return f"not computable from this folder's data ({AUTHORS_PLOT} needs the raw test returns)"
+    higher = [r for r in rows if r["authors"]["verdict"] == "higher"]
+    lower = [r for r in rows if r["authors"]["verdict"] == "lower"]
+    parts = ([f"higher at {_where(higher)}"] if higher else []) + ([f"lower at {_where(lower)}"] if lower else [])
+    return (f"CVaR_0.1 {AUTHORS_PLOT} (pooled conditional mean, max over lrs per length; no test): "
+            + ("; ".join(parts) if parts else "equal at every item"))
+
+
+# ------------------------------------------------------------------ claim 3
 def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
-    """Claim 3: episodes until the moving-average training return reaches spec.threshold, per beta."""
+    """Claim 3: do the risk-sensitive betas reach spec.threshold (moving-average training return)
+    sooner than beta = 0? Two items per beta != 0, never mixed: the failure fraction (seeds that
+    never reach it; paired by seed index) and, among the seeds that reach it, the median episode
+    (unpaired: different seeds reach). Holm over all items of the group."""
     spec, train = group["spec"], group["train_returns"]
-    rows = []
+    N = train.shape[1]
+    chosen = select_lrs(group)
     base = selected_agents(group, 0.0) if 0.0 in spec.betas else None
     e0 = episodes_to_threshold(train[base], spec.threshold, spec.moving_average) if base else None
-    for beta in spec.betas:
+    rows: List[Dict[str, Any]] = []
+    for beta in sorted(spec.betas):
         ks = selected_agents(group, beta)
         e = episodes_to_threshold(train[ks], spec.threshold, spec.moving_average)
-        row = {"beta": beta, "lr": select_lrs(group)[beta], "episodes": _ci(e),
-               "median": float(np.median(e)), "never": int((e > train.shape[1]).sum()), "seeds": len(ks)}
+        reached = e[e <= N]
+        row: Dict[str, Any] = {"beta": beta, "lr": chosen[beta], "first": e, "seeds": len(ks),
+                               "failure": failure_fraction(e, N), "never": int((e > N).sum()),
+                               "median_reached": float(np.median(reached)) if reached.size else float("nan"),
+                               "reached": int(reached.size), "curve": reached_by_curve(e, N)}
         if e0 is not None and beta != 0.0:
             n = min(len(e), len(e0))
-            row["diff"] = _ci(e[:n] - e0[:n])
-            row["faster"] = bool(row["diff"]["high"] < 0)
-            row["slower"] = bool(row["diff"]["low"] > 0)
+            row["failure_diff"] = inference.mean_difference((e[:n] > N).astype(float) - (e0[:n] > N).astype(float))
+            row["speed_diff"] = inference.two_sample_difference(reached, e0[e0 <= N], statistic=np.median)
             e0_same = episodes_to_threshold(train[agents_at(group, 0.0, row["lr"])], spec.threshold,
                                             spec.moving_average)
-            row["diff_same_lr"] = _ci(e - e0_same)
+            row["failure_diff_same_lr"] = inference.mean_difference(
+                (e > N).astype(float) - (e0_same[:len(e)] > N).astype(float))
+            row["speed_diff_same_lr"] = inference.two_sample_difference(reached, e0_same[e0_same <= N],
+                                                                       statistic=np.median)
         rows.append(row)
-    return {"threshold": spec.threshold, "window": spec.moving_average, "rows": rows}
+    compared = [r for r in rows if "failure_diff" in r]
+    adjusted = inference.holm([p for r in compared for p in (r["failure_diff"]["p"], r["speed_diff"]["p"])])
+    for i, r in enumerate(compared):
+        r["failure_p_holm"], r["speed_p_holm"] = float(adjusted[2 * i]), float(adjusted[2 * i + 1])
+        # more failures / a later median are the claim's opposite: a positive difference contradicts it
+        r["failure_verdict"] = inference.verdict_word(r["failure_diff"], r["failure_p_holm"], higher_is="contradicted")
+        r["speed_verdict"] = inference.verdict_word(r["speed_diff"], r["speed_p_holm"], higher_is="contradicted")
+        r["faster"], r["slower"] = r["speed_verdict"] == "supported", r["speed_verdict"] == "contradicted"
+    return {"threshold": spec.threshold, "window": spec.moving_average, "train_episodes": N,
+            "nominal_length": spec.nominal_length, "rows": rows, "items": 2 * len(compared)}
 
 
+def verdict_convergence(c: Dict[str, Any]) -> str:
+    compared = [r for r in c["rows"] if "failure_diff" in r]
+    if not compared:
+        return "not measured (needs beta = 0 and another beta)"
+    how = (f"training at l = {c['nominal_length']:g}; Holm over {c['items']} items: per beta, the failure "
+           "fraction (paired by seed) and the median episode among the seeds that reach it")
+    parts = []
+    for word, key, what in (("supported", "speed_verdict", "reaches it sooner"),
+                            ("contradicted", "speed_verdict", "reaches it later"),
+                            ("supported", "failure_verdict", "fails on fewer seeds"),
+                            ("contradicted", "failure_verdict", "fails on more seeds")):
+        betas = [f"{r['beta']:g}" for r in compared if r[key] == word]
+        if betas:
+            parts.append(f"beta {', '.join(betas)} {what}")
+    faster = [r for r in compared if r["speed_verdict"] == "supported" or r["failure_verdict"] == "supported"]
+    slower = [r for r in compared if r["speed_verdict"] == "contradicted" or r["failure_verdict"] == "contradicted"]
+    head = ("SUPPORTED" if faster and not slower and len(faster) == len(compared) else
+            "PARTLY supported" if faster else "CONTRADICTED" if slower else "NOT SUPPORTED")
+    return f"{head} ({how}): " + ("; ".join(parts) if parts else "no significant difference at any beta")
+
+
+# ------------------------------------------------------------------ claim 2
 def claim_acrobot_reinforce(groups: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
     """Claim 2: REINFORCE without baseline fails on Acrobot (vs REINFORCE with baseline)."""
     by = {(g["spec"].env, g["spec"].algorithm): g for g in groups}
@@ -239,8 +423,9 @@ def claim_acrobot_reinforce(groups: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
         spec = g["spec"]
         li = spec.test_lengths.index(spec.nominal_length)
         ks = selected_agents(g, 0.0)
-        means = g["test_returns"][ks, li].mean(axis=1)
+        means = seed_statistic(g, ks, li, "mean")
         failed = means <= -0.95 * spec.max_episode_steps      # the seed ends at the cap
+        out["nominal_length"] = spec.nominal_length
         out["rows"].append({"method": name, "lr": select_lrs(g)[0.0], "test_mean": _ci(means),
                             "train_last": _ci(last_window_average(g["train_returns"][ks], spec.selection_window)),
                             "failed_seeds": int(failed.sum()), "seeds": len(ks), "failed": failed})
@@ -259,14 +444,16 @@ def failure_difference(plain: np.ndarray, baseline: np.ndarray, n_boot: int = 40
              - rng.choice(baseline, (n_boot, baseline.size)).mean(axis=1))
     low, high = np.percentile(boots, [2.5, 97.5])
     return {"estimate": float(plain.mean() - baseline.mean()), "low": float(low), "high": float(high),
-            "supported": bool(low > 0), "contradicted": bool(high < 0)}
+            "supported": bool(low > 0), "contradicted": bool(high < 0), "p": inference.bootstrap_p_value(boots)}
 
 
 def verdict_acrobot(c: Dict[str, Any]) -> str:
     d = c.get("difference")
     if d is None:
         return "not measured (needs both REINFORCE groups)"
-    ci = f"{d['estimate']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}]"
+    at = f" at l = {c['nominal_length']:g}" if "nominal_length" in c else ""
+    ci = (f"{d['estimate']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}]; the fraction of seeds whose seed-mean "
+          f"test return{at} is at the cap; one item, so no multiple-comparison correction")
     if d["supported"]:
         return f"SUPPORTED (failed fraction without minus with a baseline {ci})"
     if d["contradicted"]:
@@ -274,28 +461,70 @@ def verdict_acrobot(c: Dict[str, Any]) -> str:
     return f"NOT SUPPORTED (no significant difference in failed fraction: {ci})"
 
 
-def verdict_robustness(c: Dict[str, Any]) -> str:
-    if not c["measured"]:
-        return "not measured"
-    sup = sum(r["supported"] for r in c["rows"])
-    con = sum(r["contradicted"] for r in c["rows"])
-    n = len(c["rows"])
-    if sup == n:
-        return "SUPPORTED at every extreme length and beta < 0 tested"
-    if sup:
-        return f"PARTLY supported ({sup}/{n} (length, beta) pairs with the CI above 0; {con} below 0)"
-    if con:
-        return f"CONTRADICTED ({con}/{n} pairs with beta < 0 significantly WORSE; none better)"
-    return "NOT SUPPORTED (no (length, beta) pair with a CI of the difference above 0)"
-
-
 # ------------------------------------------------------------------ report
+STATISTICS_NOTE = (
+    "Statistics, named wherever they appear: **seed-mean** X = the mean over seeds of each seed's X "
+    "over its own test episodes, with a 95 % percentile bootstrap CI across seeds; **pooled** CVaR = "
+    "the Acerbi-Tasche CVaR of all seeds' test episodes together (the atom at VaR gets its fractional "
+    "weight), CI resampling seeds; **" + AUTHORS_PLOT + "** = the authors' plot script's numbers: "
+    "'CVaR_a' = x[x <= np.quantile(x, a)].mean() of the pooled returns (the plain mean whenever fewer "
+    "than a of the episodes lie below the cap), and the maximum over learning rates taken separately "
+    "for each length and each metric. Verdicts use the seed-mean statistics, each item's p-value "
+    "(bootstrap) Holm-corrected across the items of its claim.")
+
+
+def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
+    lines = [f"## The authors' plot, {AUTHORS_PLOT}", "",
+             "Per beta and pole length: mean / CVaR_0.1 / CVaR_0.9 of the pooled test returns, each with the "
+             "learning rate at which it is highest (each metric and each length picks its own lr, as their "
+             "script does). Not the project's statistics: see the claims below for those.", ""]
+    for g in groups:
+        table = authors_plot_table(g)
+        spec = g["spec"]
+        if table is None:
+            lines += [f"**{spec.name}**: not computable from this folder's data (it keeps per-seed summaries, "
+                      "not the raw test returns that these pooled numbers need).", ""]
+            continue
+        lines += [f"**{spec.name}** ({len(spec.lrs)} lr{'s' if len(spec.lrs) != 1 else ''}: {_lengths(spec.lrs)})", "",
+                  "| beta | " + " | ".join(f"l = {x:g}" for x in spec.test_lengths) + " |",
+                  "|---|" + "---|" * len(spec.test_lengths)]
+        for beta, d in table.items():
+            cells = []
+            for li in range(len(spec.test_lengths)):
+                vals = " / ".join(f"{d[m][li]:.1f}" for m in ("mean", "cvar_0.1", "cvar_0.9"))
+                lrs = {d[m + "_lr"][li] for m in ("mean", "cvar_0.1", "cvar_0.9")}
+                cells.append(vals + (f" (lr {_lengths(sorted(lrs))})" if len(spec.lrs) > 1 else ""))
+            lines.append(f"| {beta:g} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
+def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
+    lines = ["## Claim 1's verdicts side by side", "",
+             "Each item under the project's statistic (seed-mean CVaR_0.1, Holm), under the pooled CVaR_0.1 "
+             f"(Acerbi-Tasche, Holm) and {AUTHORS_PLOT} (the sign of the difference; their plot has no test).", "",
+             "| group | length | beta | seed-mean CVaR_0.1 difference | verdict | pooled CVaR_0.1 difference | "
+             f"verdict | CVaR_0.1 {AUTHORS_PLOT}: beta / beta=0 | direction |", "|---|---|---|---|---|---|---|---|---|"]
+    for g in groups:
+        c = claim_robustness(g)
+        for r in c.get("rows", []) if c["measured"] else []:
+            a = r["authors"]
+            auth = (f"{a['beta']:.1f} / {a['zero']:.1f}", a["verdict"]) if a else ("n/a", "n/a")
+            lines.append(f"| {g['spec'].name} | {r['pole_length']:g} | {r['beta']:g} | {_fmt_ci(r['diff'])} | "
+                         f"{r['verdict']} | {_fmt_ci(r['pooled_diff'])} | {r['pooled_verdict']} | {auth[0]} | {auth[1]} |")
+    lines += ["", "Claims 2 and 3 have no counterpart in the authors' plot scripts (they draw learning curves per "
+              "learning rate, no statistic).", ""]
+    return lines
+
+
 def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds: Optional[float],
                     figures: Dict[str, List[str]], preset_name: str) -> str:
     from .presets import SELECTION
 
     lines = ["# rsrl sweep: reproduction of *Risk-Sensitive RL with Exponential Criteria*", ""]
     lines += [f"Command: `{command}`", ""]
+    notes = sorted({g["provenance"] for g in groups if g.get("provenance")})
+    lines += [f"> {n}" for n in notes] + ([""] if notes else [])
     if wall_seconds is not None:
         lines += [f"Wall time of the whole sweep (this process, incl. resumed parts): {wall_seconds / 60:.1f} min", ""]
     lines += ["| group | agents (lrs x betas x seeds) | train episodes | test episodes x lengths | "
@@ -316,9 +545,11 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                           f"units (actor {hidden})." for name, variant, ratio, width, hidden in critics)
     lines += ["", f"Preset `{preset_name}`. gamma {groups[0]['spec'].gamma}, Adam, test policy: "
               f"{groups[0]['spec'].test_policy} (frozen).{form_note}{critic_note}", ""]
+    lines += [STATISTICS_NOTE, ""]
     lines += ["## Learning-rate selection", "",
               "Rule: " + SELECTION.format(window=groups[0]["spec"].selection_window) + ". "
-              "(The paper chose by visual inspection.)", "",
+              "(The paper chose by visual inspection; its plot scripts take the maximum over lrs per length "
+              "and metric, shown in its own section below.)", "",
               "| group | beta | selected lr | mean last-window train return per lr |", "|---|---|---|---|"]
     for g in groups:
         s = g["spec"]
@@ -328,27 +559,34 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
             per = ", ".join(f"{lr:g}: {np.mean(last[[r['agent'] for r in g['agents'] if r['beta'] == beta and r['lr'] == lr]]):.1f}"
                             for lr in s.lrs)
             lines.append(f"| {s.name} | {beta:g} | {chosen[beta]:g} | {per} |")
-    lines += ["", "All numbers below use the selected lr of each beta. CIs: 95% percentile bootstrap "
-              "across seeds (each seed = its own statistic over its test episodes).", ""]
+    lines += ["", "The claims below use the selected lr of each beta.", ""]
 
     # claim 1
     lines += ["## Claim 1: risk aversion keeps CVaR_0.1 up under perturbation", "",
-              "Measured: per seed, CVaR_0.1 of its test returns at the extreme pole lengths; the "
-              "difference beta<0 minus beta=0 is paired by seed index (same initial weights, same test "
-              "episodes). 'Pooled' = CVaR_0.1 of all seeds' test returns together, as the authors plot.", ""]
+              "Measured: per seed, CVaR_0.1 of its test returns at the extreme pole lengths; the difference "
+              "beta<0 minus beta=0 is paired by seed index (same initial weights, same test episodes). "
+              "p: bootstrap, Holm-corrected across the group's (length, beta) items.", ""]
     for g in groups:
         c = claim_robustness(g)
-        lines += [f"**{g['spec'].name}: {verdict_robustness(c)}** (verdict on the selected-lr comparison)", ""]
+        lines += [f"**{g['spec'].name}: {verdict_robustness(c)}**", ""]
         if not c["measured"]:
             lines += [c["why"], ""]
             continue
-        lines += ["| length | beta (lr) | CVaR_0.1 beta (seed mean) | CVaR_0.1 beta=0 | difference | "
-                  "difference vs beta=0 at the same lr | pooled beta / beta=0 |",
-                  "|---|---|---|---|---|---|---|"]
+        lines += [f"Beside it: {verdict_robustness_pooled(c)}. {verdict_robustness_authors(c)}.", "",
+                  "| length | beta (lr) | seed-mean CVaR_0.1, beta | seed-mean CVaR_0.1, beta=0 | difference "
+                  "(seed-mean, paired) | p (Holm) | verdict | difference vs beta=0 at the same lr (seed-mean) | "
+                  "pooled CVaR_0.1 beta / beta=0 | pooled difference | "
+                  f"CVaR_0.1 {AUTHORS_PLOT}: beta (lr) / beta=0 (lr) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in c["rows"]:
+            pooled = (f"{r['pooled_beta']['estimate']:.1f} / {r['pooled_zero']['estimate']:.1f}"
+                      if r["pooled_beta"] is not None else "n/a")
+            a = r["authors"]
+            auth = f"{a['beta']:.1f} ({a['beta_lr']:g}) / {a['zero']:.1f} ({a['zero_lr']:g})" if a else "n/a"
             lines.append(f"| {r['pole_length']:g} | {r['beta']:g} ({r['lr']:g}) | {_fmt_ci(r['cvar_beta'])} | "
-                         f"{_fmt_ci(r['cvar_zero'])} | {_fmt_ci(r['diff'])} | {_fmt_ci(r['diff_same_lr'])} | "
-                         f"{r['pooled_beta']:.1f} / {r['pooled_zero']:.1f} |")
+                         f"{_fmt_ci(r['cvar_zero'])} | {_fmt_ci(r['diff'])} | {_fmt_p(r['diff']['p'])} "
+                         f"({_fmt_p(r['p_holm'])}) | {r['verdict']} | {_fmt_ci(r['diff_same_lr'])} | {pooled} | "
+                         f"{_fmt_ci(r['pooled_diff'])} | {auth} |")
         lines.append("")
 
     # claim 2
@@ -358,31 +596,45 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         lines += [f"Not measured: {c2['why']} (run `rsrl sweep --preset paper --env Acrobot "
                   "--algorithm r_reinforce reinforce_baseline`).", ""]
     else:
-        lines += ["| method | lr | test mean at nominal | last-window train mean | seeds at the cap (<= -0.95 cap) |",
-                  "|---|---|---|---|---|"]
+        lines += ["| method | lr | seed-mean test return at nominal | seed-mean last-window train return | "
+                  "seeds at the cap (seed's mean test return <= -0.95 cap) |", "|---|---|---|---|---|"]
         for r in c2["rows"]:
             lines.append(f"| {r['method']} | {r['lr']:g} | {_fmt_ci(r['test_mean'])} | {_fmt_ci(r['train_last'])} | "
                          f"{r['failed_seeds']}/{r['seeds']} |")
         lines += ["", f"**{verdict_acrobot(c2)}**; CI: 95% bootstrap over each method's seeds.", ""]
 
     # claim 3
-    lines += ["## Claim 3: risk-sensitive variants converge in fewer episodes", ""]
+    lines += ["## Claim 3: risk-sensitive variants converge in fewer episodes", "",
+              "A seed reaches the threshold at the first training episode whose moving average is at or above "
+              "it. Two items per beta, each against beta = 0 and never mixed: the failure fraction (seeds that "
+              "never reach it; Wilson 95 % interval; the difference paired by seed) and the median episode among "
+              "the seeds that reach it (seeds resampled per beta). Holm across the group's items. The `cc` "
+              "figure draws the fraction of seeds that have reached it by each episode.", ""]
     for g in groups:
         c = claim_convergence(g)
-        lines += [f"**{g['spec'].name}**: episodes until the {c['window']}-episode moving average of the training "
-                  f"return reaches {c['threshold']:g} (never = counted as train_episodes + 1).", "",
-                  "| beta | lr | episodes (seed mean) | median | seeds never | minus beta=0 (paired) | verdict | "
-                  "minus beta=0 at the same lr |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"**{g['spec'].name}: {verdict_convergence(c)}**", "",
+                  f"Threshold {c['threshold']:g} on the {c['window']}-episode moving average, "
+                  f"{c['train_episodes']} training episodes.", "",
+                  "| beta | lr | failure fraction (never reach) | minus beta=0 (paired) | p (Holm) | verdict | "
+                  "median episode, seeds that reach | minus beta=0 | p (Holm) | verdict | "
+                  "at the same lr: failure diff / median diff |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in c["rows"]:
-            verdict = "reference" if r["beta"] == 0.0 else (
-                "faster (supported)" if r.get("faster") else "slower (contradicted)" if r.get("slower")
-                else "no significant difference (not supported)")
-            diff = _fmt_ci(r["diff"], 0) if "diff" in r else "-"
-            same = _fmt_ci(r["diff_same_lr"], 0) if "diff_same_lr" in r else "-"
-            lines.append(f"| {r['beta']:g} | {r['lr']:g} | {_fmt_ci(r['episodes'], 0)} | {r['median']:.0f} | "
-                         f"{r['never']}/{r['seeds']} | {diff} | {verdict} | {same} |")
+            f = r["failure"]
+            fail = f"{f['never']}/{f['seeds']} = {f['estimate']:.2f} [{f['low']:.2f}, {f['high']:.2f}]"
+            med = f"{r['median_reached']:.0f} (of {r['reached']})" if r["reached"] else "- (none reach it)"
+            if "failure_diff" in r:
+                cells = [_fmt_ci(r["failure_diff"], 2), f"{_fmt_p(r['failure_diff']['p'])} ({_fmt_p(r['failure_p_holm'])})",
+                         r["failure_verdict"], med, _fmt_ci(r["speed_diff"], 0),
+                         f"{_fmt_p(r['speed_diff']['p'])} ({_fmt_p(r['speed_p_holm'])})", r["speed_verdict"],
+                         f"{_fmt_ci(r['failure_diff_same_lr'], 2)} / {_fmt_ci(r['speed_diff_same_lr'], 0)}"]
+            else:
+                cells = ["reference", "-", "-", med, "reference", "-", "-", "-"]
+            lines.append(f"| {r['beta']:g} | {r['lr']:g} | {fail} | " + " | ".join(cells) + " |")
         lines.append("")
+
+    lines += _authors_section(groups)
+    lines += _side_by_side(groups)
 
     lines += ["## Figures", ""]
     for name, files in figures.items():
@@ -391,6 +643,8 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         lines.append("")
     lines += ["Figure types: `tt` = per beta, mean and CVaR_0.1 / CVaR_0.9 across seeds of the "
               "moving-average training return, then the test episodes at the nominal length; `ll` = "
-              "mean, CVaR_0.1, CVaR_0.9 of the pooled test returns vs pole length; `bb` = the same vs beta "
-              "at three lengths.", ""]
+              "seed-mean mean and CVaR_0.1 with seed-bootstrap bands, and the pooled (Acerbi-Tasche) CVaR_0.1 / "
+              f"CVaR_0.9, vs pole length; `ll_authors` = mean, CVaR_0.1, CVaR_0.9 vs pole length {AUTHORS_PLOT}; "
+              "`bb` = the project's statistics vs beta at three lengths; `cc` = fraction of seeds that have "
+              "reached the claim-3 threshold by each training episode (Wilson bands), and the failure fraction.", ""]
     return "\n".join(lines)

@@ -1,12 +1,14 @@
 """Do two runs of a preset reach the same verdicts? (e.g. the same preset with another --base-seed)
 
 Every claim of the report is broken into its items -- claim 1: one (group, length, beta) pair;
-claim 2: one method; claim 3: one (group, beta) -- and each item gets a verdict in each run:
+claim 2: one method; claim 3: two per (group, beta) -- and each item gets a verdict in each run:
 "supported", "contradicted" or "n.s." (no significant difference). An item *held* when both runs
 give it the same verdict.
 
 Claims 1 and 3 are checked as the report states them (each beta at its own selected lr, the
-paper's protocol) and at every lr of the grid (beta vs beta = 0, both at that lr). The lr
+paper's protocol, Holm-corrected as in the report; claim 3 as two items per beta: the failure
+fraction and the median episode of the seeds that reach the threshold) and at every lr of the grid
+(beta vs beta = 0, both at that lr; uncorrected 95 % CIs). The lr
 selection is an argmax over lrs whose training returns often differ by 1-2, so another run can
 pick other lrs and turn a difference of lrs into a difference of betas; at a fixed lr the
 comparison isolates beta (and shows when its effect depends on the lr).
@@ -16,8 +18,12 @@ writes results/cartpole_r_ac/verdict_check.md.
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Dict, List, Sequence, Tuple
 
+import numpy as np
+
+from . import inference
 from .claims import (
     _ci,
     agents_at,
@@ -25,7 +31,7 @@ from .claims import (
     claim_convergence,
     claim_robustness,
     episodes_to_threshold,
-    per_seed_cvar,
+    seed_statistic,
 )
 
 Item = Tuple[str, str, str]   # (claim, group, what)
@@ -34,6 +40,8 @@ Item = Tuple[str, str, str]   # (claim, group, what)
 def _word(ci: Dict[str, float], above: str) -> str:
     """The verdict of a difference's CI: `above` when it lies above 0, the other word below 0."""
     below = "contradicted" if above == "supported" else "supported"
+    if math.isnan(ci["low"]):
+        return "n.s."
     return above if ci["low"] > 0 else below if ci["high"] < 0 else "n.s."
 
 
@@ -48,19 +56,25 @@ def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
                 "supported" if r["supported"] else "contradicted" if r["contradicted"] else "n.s.")
             li = g["spec"].test_lengths.index(r["pole_length"])
             for lr in g["spec"].lrs:
-                c0 = per_seed_cvar(g["test_returns"][agents_at(g, 0.0, lr), li], 0.1)
-                cb = per_seed_cvar(g["test_returns"][agents_at(g, r["beta"], lr), li], 0.1)
+                c0 = seed_statistic(g, agents_at(g, 0.0, lr), li, "cvar_0.1")
+                cb = seed_statistic(g, agents_at(g, r["beta"], lr), li, "cvar_0.1")
                 out[("1 robustness", name, f"{what}, lr {lr:g}")] = _word(_ci(cb - c0), above="supported")
         for r in claim_convergence(g)["rows"]:
-            if r["beta"] != 0.0 and "diff" in r:
-                out[("3 convergence", name, f"beta={r['beta']:g}")] = (
-                    "supported" if r["faster"] else "contradicted" if r["slower"] else "n.s.")
+            if r["beta"] != 0.0 and "failure_diff" in r:
+                out[("3 convergence", name, f"beta={r['beta']:g}, failures")] = r["failure_verdict"]
+                out[("3 convergence", name, f"beta={r['beta']:g}, median episode")] = r["speed_verdict"]
                 spec = g["spec"]
+                N = g["train_returns"].shape[1]
                 for lr in spec.lrs:
                     e0, eb = (episodes_to_threshold(g["train_returns"][agents_at(g, beta, lr)], spec.threshold,
                                                     spec.moving_average) for beta in (0.0, r["beta"]))
-                    out[("3 convergence", name, f"beta={r['beta']:g}, lr {lr:g}")] = _word(
-                        _ci(eb - e0), above="contradicted")
+                    n = min(len(e0), len(eb))
+                    fail = inference.mean_difference((eb[:n] > N).astype(float) - (e0[:n] > N).astype(float))
+                    speed = inference.two_sample_difference(eb[eb <= N], e0[e0 <= N], statistic=np.median)
+                    out[("3 convergence", name, f"beta={r['beta']:g}, failures, lr {lr:g}")] = _word(
+                        fail, above="contradicted")
+                    out[("3 convergence", name, f"beta={r['beta']:g}, median episode, lr {lr:g}")] = _word(
+                        speed, above="contradicted")
     c2 = claim_acrobot_reinforce(groups)
     if c2["measured"] and "difference" in c2:
         d = c2["difference"]
@@ -81,7 +95,7 @@ def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any
     lines: List[str] = [
         f"# Verdict check: {main_label} vs {check_label}", "",
         f"{len(held)} of {len(items)} claim items reach the same verdict in both runs "
-        "(claim 1: per (length, beta) pair; claim 3: per beta; each at the selected lrs, as the report states "
+        "(claim 1: per (length, beta) pair; claim 3: per beta, its failure fraction and its median episode; each at the selected lrs, as the report states "
         "it, and at every lr of the grid, which takes the lr selection out; claim 2: the difference in failed seeds without "
         "vs with a baseline, its counts shown for reference).", "",
         f"| claim | group | item | {main_label} | {check_label} | held |", "|---|---|---|---|---|---|"]

@@ -9,7 +9,9 @@
 Each (env, algorithm) group is one batch of the algorithm core (see engine.py). Output in
 --out (default runs/sweep-<preset>-<timestamp>): per group a folder with its checkpoints and raw
 returns, and at the top table.csv (one row per agent x test length), curves.npz (training returns
-per agent per episode), figures/*.png (tt, ll, bb per group) and report.md (per-claim findings).
+per agent per episode), specs.json and test_returns.npz (what `--report-only` needs to redo every
+statistic from a committed folder, see run_data.py), figures/*.png (tt, ll, ll_authors, bb, cc per
+group) and report.md (per-claim findings).
 Interrupt with Ctrl-C: the state is checkpointed; the same command with the same --out resumes.
 """
 from __future__ import annotations
@@ -126,12 +128,14 @@ def _fmt_minutes(seconds: float) -> str:
 
 
 def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> Path:
-    """table.csv, curves.npz, figures/*.png, report.md for finished groups."""
-    from . import claims, figures
+    """table.csv, curves.npz, specs.json, test_returns.npz, figures/*.png, report.md for finished groups."""
+    from . import claims, figures, run_data
 
     rows = [r for g in groups for r in claims.tidy_rows(g)]
     claims.write_table(rows, out / "table.csv")
     claims.write_curves(groups, out / "curves.npz")
+    if not any(g.get("provenance") for g in groups):   # a folder rebuilt from its command keeps what it had
+        run_data.save_run(groups, out)
     figs = {}
     for g in groups:
         figs[g["spec"].name] = [str(p.relative_to(out)) for p in figures.plot_group(g, out / "figures", out.name)]
@@ -161,13 +165,26 @@ def main(args) -> int:
     timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {"wall_seconds": 0.0, "invocations": 0}
 
     if args.report_only:
-        groups = [claims.load_group(out / s.name) for s in specs]
-        print(analyse(groups, out, timing.get("command", command), timing.get("wall_seconds"), name))
+        from . import run_data
+
+        def load(directory: Path):
+            """A run's groups: from its per-group folders, else from a results folder's top-level files."""
+            if run_data.is_committed_folder(directory, specs):
+                return run_data.load_run(directory, specs)
+            return [claims.load_group(directory / s.name) for s in specs]
+
+        try:
+            groups = load(out)
+        except (OSError, ValueError) as e:
+            print(f"rsrl sweep: cannot read the run in {out}: {e}", file=sys.stderr)
+            return 2
+        ran = timing.get("command", command)
+        print(analyse(groups, out, ran, timing.get("wall_seconds"), run_data.preset_of(ran, name)))
         if args.compare:
             from .compare import check_markdown
 
             other = Path(args.compare)
-            check = [claims.load_group(other / s.name) for s in specs]
+            check = load(other)
             (out / "verdict_check.md").write_text(check_markdown(groups, check, out.name, other.name))
             print(out / "verdict_check.md")
         return 0
