@@ -491,9 +491,13 @@ def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
         for beta, d in table.items():
             cells = []
             for li in range(len(spec.test_lengths)):
-                vals = " / ".join(f"{d[m][li]:.1f}" for m in ("mean", "cvar_0.1", "cvar_0.9"))
-                lrs = {d[m + "_lr"][li] for m in ("mean", "cvar_0.1", "cvar_0.9")}
-                cells.append(vals + (f" (lr {_lengths(sorted(lrs))})" if len(spec.lrs) > 1 else ""))
+                metrics = ("mean", "cvar_0.1", "cvar_0.9")
+                lrs = [float(d[m + "_lr"][li]) for m in metrics]
+                if len(spec.lrs) > 1 and len(set(lrs)) > 1:      # one point, several lrs: name each
+                    cells.append(" / ".join(f"{d[m][li]:.1f} (lr {lr:g})" for m, lr in zip(metrics, lrs)))
+                else:
+                    cells.append(" / ".join(f"{d[m][li]:.1f}" for m in metrics)
+                                 + (f" (lr {lrs[0]:g})" if len(spec.lrs) > 1 else ""))
             lines.append(f"| {beta:g} | " + " | ".join(cells) + " |")
         lines.append("")
     return lines

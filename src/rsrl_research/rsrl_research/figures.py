@@ -251,6 +251,7 @@ def plot_ll_authors(group, path: Path, run_label: str = "") -> Path:
                 for xi, yi, lr in zip(x, d[m], d[m + "_lr"]):
                     ax.annotate(f"{lr:g}", (xi, yi), textcoords="offset points", xytext=(0, -11), ha="center",
                                 fontsize=6, color=colour)
+                ax.margins(y=0.1)   # room for the label under the lowest point
         ax.axvline(spec.nominal_length, color="k", ls=":", lw=0.8)
         ax.set_title(f"beta = {beta:g}")
         ax.set_xlabel("pole length l [m]")

@@ -100,6 +100,7 @@ def _check(spec, agents, train: np.ndarray, z, table_rows: List[Dict[str, str]])
     problems = []
     if train.shape != (spec.K, spec.train_episodes):
         problems.append(f"curves.npz has train returns {train.shape}, the spec {spec.K} x {spec.train_episodes}")
+        raise ValueError(f"{name}: the settings rebuilt for this folder do not match its data: " + "; ".join(problems))
     for key, want in (("beta", [r["beta"] for r in agents]), ("lr", [r["lr"] for r in agents]),
                       ("seed", [r["seed"] for r in agents])):
         got = z.get(f"{name}/{key}")
