@@ -394,13 +394,13 @@ def verdict_convergence(c: Dict[str, Any]) -> str:
     how = (f"training at l = {c['nominal_length']:g}; Holm over {c['items']} items: per beta, the failure "
            "fraction (paired by seed) and the median episode among the seeds that reach it")
     parts = []
-    for word, key, what in (("supported", "speed_verdict", "reaches it sooner"),
-                            ("contradicted", "speed_verdict", "reaches it later"),
-                            ("supported", "failure_verdict", "fails on fewer seeds"),
-                            ("contradicted", "failure_verdict", "fails on more seeds")):
+    for word, key, one, many in (("supported", "speed_verdict", "reaches it sooner", "reach it sooner"),
+                                 ("contradicted", "speed_verdict", "reaches it later", "reach it later"),
+                                 ("supported", "failure_verdict", "fails on fewer seeds", "fail on fewer seeds"),
+                                 ("contradicted", "failure_verdict", "fails on more seeds", "fail on more seeds")):
         betas = [f"{r['beta']:g}" for r in compared if r[key] == word]
         if betas:
-            parts.append(f"beta {', '.join(betas)} {what}")
+            parts.append(f"beta {', '.join(betas)} {one if len(betas) == 1 else many}")
     faster = [r for r in compared if r["speed_verdict"] == "supported" or r["failure_verdict"] == "supported"]
     slower = [r for r in compared if r["speed_verdict"] == "contradicted" or r["failure_verdict"] == "contradicted"]
     head = ("SUPPORTED" if faster and not slower and len(faster) == len(compared) else

@@ -5,13 +5,17 @@ A preset maps environment -> its settings and the algorithm groups to run on it.
 len(lrs) x len(betas) x seeds agents, trained together in one VectorEnv (one env per agent),
 then tested together (every agent x every test episode at once, one pole length at a time).
 
-`paper` is the authors' protocol (github MavridisChristos/RiskSensitiveRL, the paper's
-Section "Experimental results"): 200-step cap, 2000 training episodes at the nominal length,
-1000 test episodes at each perturbed length, 10 seeds, gamma 0.99, Adam, hidden 16 (CartPole) /
-64 (Acrobot), the "paper" length convention (only env.length / LINK_LENGTH_1 changes), the
-paper's learning-rate sets and the betas of the paper's figures. Where the project's own
-defaults differ (500-step v1 limit, physically consistent length) use
---max-episode-steps 500 / --length-convention consistent.
+`paper` is the paper's protocol (its Section "Experimental results", as the authors' public code
+github MavridisChristos/RiskSensitiveRL runs it): 200-step cap, 2000 training episodes at the
+nominal length, 1000 test episodes at each perturbed length, 10 seeds, gamma 0.99, Adam, hidden
+16 (CartPole) / 64 (Acrobot), the "paper" length convention (only env.length / LINK_LENGTH_1
+changes), the paper's learning-rate sets and the betas of the paper's figures, with Alg. 1 and
+Alg. 2 as derived here (R-AC's critic 10x faster than its actor and 64 units wide). `authors`
+swaps in the authors' released R-AC update and their stop rule, and still runs Alg. 1 for
+R-REINFORCE, so neither preset is the released code throughout: docs/reproducing_the_paper.md
+lists every difference from the paper and from that code. Where the project's own defaults
+differ (500-step v1 limit, physically consistent length) use --max-episode-steps 500 /
+--length-convention consistent.
 
 The paper picked "the best-performing learning rate ... across all algorithms" by visual
 inspection of the learning curves. Here the choice is a stated rule (SELECTION): per
@@ -100,7 +104,9 @@ PRESETS: Dict[str, Dict[str, Any]] = {
 
 # The authors' released code (github MavridisChristos/RiskSensitiveRL): the same protocol with their
 # R-AC update (variant "authors": Vbar(terminal) = 1e-15, |beta| actor scaling, linear critic),
-# one lr for actor and critic, and their stop-learning rule on.
+# one lr for actor and critic, and their stop-learning rule on. Not yet theirs: R-REINFORCE is still
+# Alg. 1 (their code weights by beta e^{beta R_t}, averages over steps, has no gamma^t) and the stop
+# rule applies to every group (their code applies it to R-AC only). See docs/reproducing_the_paper.md.
 _authors = copy.deepcopy(PRESETS["paper"])
 _authors.update({"variant": "authors", "stop_learning_rule": True})
 for _env in _authors["envs"].values():
