@@ -105,3 +105,50 @@ def test_the_bias_is_the_dropped_factor_of_the_past_rewards():
         p1 = 0.5
         by_hand = sum(math.exp(BETA * sum(acts[t:])) / BETA * (acts[t] - p1) for t in range(2))
         assert reference_update_direction(acts, THETA) == pytest.approx(by_hand, rel=1e-12)
+
+
+def variant_direction(loss_fn, actions, theta, **kwargs):
+    """-d loss / d theta of one of reinforce_variants' losses on this episode of the example."""
+    th = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
+    log_probs = torch.stack([torch.nn.functional.logsigmoid(th if a == 1 else -th) for a in actions])
+    rewards = torch.tensor([float(a) for a in actions], dtype=torch.float64)
+    loss_fn(log_probs, rewards, beta=kwargs.pop("beta", BETA), gamma=1.0, **kwargs).backward()
+    return -float(th.grad)
+
+
+def test_the_variants_specification_gives_the_same_numbers():
+    """reinforce_variants.py (the spec of --weight-form exact and --variant authors, not wired in yet)
+    on the same example: its Alg. 1 is the reference's episode by episode, its exact forms have the
+    expectation of the exact gradient, and the authors' loss is Alg. 1 times beta^2 / T here (their
+    weight beta e^{beta R_t} = beta^2 (1/beta) e^{beta R_t}, averaged over T = 2 steps, gamma = 1)."""
+    from rsrl_agent_node.algorithms import reinforce_variants as rv
+
+    for acts in EPISODES:
+        assert variant_direction(rv.alg1_loss, acts, THETA) == pytest.approx(
+            reference_update_direction(acts, THETA), rel=1e-12)
+
+    def expected(loss_fn, **kwargs):
+        return sum(probability(acts, THETA) * variant_direction(loss_fn, acts, THETA, **kwargs) for acts in EPISODES)
+
+    assert round(expected(rv.alg1_loss), 4) == 0.2661
+    assert round(expected(rv.exact_loss, form="whole"), 4) == 0.2162
+    assert round(expected(rv.exact_loss, form="causal"), 4) == 0.2162
+    assert expected(rv.authors_loss) == pytest.approx(expected(rv.alg1_loss) / 2, rel=1e-12)
+    assert expected(rv.authors_loss, beta=-0.5) == pytest.approx(0.25 * expected(rv.alg1_loss, beta=-0.5) / 2, rel=1e-12)
+    with pytest.raises(ValueError, match="form"):
+        expected(rv.exact_loss, form="other")
+
+
+def test_the_authors_baseline_losses_by_hand():
+    """r = [1, 1], gamma 0.5: R = [1.5, 1]; V(s_t) = [0.2, 0.3], V(state after the last step) = 0.4,
+    so the advantage R_t + gamma V(s_T) - V(s_t) = [1.5, 0.9]; actor -mean(A log pi), critic mean(A^2)."""
+    from rsrl_agent_node.algorithms import reinforce_variants as rv
+
+    values = torch.tensor([0.2, 0.3], dtype=torch.float64, requires_grad=True)
+    actor, critic = rv.authors_baseline_losses(torch.tensor([-0.1, -0.2], dtype=torch.float64),
+                                               torch.tensor([1.0, 1.0], dtype=torch.float64), values,
+                                               torch.tensor(0.4, dtype=torch.float64), gamma=0.5)
+    assert float(actor) == pytest.approx(-(1.5 * -0.1 + 0.9 * -0.2) / 2)
+    assert float(critic.detach()) == pytest.approx((1.5 ** 2 + 0.9 ** 2) / 2)
+    critic.backward()
+    np.testing.assert_allclose(values.grad.numpy(), [-1.5, -0.9])      # d mean(A^2)/dV = -A
