@@ -180,10 +180,14 @@ def plot_tt(group, path: Path, run_label: str = "") -> Path:
         ax.fill_between(d["episode"], d["mean_low"], d["mean_high"], color="tab:blue", alpha=0.25,
                         lw=0, label="mean, 95% CI (seeds)")
         for m, (label, colour, ls, lw, z) in STYLE.items():
-            ax.plot(d["episode"], d[m], color=colour, ls=ls, lw=lw, zorder=z, label=f"{label} across seeds")
-        ax.axvline(d["n_train"], color="k", ls="-", lw=0.8, alpha=0.6)
+            named = f"{label} across seeds" + (" (Acerbi-Tasche)" if m != "mean" else "")
+            ax.plot(d["episode"], d[m], color=colour, ls=ls, lw=lw, zorder=z, label=named)
         ax.set_title(f"beta = {beta:g}")
-        ax.set_xlabel(f"episode (training | test at l = {spec.nominal_length:g})")
+        if len(d["episode"]) > d["n_train"]:
+            ax.axvline(d["n_train"], color="k", ls="-", lw=0.8, alpha=0.6)
+            ax.set_xlabel(f"episode (training | test at l = {spec.nominal_length:g})")
+        else:   # a committed folder without raw test returns
+            ax.set_xlabel("training episode (this folder keeps no test returns)")
         ax.set_ylabel(f"return, moving average {spec.moving_average}")
         ax.yaxis.set_tick_params(labelleft=True)
         ax.grid(alpha=0.3)
