@@ -1,6 +1,7 @@
 """Unit tests of the algorithms core (no ROS): the maths against Alg. 1 / Alg. 2 written out
-independently with plain autograd, limits in beta, signs, critic fixed point, extreme |beta R|,
-batching, Adam, sampling and checkpoints."""
+independently with plain autograd, limits in beta, signs, critic fixed point, batching, Adam,
+sampling and checkpoints. Extreme |beta R|: test_log_domain.py; against reference.py over 50
+updates: test_reference.py."""
 import copy
 import math
 
@@ -39,14 +40,18 @@ class Net(nn.Module):
         return [g1w.t(), g1b, g2w.t(), g2b]
 
 
+def critic_lr(algorithm, lr):
+    """{"lr_critic": lr} for the algorithms with a critic (the others refuse the parameter)."""
+    return {"lr_critic": lr} if algorithm != "r_reinforce" else {}
+
+
 def flat(gs):
     return torch.cat([g.reshape(-1) for g in gs])
 
 
 def agent_ascent(agents, net, k=0):
-    """Raw ascent direction of agent k's last update: -(loss gradient) * e^{c_k}."""
-    c = agents.last_units[net][k]
-    return [-g[k] * torch.exp(c) for g in agents.last_grads[net]]
+    """Ascent direction of agent k's last update: -(loss gradient)."""
+    return [-g[k] for g in agents.last_grads[net]]
 
 
 EP_OBS = torch.tensor([[0.1, -0.2, 0.3], [0.5, 0.1, -0.4], [-0.3, 0.8, 0.2], [0.2, 0.2, -0.9]], dtype=torch.float64)
@@ -100,19 +105,6 @@ def test_batched_adam_equals_torch_adam_and_respects_mask():
     opt2.step([torch.ones(2, 3, dtype=torch.float64)], mask=torch.tensor([True, False]))
     assert torch.all(q[0][0] != 0) and torch.all(q[0][1] == 0)
     assert opt2.step_count.tolist() == [1, 0] and torch.all(opt2.m[0][1] == 0)
-
-
-def test_batched_adam_units_equal_literal_gradients():
-    """Feeding g e^{-c} with unit c gives the same trajectory as feeding g (eps = 0)."""
-    torch.manual_seed(1)
-    a, b = [torch.zeros(1, 5, dtype=torch.float64)], [torch.zeros(1, 5, dtype=torch.float64)]
-    oa, ob = BatchedAdam(a, torch.tensor([0.01]), eps=0.0), BatchedAdam(b, torch.tensor([0.01]), eps=0.0)
-    for i in range(8):
-        g = torch.randn(1, 5, dtype=torch.float64) * 3.0
-        c = torch.tensor([[40.0, -60.0, 5.0, 0.0, 90.0, -3.0, 12.0, -100.0][i]], dtype=torch.float64)
-        oa.step([g])
-        ob.step([g * torch.exp(-c)], unit=c)
-        assert torch.allclose(a[0], b[0], rtol=1e-12, atol=1e-15)
 
 
 # ----------------------------------------------------------------------------- Alg. 1 literal
@@ -238,7 +230,8 @@ def test_tiny_beta_matches_beta_zero_direction(algorithm):
     grads = {}
     extra = {"weight_form": "centred"} if algorithm == "r_reinforce" else {}
     for beta in (0.0, 1e-6, -1e-6):
-        ag = make_agents(algorithm, D, A, H, beta=beta, gamma=0.9, lr_actor=0.0, lr_critic=0.0, seed=6, **extra)
+        ag = make_agents(algorithm, D, A, H, beta=beta, gamma=0.9, lr_actor=0.0, seed=6, **critic_lr(algorithm, 0.0),
+                         **extra)
         got = []
         play_episode(ag, after_step=lambda t: got.append(agent_ascent(ag, "actor")) if ag.last_grads else None)
         grads[beta] = got[-1] if algorithm == "r_reinforce" else [sum(g) for g in zip(*got)]
@@ -257,75 +250,6 @@ def test_alg1_form_is_not_continuous_at_zero():
     assert _cos(grads[1e-6], grads[0.0]) < 0.99
 
 
-# ----------------------------------------------------------------------------- closed form vs autograd
-def _batched_forward(net, flat, x):
-    """BatchedMLP.forward on an explicit flat parameter tensor (so autograd can differentiate it)."""
-    w1, b1, w2, b2 = net.unflatten(flat)
-    squeeze = x.dim() == 2
-    x = x.unsqueeze(1) if squeeze else x
-    y = torch.bmm(torch.relu(torch.bmm(x, w1) + b1.unsqueeze(1)), w2) + b2.unsqueeze(1)
-    return y.squeeze(1) if squeeze else y
-
-
-@pytest.mark.parametrize("algorithm", ["r_ac", "r_reinforce", "reinforce_baseline"])
-def test_closed_form_gradients_equal_autograd(algorithm):
-    """The hot path differentiates the MLPs in closed form; here every update's gradients are
-    recomputed with torch.autograd on the same losses (K = 3, mixed beta) and must be bit-identical
-    (the closed form runs autograd's own backward kernels in its order)."""
-    from torch_weights import r_reinforce_unit, r_reinforce_weights, reward_to_go, td_error
-    betas = [0.0, 0.0, 0.0] if algorithm == "reinforce_baseline" else [-0.6, 0.0, 0.6]
-    extra = {"weight_form": "centred"} if algorithm == "r_reinforce" else {}  # alg1: see the Alg. 1 tests
-    ag = make_agents(algorithm, D, A, H, beta=betas, gamma=0.9, lr_actor=0.05, lr_critic=0.05, seed=[41, 42, 43],
-                     **extra)
-    K, gamma = ag.K, 0.9
-    beta = torch.tensor(betas, dtype=torch.float64)
-    torch.manual_seed(3)
-    checked = 0
-    for episode in range(3):
-        T = 3 + episode
-        obs = torch.randn(T + 1, K, D, dtype=torch.float64)
-        rew = torch.randn(T, K, dtype=torch.float64)
-        acts = []
-        for t in range(T):
-            acts.append(ag.act(obs[t]))
-            fa = ag.actor.flat.detach().clone().requires_grad_(True)
-            fc = ag.critic.flat.detach().clone().requires_grad_(True) if ag.has_critic else None
-            last = t == T - 1
-            term, trunc = torch.full((K,), last and episode != 1), torch.full((K,), last and episode == 1)
-            updated = ag.observe(rew[t], obs[t + 1], term, trunc)
-            if algorithm == "r_ac":
-                s, a = obs[t], acts[t]
-                log_pi = torch.log_softmax(_batched_forward(ag.actor, fa, s), -1).gather(-1, a[:, None]).squeeze(-1)
-                v_s = _batched_forward(ag.critic, fc, s).squeeze(-1)
-                v_next = _batched_forward(ag.critic, fc.detach(), obs[t + 1]).squeeze(-1)
-                w = phi(td_error(rew[t], v_s.detach(), v_next, term, gamma), beta)
-                ref = {"actor": torch.autograd.grad(-(w * log_pi).sum(), [fa])[0],
-                       "critic": torch.autograd.grad(-(w * v_s).sum(), [fc])[0]}
-            elif last:
-                x, a = obs[:T].transpose(0, 1), torch.stack(acts, 1)              # [K, T, ...]
-                r = rew.transpose(0, 1)
-                valid = torch.ones(K, T, dtype=torch.bool)
-                R = reward_to_go(r, valid, gamma)
-                log_pi = torch.log_softmax(_batched_forward(ag.actor, fa, x), -1).gather(-1, a[..., None]).squeeze(-1)
-                if algorithm == "r_reinforce":
-                    w = r_reinforce_weights(R, valid, beta, gamma, r_reinforce_unit(R, valid, beta))
-                    ref = {"actor": torch.autograd.grad(-(w * log_pi).sum(), [fa])[0]}
-                else:
-                    V = _batched_forward(ag.critic, fc, x).squeeze(-1)
-                    w = gamma ** torch.arange(T, dtype=torch.float64) * (R - V.detach())
-                    ref = {"actor": torch.autograd.grad(-(w * log_pi).sum(), [fa])[0],
-                           "critic": torch.autograd.grad(((V - R) ** 2).mean(dim=1).sum(), [fc])[0]}
-            else:
-                assert not updated.any()
-                continue
-            assert updated.all()
-            for net, g in ref.items():
-                ours = torch.cat([p.reshape(K, -1) for p in ag.last_grads[net]], dim=1)
-                assert torch.equal(ours, g), (net, (ours - g).abs().max())
-                checked += 1
-    assert checked == {"r_ac": 24, "r_reinforce": 3, "reinforce_baseline": 6}[algorithm]
-
-
 # ----------------------------------------------------------------------------- signs
 @pytest.mark.parametrize("algorithm", ["r_reinforce", "r_ac"])
 def test_every_beta_sign_moves_toward_the_better_arm(algorithm):
@@ -333,7 +257,8 @@ def test_every_beta_sign_moves_toward_the_better_arm(algorithm):
     the probability of arm 0 must grow (with the printed 1/|beta| the beta < 0 agent would
     move toward arm 1)."""
     betas = [-1.0, 0.0, 1.0]
-    ag = make_agents(algorithm, 1, 2, 8, beta=betas, gamma=0.99, lr_actor=0.01, lr_critic=0.01, seed=[7, 7, 7])
+    ag = make_agents(algorithm, 1, 2, 8, beta=betas, gamma=0.99, lr_actor=0.01, seed=[7, 7, 7],
+                     **critic_lr(algorithm, 0.01))
     one = torch.ones(3, 1, dtype=torch.float64)
     p0 = ag.probs(one)[:, 0].clone()
     for _ in range(300):
@@ -369,27 +294,6 @@ def test_r_ac_critic_converges_to_exact_exponential_value():
     assert torch.all((Vbar_est / exact - 1).abs() < 0.05), (Vbar_est, exact)
 
 
-# ----------------------------------------------------------------------------- extremes
-@pytest.mark.parametrize("algorithm", ["r_reinforce", "r_ac"])
-@pytest.mark.parametrize("beta,reward", [(1.0, 25.0), (-1.0, 25.0), (-1.0, -25.0), (1.0, -25.0)])
-def test_extreme_beta_R_is_finite_and_nonzero(algorithm, beta, reward):
-    """4 steps of reward +-25 give beta R_0 = +-100 (and TD errors of the same size for R-AC)."""
-    ag = make_agents(algorithm, D, A, H, beta=beta, gamma=1.0, lr_actor=0.01, lr_critic=0.01, seed=8)
-    before = [p.detach().clone() for p in ag.actor.params]
-    rews = [reward] * 4 if algorithm == "r_reinforce" else [0.0, 0.0, 0.0, 4 * reward]
-    play_episode(ag, rew=rews)
-    for g in ag.last_grads["actor"] + ag.last_grads.get("critic", []):
-        assert torch.isfinite(g).all()
-    assert flat(ag.last_grads["actor"]).abs().max() > 0
-    for p in ag.actor_opt.m + ag.actor_opt.v + [ag.actor_opt.unit]:
-        assert torch.isfinite(p).all()
-    after = ag.actor.params
-    assert all(torch.isfinite(p).all() for p in after)
-    assert any((p - q).abs().max() > 1e-6 for p, q in zip(after, before))
-    if algorithm == "r_reinforce" and beta * reward > 0:
-        assert float(ag.last_units["actor"][0]) == pytest.approx(100.0)
-
-
 # ----------------------------------------------------------------------------- batching
 def _run_cartpole(ag, seeds, steps):
     envs = [gym.make("CartPole-v1", max_episode_steps=200) for _ in seeds]
@@ -410,11 +314,12 @@ def _run_cartpole(ag, seeds, steps):
                                                    ("r_ac", [-0.001, 0.0, 0.01], 200)])
 def test_batched_equals_separate_runs(algorithm, betas, steps):
     seeds, lra, lrc = [21, 22, 23], [0.01, 0.005, 0.007], [0.001, 0.002, 0.003]
-    big = _run_cartpole(make_agents(algorithm, 4, 2, 16, beta=betas, lr_actor=lra, lr_critic=lrc, seed=seeds), seeds, steps)
+    big = _run_cartpole(make_agents(algorithm, 4, 2, 16, beta=betas, lr_actor=lra, seed=seeds, **critic_lr(algorithm, lrc)),
+                        seeds, steps)
     assert big.episodes_completed.min() >= 5 and big.updates_done.min() >= 5
     for k in range(3):
-        one = _run_cartpole(make_agents(algorithm, 4, 2, 16, beta=betas[k], lr_actor=lra[k], lr_critic=lrc[k],
-                                        seed=seeds[k]), [seeds[k]], steps)
+        one = _run_cartpole(make_agents(algorithm, 4, 2, 16, beta=betas[k], lr_actor=lra[k], seed=seeds[k],
+                                        **critic_lr(algorithm, lrc[k])), [seeds[k]], steps)
         assert one.episodes_completed[0] == big.episodes_completed[k]
         nets = [(big.actor, one.actor)] + ([(big.critic, one.critic)] if big.has_critic else [])
         for nb, n1 in nets:
@@ -468,7 +373,7 @@ def test_abandon_episode_drops_partial_episode_and_eval_mode_freezes():
 @pytest.mark.parametrize("algorithm", ["r_reinforce", "r_ac", "reinforce_baseline"])
 def test_checkpoint_roundtrip_continues_bit_identically(tmp_path, algorithm):
     betas = [-0.1, 0.0] if algorithm != "reinforce_baseline" else [0.0, 0.0]
-    ag = make_agents(algorithm, 4, 2, 16, beta=betas, lr_actor=0.01, lr_critic=0.003, seed=[31, 32])
+    ag = make_agents(algorithm, 4, 2, 16, beta=betas, lr_actor=0.01, seed=[31, 32], **critic_lr(algorithm, 0.003))
     envs = [gym.make("CartPole-v1", max_episode_steps=200) for _ in range(2)]
     obs = np.stack([e.reset(seed=s)[0] for e, s in zip(envs, (31, 32))])
 

@@ -10,6 +10,7 @@ from rsrl_agent_node.algorithms import make_agents
 from rsrl_agent_node.algorithms import reference as ref
 from rsrl_agent_node.stop_rule import StopLearningRule
 
+torch.set_num_threads(1)
 OBS, ACTIONS, HIDDEN = 4, 2, 8
 
 
@@ -18,64 +19,102 @@ def flat(net):
     return torch.cat([p.detach().reshape(-1) for p in (net[0].weight.t(), net[0].bias, net[2].weight.t(), net[2].bias)])
 
 
-def drive(batched, reference, per_step: bool, steps: int = 60, reward: float = 1.0, seed: int = 0):
-    """Feed both the same made-up transitions (actions chosen by the batched agent); episodes end by
-    termination every 13 steps and by truncation every 29."""
+def drive(batched, references, per_step: bool, updates: int = 50, reward_sign: float = 1.0, seed: int = 0):
+    """Feed the batched agents and their one-agent references the same made-up transitions (actions
+    chosen by the batched agents) until every agent has made `updates` updates. Agent k's episodes
+    end every 3 + k % 7 steps, by truncation every third episode, so for K > 1 the episodic agents
+    update at different steps (the other agents' rows are masked out of Adam)."""
+    K = batched.K
     rng = np.random.default_rng(seed)
-    s, t, episode = rng.normal(size=OBS), 0, ([], [], [])
-    for i in range(steps):
-        a = int(batched.act(s[None])[0])
-        s1 = rng.normal(size=OBS)
-        term, trunc = i % 13 == 12, i % 29 == 28 and i % 13 != 12
-        batched.observe(np.array([reward]), s1[None], np.array([term]), np.array([trunc]))
-        if per_step:
-            reference.update(s, a, reward, s1, term, t)
-        else:
-            for buf, x in zip(episode, (s, a, reward)):
-                buf.append(x)
-            if term or trunc:
-                reference.update(np.array(episode[0]), episode[1], episode[2])
-                episode = ([], [], [])
-        t = 0 if (term or trunc) else t + 1
-        s = rng.normal(size=OBS) if (term or trunc) else s1
+    s = rng.normal(size=(K, OBS))
+    t = np.zeros(K, dtype=int)
+    episodes = np.zeros(K, dtype=int)
+    buffers = [([], [], []) for _ in range(K)]
+    while int(batched.updates.min()) < updates:
+        a = batched.act(s).numpy()
+        s1 = rng.normal(size=(K, OBS))
+        r = reward_sign * rng.uniform(0.0, 2.0, size=K)           # rewards of one sign, varied
+        end = t + 1 == 3 + np.arange(K) % 7
+        trunc = end & (episodes % 3 == 2)
+        term = end & ~trunc
+        batched.observe(r, s1, term, trunc)
+        done_learning = batched.updates >= updates
+        batched.stop_learning(done_learning)      # lr 0 from now on: these parameters stay as they are
+        for k in range(K):
+            if int(batched.updates[k]) > updates:
+                continue        # agent k is done, and so is its reference
+            if per_step:
+                references[k].update(s[k], int(a[k]), float(r[k]), s1[k], bool(term[k]), int(t[k]))
+            else:
+                for buf, x in zip(buffers[k], (s[k], int(a[k]), float(r[k]))):
+                    buf.append(x)
+                if end[k]:
+                    references[k].update(np.array(buffers[k][0]), buffers[k][1], buffers[k][2])
+                    buffers[k] = ([], [], [])
+        t = np.where(end, 0, t + 1)
+        episodes += end
+        s = np.where(end[:, None], rng.normal(size=(K, OBS)), s1)
 
 
+def max_relative_difference(batched_flat, reference_flat):
+    """max_i |a_i - b_i| / max_i |b_i| for one agent's parameters."""
+    return float((batched_flat - reference_flat).abs().max() / reference_flat.abs().max())
+
+
+# (algorithm, options, per_step, betas for K = 64 drawn from, reward sign)
 CASES = [
-    ("r_reinforce", dict(beta=0.0), False),
-    ("r_reinforce", dict(beta=-0.1), False),
-    ("r_reinforce", dict(beta=0.1, weight_form="centred"), False),
-    ("reinforce_baseline", dict(beta=0.0), False),
-    ("r_ac", dict(beta=0.0), True),
-    ("r_ac", dict(beta=-0.001), True),
-    ("r_ac", dict(beta=-0.5), True),
-    ("r_ac", dict(beta=0.1), True),
+    ("r_reinforce", dict(weight_form="alg1"), False, (-0.5, -0.1, 0.0, 0.1, 0.5), 1.0),
+    ("r_reinforce", dict(weight_form="centred"), False, (-0.5, -0.1, 0.0, 0.1, 0.5), 1.0),
+    ("r_reinforce", dict(weight_form="alg1"), False, (-0.3, 0.0, 0.3), -1.0),
+    ("reinforce_baseline", dict(), False, (0.0,), 1.0),
+    ("r_ac", dict(), True, (-0.5, -0.01, 0.0, 0.01, 0.1, 0.5), 1.0),
+    ("r_ac", dict(), True, (-0.1, 0.0, 0.05), -1.0),
+    ("r_ac", dict(variant="authors", reward_sign=1.0), True, (-0.01, 0.0, 0.01, 0.05), 1.0),
+    ("r_ac", dict(variant="authors", reward_sign=-1.0), True, (-0.01, 0.0, 0.05), -1.0),
 ]
+
+
 REFERENCE = {"r_reinforce": ref.RReinforce, "reinforce_baseline": ref.ReinforceBaseline, "r_ac": ref.RActorCritic}
 
 
-@pytest.mark.parametrize("algorithm,extra,per_step", CASES, ids=lambda x: str(x))
-def test_batched_core_equals_reference(algorithm, extra, per_step):
-    common = dict(gamma=0.99, lr_actor=0.01, lr_critic=0.02, seed=3)
-    batched = make_agents(algorithm, OBS, ACTIONS, HIDDEN, **common, **extra)
-    reference = REFERENCE[algorithm](OBS, ACTIONS, HIDDEN, **common, **extra)
-    before = flat(reference.actor)
-    drive(batched, reference, per_step)
-    # The core carries e^{beta v} and gamma^t as gradient units (Adam's eps is then measured in
-    # that unit): equal to Adam on the literal gradient up to eps-sized terms.
-    assert (flat(reference.actor) - before).abs().max() > 0.02            # learning happened
-    assert torch.allclose(batched.actor.flat.detach()[0], flat(reference.actor), atol=1e-6, rtol=0)
-    if batched.has_critic:
-        assert torch.allclose(batched.critic.flat.detach()[0], flat(reference.critic), atol=1e-6, rtol=0)
+def _reference_for(algorithm, options, **common):
+    if options.get("variant") == "authors":
+        return ref.AuthorsActorCritic(OBS, ACTIONS, HIDDEN, reward_sign=options["reward_sign"], **common)
+    if algorithm == "r_reinforce":
+        return ref.RReinforce(OBS, ACTIONS, HIDDEN, weight_form=options["weight_form"],
+                              **{k: v for k, v in common.items() if k != "lr_critic"})
+    return REFERENCE[algorithm](OBS, ACTIONS, HIDDEN, **common)
 
 
-@pytest.mark.parametrize("beta,reward_sign", [(0.0, 1.0), (-0.001, 1.0), (0.01, 1.0), (-0.01, -1.0), (0.05, -1.0)])
-def test_authors_variant_batched_equals_reference_bit_for_bit(beta, reward_sign):
-    common = dict(beta=beta, gamma=0.99, lr_actor=0.005, lr_critic=0.005, seed=1)
-    batched = make_agents("r_ac", OBS, ACTIONS, HIDDEN, variant="authors", reward_sign=reward_sign, **common)
-    reference = ref.AuthorsActorCritic(OBS, ACTIONS, HIDDEN, reward_sign=reward_sign, **common)
-    drive(batched, reference, per_step=True, reward=reward_sign)
-    assert torch.allclose(batched.actor.flat.detach()[0], flat(reference.actor), atol=1e-12, rtol=0)
-    assert torch.allclose(batched.critic.flat.detach()[0], flat(reference.critic), atol=1e-12, rtol=0)
+@pytest.mark.parametrize("K", [1, 64])
+@pytest.mark.parametrize("algorithm,options,per_step,betas,reward_sign", CASES, ids=lambda x: str(x))
+def test_batched_core_equals_reference_after_50_updates(algorithm, options, per_step, betas, reward_sign, K):
+    """Every agent of the batch ends 50 updates (float64) within 1e-9 relative of its own
+    reference.py agent: same seed, beta and learning rates, fed the same transitions. K = 64 mixes
+    seeds, betas and lrs (and, for the episodic algorithms, episode ends at different steps)."""
+    gen = np.random.default_rng(K)
+    beta = [float(betas[k % len(betas)]) for k in range(K)] if K > 1 else [float(betas[-1])]
+    seed = [int(x) for x in gen.integers(0, 10_000, size=K)]
+    lr_actor = [float(x) for x in gen.uniform(0.002, 0.02, size=K)]
+    lr_critic = [float(x) for x in gen.uniform(0.002, 0.02, size=K)]
+    with_critic = algorithm != "r_reinforce"
+    batched = make_agents(algorithm, OBS, ACTIONS, HIDDEN, beta=beta, gamma=0.99, lr_actor=lr_actor, seed=seed,
+                          **({"lr_critic": lr_critic} if with_critic else {}), **options)
+    references = [_reference_for(algorithm, options, beta=beta[k], gamma=0.99, lr_actor=lr_actor[k],
+                                 lr_critic=lr_critic[k], seed=seed[k]) for k in range(K)]
+    before = [flat(r.actor) for r in references]
+    drive(batched, references, per_step, reward_sign=reward_sign)
+    worst = 0.0
+    for k in range(K):
+        assert (flat(references[k].actor) - before[k]).abs().max() > 0.01          # learning happened
+        nets = [("actor", batched.actor, references[k].actor)]
+        if with_critic:
+            nets.append(("critic", batched.critic, references[k].critic))
+        for name, net, reference_net in nets:
+            difference = max_relative_difference(net.flat.detach()[k], flat(reference_net))
+            worst = max(worst, difference)
+            assert difference < 1e-9, (k, name, beta[k], difference)
+    print(f"largest relative difference over {K} agents: {worst:.1e}")
 
 
 @pytest.mark.parametrize("beta,reward,reward_sign", [(-0.001, 1.0, 1.0), (0.005, 1.0, 1.0), (-0.01, -1.0, -1.0)])

@@ -110,11 +110,11 @@ class AgentNode(Node):
             read_only=True, float_range=(1e-6, 1.0)))
         # The defaults depend on the algorithm (algorithms/defaults.py; each learns CartPole, see
         # bench/bench_defaults.py): R-AC needs a critic ten times faster than its actor.
-        from rsrl_agent_node.algorithms.defaults import DEFAULTS, describe_defaults
-        self.lr_actor = declare(self, "lr_actor", DEFAULTS[self.algorithm]["lr_actor"], describe(
+        from rsrl_agent_node.algorithms.defaults import defaults_for, describe_defaults
+        self.lr_actor = declare(self, "lr_actor", defaults_for(self.algorithm)["lr_actor"], describe(
             "Actor (policy) Adam learning rate alpha. Default per algorithm: "
             + describe_defaults("lr_actor") + "." + fixed, read_only=True, float_range=(0.0, 10.0)))
-        self.lr_critic = declare(self, "lr_critic", DEFAULTS[self.algorithm]["lr_critic"], describe(
+        self.lr_critic = declare(self, "lr_critic", defaults_for(self.algorithm)["lr_critic"], describe(
             "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline). Default per algorithm: "
             + describe_defaults("lr_critic") + "." + fixed, read_only=True,
             float_range=(0.0, 10.0)))
@@ -126,7 +126,7 @@ class AgentNode(Node):
         self.hidden = declare(self, "hidden", 16, describe(
             "Hidden units of the one-hidden-layer actor/critic networks (paper: 16 CartPole, 64 Acrobot)."
             + fixed, read_only=True, int_range=(1, 4096)))
-        self.critic_hidden = declare(self, "critic_hidden", int(DEFAULTS[self.algorithm]["critic_hidden"]), describe(
+        self.critic_hidden = declare(self, "critic_hidden", int(defaults_for(self.algorithm)["critic_hidden"]), describe(
             "Hidden units of the critic (r_ac, reinforce_baseline); 0: as wide as the actor (hidden). "
             "Default per algorithm: " + describe_defaults("critic_hidden") + " (a 16-unit R-AC critic "
             "lets 2-4 of 10 CartPole seeds fall back after reaching the cap)." + fixed,
@@ -188,10 +188,17 @@ class AgentNode(Node):
         alg = self.algorithms
         obs_size, num_actions = ENV_SPACES[self.env_kind]
         try:
-            form = {"weight_form": self.weight_form} if self.algorithm == "r_reinforce" else {}
+            # the algorithm's own parameters, and any other one set to a non-default value, which
+            # make_agents then refuses (a setting that would do nothing)
+            uses = alg.parameters_of(self.algorithm)
+            from rsrl_agent_node.algorithms.defaults import defaults_for
+            defaults = defaults_for(self.algorithm)
+            options = {name: value for name, value, default in (
+                ("lr_critic", self.lr_critic, defaults["lr_critic"]),
+                ("critic_hidden", self.critic_hidden or None, defaults["critic_hidden"] or None),
+                ("weight_form", self.weight_form, "alg1")) if name in uses or value != default}
             wanted = alg.make_agents(self.algorithm, obs_size, num_actions, self.hidden, beta=self.beta,
-                                     gamma=self.gamma, lr_actor=self.lr_actor, lr_critic=self.lr_critic,
-                                     seed=self.seed, critic_hidden=self.critic_hidden or None, **form)
+                                     gamma=self.gamma, lr_actor=self.lr_actor, seed=self.seed, **options)
         except ValueError as e:
             raise SystemExit(f"invalid hyperparameters: {e}") from None
         directory = self.get_parameter("checkpoint_dir").value

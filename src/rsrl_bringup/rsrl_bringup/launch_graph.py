@@ -28,11 +28,12 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional
 
+from rsrl_agent_node.algorithm_names import algorithm_names
 from rsrl_common.env_spec import ENV_KINDS
 
-# the agent node's algorithms (rsrl_agent_node.algorithms.ALGORITHMS; that module imports torch,
-# which `rsrl launch --help` must not wait for; a test keeps the two equal)
-ALGORITHMS = ("r_reinforce", "reinforce_baseline", "r_ac")
+# the agent node's algorithms, read from the algorithm files without importing torch (which
+# `rsrl launch --help` must not wait for): the same list as rsrl_agent_node.algorithms.ALGORITHMS
+ALGORITHMS = algorithm_names()
 STOP_GRACE_SECONDS = 10.0
 
 

@@ -14,7 +14,7 @@ own environment inside ONE VectorEnv of K environments:
 
 Seeds (so that agent k of a batch draws the random numbers of a single-agent run with the same
 seed; R-AC's arithmetic is batch-independent too, R-REINFORCE's batched update is not quite,
-see ray_sweep.RUN_WHOLE):
+see ray_sweep.runs_whole):
     agent seed        s = base_seed + seed_index           (same for every lr/beta: common init)
     training env      gymnasium reset stream of seed TRAIN_ENV_OFFSET + s
     test episode e    env seed and sampling seed test_seed(s, length_index, e)
@@ -90,6 +90,9 @@ class GroupSpec:
     bb_lengths: List[float] = field(default_factory=list)
     extreme_lengths: List[float] = field(default_factory=list)
     threshold: float = 0.0
+    # a registered algorithm's own parameters (its extra_parameters, e.g. entropy_coef), from the
+    # preset group's "parameters"
+    algorithm_parameters: Dict[str, Any] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -148,7 +151,8 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 test_policy=str(preset["test_policy"]), checkpoint_every=int(preset["checkpoint_every"]),
                 bb_lengths=[float(x) for x in e.get("bb_lengths", [])],
                 extreme_lengths=[float(x) for x in e.get("extreme_lengths", [])],
-                threshold=float(e.get("threshold", 0.0)))
+                threshold=float(e.get("threshold", 0.0)),
+                algorithm_parameters=dict(g.get("parameters", {})))
             validate(spec)
             specs.append(spec)
     return specs
@@ -187,19 +191,21 @@ def validate(spec: GroupSpec) -> None:
 
 
 def make_agents_for(spec: GroupSpec):
-    from rsrl_agent_node.algorithms import make_agents
+    from rsrl_agent_node.algorithms import make_agents, parameters_of
     from rsrl_env_node.vector_env import make_vector_env
 
     probe = make_vector_env(spec.env, 1)
     rows = spec.agents()
     lr = [r["lr"] for r in rows]
-    only_r_reinforce: Dict[str, Any] = {"weight_form": spec.weight_form} if spec.algorithm == "r_reinforce" else {}
+    # the preset's settings that this algorithm uses (weight_form, critic_*, variant are preset-wide)
+    options = {"lr_critic": [spec.critic_lr_ratio * x for x in lr], "critic_hidden": spec.critic_hidden or None,
+               "weight_form": spec.weight_form, "variant": spec.variant,
+               "reward_sign": 1.0 if spec.env == "CartPole" else -1.0, **spec.algorithm_parameters}
+    uses = parameters_of(spec.algorithm, spec.variant)
     return make_agents(spec.algorithm, probe.observation_size, probe.num_actions, spec.hidden,
-                       beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr,
-                       lr_critic=[spec.critic_lr_ratio * x for x in lr], seed=[r["seed"] for r in rows],
-                       variant=spec.variant, reward_sign=1.0 if spec.env == "CartPole" else -1.0,
-                       critic_hidden=spec.critic_hidden or None, lr_decay_episodes=spec.lr_decay_episodes,
-                       **only_r_reinforce)
+                       beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr, seed=[r["seed"] for r in rows],
+                       lr_decay_episodes=spec.lr_decay_episodes,
+                       **{k: v for k, v in options.items() if k in uses or k in spec.algorithm_parameters})
 
 
 def make_train_env(spec: GroupSpec, seeds: Sequence[int]):

@@ -4,7 +4,7 @@ A shard is one group restricted to a chunk [j0, j1) of its seed indices: the gro
 `seeds = j1 - j0` and `base_seed + j0`, i.e. the same agents (seed s = base_seed + j for every
 lr and beta) in a smaller batch. Every random number an agent draws depends only on its seed
 (engine.py), and an R-AC agent's arithmetic does not depend on its batch either, so its shard
-ends bit for bit where the whole batch does; REINFORCE-family groups run whole (RUN_WHOLE says
+ends bit for bit where the whole batch does; REINFORCE-family groups run whole (runs_whole says
 why). Each shard is `engine.run_group` in a Ray task; the driver keeps every finished shard in
 <out>/<group>/shards/, puts the shards' rows back in the group's agent order, and writes the
 group folder a local run writes -- so table, curves, figures and report come from the same code.
@@ -76,17 +76,24 @@ class Shard:
 # batch. Measured: the quick preset's r_reinforce group cut into 2 shards first differs at
 # training episode 315 (2 of 12 agents), while every r_ac shard (an update per step, no padding)
 # stays identical. So these groups run whole, one shard each, and only the others are cut.
-RUN_WHOLE = ("r_reinforce", "reinforce_baseline")
+# Which algorithms these are is the algorithm's own flag (BatchedAgents.updates_every_step), so a
+# registered algorithm file is sharded or not without an entry here.
+
+
+def runs_whole(algorithm: str) -> bool:
+    from rsrl_agent_node.algorithms import algorithm_class
+
+    return not algorithm_class(algorithm).updates_every_step
 
 
 def plan_shards(specs: Sequence[GroupSpec], seeds_per_shard: int) -> List[Shard]:
     """Every group cut into chunks of `seeds_per_shard` seed indices (the last one may be
-    smaller); the groups of RUN_WHOLE in one shard each."""
+    smaller); the groups that runs_whole() names in one shard each."""
     if seeds_per_shard < 1:
         raise ValueError(f"--shard-seeds must be >= 1, got {seeds_per_shard}")
     shards = []
     for spec in specs:
-        chunk = spec.seeds if spec.algorithm in RUN_WHOLE else seeds_per_shard
+        chunk = spec.seeds if runs_whole(spec.algorithm) else seeds_per_shard
         shards += [Shard(spec, j0, min(chunk, spec.seeds - j0)) for j0 in range(0, spec.seeds, chunk)]
     return shards
 
@@ -97,7 +104,7 @@ def default_seeds_per_shard(specs: Sequence[GroupSpec], cpus: int) -> int:
     agents as for 12 on nets this small, so cutting a group further only adds overhead
     (bench_ray_sweep.py, the quick preset on these 2 cores: 0.90x and 1.01x the local time with
     whole groups, 1.14x and 1.16x with the R-AC group cut in two)."""
-    cut = [s for s in specs if s.algorithm not in RUN_WHOLE]
+    cut = [s for s in specs if not runs_whole(s.algorithm)]
     if not cut:
         return max(s.seeds for s in specs)
     spare = max(1, cpus - (len(specs) - len(cut)))
@@ -229,7 +236,7 @@ def run(specs: Sequence[GroupSpec], out: Path, address: Optional[str], seeds_per
         # the longest first, so that the last shard to start is a short one
         todo = sorted((s for s in shards if s.key not in done), key=lambda s: -cost[s.key])
         sizes = sorted({s.spec.K for s in shards})
-        whole = sorted({s.group.name for s in shards if s.group.algorithm in RUN_WHOLE})
+        whole = sorted({s.group.name for s in shards if runs_whole(s.group.algorithm)})
         say(f"[ray] {len(ray.nodes())} node(s), {cpus} CPUs; {len(shards)} shards of {per_shard} seed(s)"
             + (f" ({', '.join(whole)} whole: its batched updates couple its agents)" if whole else "")
             + f", {'/'.join(map(str, sizes))} agents each; {len(done)} already done, {len(todo)} to run")

@@ -116,7 +116,7 @@ def estimate_seconds(spec) -> float:
     """A rough wall-time estimate of one group from the measured throughputs above."""
     cost = 1.0 if spec.env == "CartPole" else 3.0
     steps = spec.max_episode_steps * cost
-    train = spec.K * spec.train_episodes * steps * TRAIN_FILL[spec.algorithm] / TRAIN_AGENT_STEPS_PER_S[spec.algorithm]
+    train = spec.K * spec.train_episodes * steps * TRAIN_FILL.get(spec.algorithm, 0.75) / TRAIN_AGENT_STEPS_PER_S.get(spec.algorithm, 45_000)
     test = spec.K * len(spec.test_lengths) * spec.test_episodes * steps * TEST_FILL / TEST_AGENT_STEPS_PER_S
     return train + test
 

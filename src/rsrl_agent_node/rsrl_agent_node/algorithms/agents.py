@@ -2,48 +2,57 @@
 
 One implementation of the maths for every K (the ROS node uses K = 1, sweeps use K = 64): agent
 k owns its seed, beta, alpha (lr_actor) and alpha_bar (lr_critic); all agents share the
-algorithm, obs size, action count, hidden width h and gamma, and step together. The maths
-(phi_beta, the 1/beta vs 1/|beta| choice, dropped beta^2, gradient units) is derived in
-weights.py; this file reads top to bottom against Alg. 1 / Alg. 2.
+algorithm, obs size, action count, hidden width h and gamma, and step together.
+
+Each update is a loss and autograd: the K agents' networks are rows of [K, P] parameter tensors
+(policy.BatchedMLP), the loss of the batch is the sum of the K agents' losses, one
+torch.autograd.grad gives every agent its own gradient, and BatchedAdam (torch.optim.Adam's update
+with a learning rate and a step count per agent) steps. Each algorithm's `update` reads top to
+bottom against reference.py and the paper; weights.py derives the weights (phi_beta, 1/beta
+vs 1/|beta|, the dropped beta^2) and the log domain that keeps e^{beta R} finite.
 
 Online interface (identical for a ROS topic loop and a local gymnasium loop):
     agents = make_agents("r_ac", obs_size, num_actions, hidden, beta=[...], gamma=0.99,
                          lr_actor=[...], lr_critic=[...], seed=[...])   # scalars broadcast to K
     a = agents.act(obs)                                   # obs [K, D] -> int64 [K]
     agents.observe(reward, next_obs, terminated, truncated)   # [K], [K, D], [K] bool, [K] bool
+    agents.metrics, agents.updates                        # the last update's diagnostics, per agent
 After a done (terminated or truncated) the next act() starts a new episode for that agent (t = 0);
 next_obs at a done is the *final* observation of the episode (used to bootstrap a truncation).
 
-Speed: the per-step path has no autograd -- the gradients of the one-hidden-layer MLPs
-are written out (policy.BatchedMLP.backward, the same kernels autograd would run, so the same
-bits), episode bookkeeping lives in numpy arrays (public counters are torch snapshots of them),
-uniforms are pre-drawn in blocks (the stream is a pure function of (seed, counter)), and an
-R-REINFORCE update touches only the agents whose episode ended.
+A new algorithm is a file of this package with a @register("name") class (registry.py,
+docs/adding_an_algorithm.md).
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Optional, Sequence, Type, Union
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import torch
 
 from .batched_adam import BatchedAdam
-from .policy import DTYPE, BatchedMLP
+from .policy import BatchedMLP
+from .registry import algorithm_class, canonical_algorithm, register
 from .rng import choose_actions, mixed_seeds, uniform_block
-from .weights import WEIGHT_FORMS, alg1_constant_np, gamma_powers, r_reinforce_weights_np, reward_to_go_prefix
+from .weights import (
+    WEIGHT_FORMS,
+    gamma_powers,
+    log_abs_expm1,
+    log_domain_shift,
+    phi,
+    r_reinforce_weights,
+    reward_to_go_prefix,
+)
 
-ALGORITHMS = ("r_reinforce", "reinforce_baseline", "r_ac")
-_ALIASES = {
-    "r_reinforce": "r_reinforce", "r-reinforce": "r_reinforce", "rreinforce": "r_reinforce",
-    "reinforce": "r_reinforce",
-    "reinforce_baseline": "reinforce_baseline", "reinforce-baseline": "reinforce_baseline",
-    "reinforce_bl": "reinforce_baseline",
-    "r_ac": "r_ac", "r-ac": "r_ac", "rac": "r_ac", "oac": "r_ac",
-}
 FORMAT = "rsrl-agents-v1"
 
 ArrayLike = Union[float, int, Sequence[float], np.ndarray, torch.Tensor]
+
+# The training diagnostics of every agent's most recent update (see BatchedAgents.metrics).
+METRIC_NAMES = ("actor_loss", "critic_loss", "td_error_abs", "entropy", "actor_grad_norm", "critic_grad_norm",
+                "log_weight_min", "log_weight_max", "lr_actor", "lr_critic")
 
 
 def _per_agent(x: ArrayLike, K: int, dtype, name: str) -> torch.Tensor:
@@ -64,8 +73,8 @@ def _length(x) -> int:
 
 
 def _np(x):
-    """numpy view of a tensor (no copy), anything else as given."""
-    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else x
+    """A tensor's values as a numpy array (a copy), anything else as given."""
+    return x.detach().cpu().numpy().copy() if isinstance(x, torch.Tensor) else x
 
 
 def _snapshot(name: str, doc: str):
@@ -90,12 +99,75 @@ _STATE = ("rng_counter", "t", "pending", "last_obs", "last_action", "episode_ret
 _UNIFORM_BLOCK = 64
 
 
+class _Metrics:
+    """The last update's diagnostics per agent, computed only when read.
+
+    An update records a closure over tensors it made anyway (losses, log-probabilities, gradients,
+    weights); nothing is reduced or converted until someone reads `metrics`. Records that a later
+    all-agents update supersedes are dropped, and a long backlog of partial updates (R-REINFORCE:
+    a few agents per episode end) is folded now and then, so memory stays bounded.
+    """
+
+    def __init__(self, K: int):
+        self.K = K
+        self.values = {name: np.full(K, np.nan) for name in METRIC_NAMES}
+        self.pending: List[tuple] = []
+
+    def record(self, rows: Optional[torch.Tensor], compute: Callable[[], Dict[str, torch.Tensor]]) -> None:
+        """rows: the updated agents (None: all); compute() -> {metric: tensor [n]} for those rows."""
+        if rows is None:
+            self.pending.clear()
+        self.pending.append((rows, compute))
+        if len(self.pending) > 64:
+            self.fold()
+
+    def fold(self) -> None:
+        for rows, compute in self.pending:
+            sel = slice(None) if rows is None else rows.numpy()
+            for name, value in compute().items():
+                self.values[name][sel] = value.detach().numpy()
+        self.pending.clear()
+
+    def read(self) -> Dict[str, np.ndarray]:
+        self.fold()
+        return {name: v.copy() for name, v in self.values.items()}
+
+
+def _masked_mean(x: torch.Tensor, valid: Optional[torch.Tensor]) -> torch.Tensor:
+    """Mean over the last axis of x [n, T] (only where valid)."""
+    if valid is None:
+        return x.mean(dim=-1)
+    return torch.where(valid, x, torch.zeros_like(x)).sum(dim=-1) / valid.sum(dim=-1)
+
+
+def _entropy(log_probs: torch.Tensor) -> torch.Tensor:
+    """H(pi(.|s)) = -sum_a pi log pi over the last axis."""
+    return -(log_probs.exp() * log_probs).sum(dim=-1)
+
+
+def _log_weight_range(log_w: torch.Tensor, valid: Optional[torch.Tensor]):
+    if valid is not None:
+        lo = torch.where(valid, log_w, torch.full_like(log_w, math.inf)).amin(dim=-1)
+        hi = torch.where(valid, log_w, torch.full_like(log_w, -math.inf)).amax(dim=-1)
+        return lo, hi
+    return log_w.amin(dim=-1), log_w.amax(dim=-1)
+
+
 class BatchedAgents:
-    """Common part: the actor pi(a|s; theta), sampling, episode bookkeeping, counters."""
+    """Common part: the actor pi(a|s; theta), sampling, episode bookkeeping, counters, metrics.
+
+    A subclass sets `algorithm` (through @register), `has_critic`, and implements _learn (called
+    by observe with the step's reward, next observation and done flags).
+    """
 
     algorithm = "base"
     variant = "paper"
     has_critic = False
+    # True: every observe() updates every agent (R-AC); False: updates at episode ends only, batched
+    # over the agents whose episodes end together (the Ray sweep keeps such groups whole)
+    updates_every_step = False
+    # optional make_agents parameters of this algorithm beyond the common ones, with their defaults
+    extra_parameters: Dict[str, Any] = {}
 
     rng_counter = _snapshot("rng_counter", "int64 [K]: uniforms drawn so far (sampling state)")
     t = _snapshot("t", "int64 [K]: step index within the current episode")
@@ -110,13 +182,19 @@ class BatchedAgents:
     last_episode_length = _snapshot("last_episode_length", "int64 [K]: steps of the last finished episode")
     frozen = _snapshot("frozen", "bool [K]: stop_learning() froze this agent")
 
+    @classmethod
+    def optional_parameters(cls) -> Dict[str, Any]:
+        """The optional make_agents parameters this algorithm uses, with their defaults."""
+        critic = {"lr_critic": 1e-3, "critic_hidden": None} if cls.has_critic else {}
+        return {**critic, **cls.extra_parameters}
+
     def __init__(self, obs_size: int, num_actions: int, hidden: int = 16, beta: ArrayLike = 0.0,
                  gamma: float = 0.99, lr_actor: ArrayLike = 1e-3, lr_critic: ArrayLike = 1e-3,
                  seed: ArrayLike = 0, num_agents: Optional[int] = None, critic_hidden: Optional[int] = None,
                  lr_decay_episodes: float = 0.0):
         K = num_agents or max(_length(beta), _length(lr_actor), _length(lr_critic), _length(seed))
         if not 0.0 < float(gamma) <= 1.0:
-            raise ValueError(f"gamma must be in (0, 1], got {gamma} (the units use t log gamma)")
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
         self.K, self.obs_size, self.num_actions, self.hidden = int(K), int(obs_size), int(num_actions), int(hidden)
         self.critic_hidden = int(hidden if critic_hidden is None else critic_hidden)
         # step sizes alpha_n = alpha / (1 + n / tau) after n training episodes (0: constant): the
@@ -125,6 +203,7 @@ class BatchedAgents:
         if not (math.isfinite(self.lr_decay_episodes) and self.lr_decay_episodes >= 0):
             raise ValueError(f"lr_decay_episodes must be >= 0 (0 = constant step sizes), got {lr_decay_episodes}")
         self.gamma = float(gamma)
+        self.log_gamma = math.log(self.gamma)
         self.beta = _per_agent(beta, K, torch.float64, "beta")
         self.lr_actor = _per_agent(lr_actor, K, torch.float64, "lr_actor")        # alpha
         self.lr_critic = _per_agent(lr_critic, K, torch.float64, "lr_critic")     # alpha_bar
@@ -135,10 +214,6 @@ class BatchedAgents:
         if not bool(torch.isfinite(self.beta).all()):
             raise ValueError(f"beta must be finite, got {self.beta.tolist()}")
         self._check_beta()
-        # beta is fixed for the agents' lifetime: the pieces of phi_beta that depend on it only
-        self._beta_np = self.beta.numpy()
-        self._beta_zero = self.beta == 0
-        self._safe_beta = torch.where(self._beta_zero, torch.ones_like(self.beta), self.beta)
         # Agent k draws its initial weights from its own generator, actor first then critic,
         # exactly as a K = 1 agent with seed_k would.
         gens = [torch.Generator().manual_seed(int(s)) for s in self.seed.tolist()]
@@ -165,8 +240,8 @@ class BatchedAgents:
         self._frozen = np.zeros(K, dtype=bool)                   # stop_learning() was called
         self._train = True
         self.greedy = False                                       # only used when train is False
-        # the last update's loss gradients (descent direction) and their units e^{c}, see last_grads
-        self._last_update: Dict[str, Any] = {}
+        self._metrics = _Metrics(self.K)
+        self._last_grads: Dict[str, torch.Tensor] = {}           # the last update's loss gradients
         self._state_changed()
 
     def _state_changed(self) -> None:
@@ -198,7 +273,8 @@ class BatchedAgents:
                 "hidden": self.hidden, "critic_hidden": self.critic_hidden, "gamma": self.gamma, "beta": self.beta.tolist(),
                 "lr_actor": self.lr_actor.tolist(), "lr_critic": self.lr_critic.tolist(),
                 "seed": self.seed.tolist(), "num_agents": self.K, "variant": self.variant,
-                "lr_decay_episodes": self.lr_decay_episodes}
+                "lr_decay_episodes": self.lr_decay_episodes,
+                **{name: getattr(self, name) for name in self.extra_parameters if name != "variant"}}
 
     def stop_learning(self, mask) -> None:
         """Freeze the agents in mask [K] for good: their step sizes become 0, so their parameters
@@ -207,35 +283,48 @@ class BatchedAgents:
         self._apply_step_sizes()
 
     def _apply_step_sizes(self) -> None:
-        """The optimisers' step sizes from alpha, alpha_bar, the decay schedule and the frozen mask."""
-        factor = np.where(self._frozen, 0.0, 1.0)
+        """The optimisers' step sizes from alpha, alpha_bar, the decay schedule and the frozen mask.
+        New tensors, not in-place writes: a recorded metric keeps the lr of its own update."""
+        factor = torch.from_numpy(np.where(self._frozen, 0.0, 1.0))
         if self.lr_decay_episodes > 0:
-            factor = factor / (1.0 + self._episodes_completed / self.lr_decay_episodes)
-        self.actor_opt.lr = torch.from_numpy(self.lr_actor.numpy() * factor)
+            factor = factor / (1.0 + torch.from_numpy(self._episodes_completed) / self.lr_decay_episodes)
+        self.actor_opt.lr = self.lr_actor * factor
         if self.has_critic:
-            self.critic_opt.lr = torch.from_numpy(self.lr_critic.numpy() * factor)
+            self.critic_opt.lr = self.lr_critic * factor
 
-    # ------------------------------------------------------------------ the last update
+    # ------------------------------------------------------------------ diagnostics
+    @property
+    def metrics(self) -> Dict[str, np.ndarray]:
+        """Each agent's most recent update: {name: float64 [K]} for every name of METRIC_NAMES (NaN
+        where it does not apply or before the agent's first update). Computed when read."""
+        return self._metrics.read()
+
+    @property
+    def updates(self) -> np.ndarray:
+        """int64 [K]: updates made per agent (metrics[...][k] are refreshed exactly when it grows)."""
+        return self._updates_done.copy()
+
     @property
     def last_grads(self) -> Dict[str, List[torch.Tensor]]:
-        """Loss gradients (descent direction) of the last update as [W1, b1, W2, b2] per net, [K, ...]
-        each (zero for agents that did not update), in units e^{last_units}."""
-        out = {}
-        for net in ("actor", "critic"):
-            if net in self._last_update:
-                rows, g = self._last_update[net]
-                if rows is None:
-                    full = g.copy()
-                else:
-                    full = np.zeros((self.K, g.shape[1]))
-                    full[rows] = g
-                out[net] = getattr(self, net).unflatten(torch.from_numpy(full))
-        return out
+        """The last update's loss gradients (descent direction) as [W1, b1, W2, b2] per network,
+        [K, ...] each (zero for agents that did not update)."""
+        return {net: getattr(self, net).unflatten(g) for net, g in self._last_grads.items()}
 
-    @property
-    def last_units(self) -> Dict[str, torch.Tensor]:
-        """Per-agent gradient units c [K] of the last update (literal gradient = last_grads * e^c)."""
-        return {net: torch.from_numpy(u.copy()) for net, u in self._last_update.get("units", {}).items()}
+    def _descend(self, losses: Dict[str, torch.Tensor], mask: Optional[torch.Tensor] = None) -> Dict[str, torch.Tensor]:
+        """One Adam step per network on the sum over agents of its per-agent losses ([n] each).
+
+        The agents' parameters are separate rows, so the gradient of the sum is each agent's own.
+        losses: {"actor": [n], "critic": [n]}; mask [K] bool: the agents that update (None: all).
+        Returns the gradients {net: [K, P]}.
+        """
+        nets = list(losses)
+        leaves = [getattr(self, net).flat for net in nets]
+        total = torch.stack([losses[net].sum() for net in nets]).sum()
+        grads = dict(zip(nets, torch.autograd.grad(total, leaves)))
+        for net in nets:
+            getattr(self, net + "_opt").step([grads[net]], mask)
+        self._last_grads = grads
+        return grads
 
     # ------------------------------------------------------------------ acting
     def _obs(self, obs):
@@ -246,13 +335,9 @@ class BatchedAgents:
             raise ValueError("observation contains inf/NaN")
         return x, torch.from_numpy(x.reshape(self.K, 1, self.obs_size))
 
-    def _policy_probs(self, x: torch.Tensor) -> torch.Tensor:
-        """pi(.|x) [K, 1, A] for x [K, 1, D]."""
-        _, logits = self.actor.forward_detached(x, self.actor.detached_params())
-        return torch.softmax(logits, dim=-1)
-
     def probs(self, obs) -> torch.Tensor:
-        return self._policy_probs(self._obs(obs)[1]).squeeze(1)
+        """pi(.|s) [K, A] for obs [K, D]."""
+        return torch.softmax(self.actor.forward_acting(self._obs(obs)[1]), dim=-1).squeeze(1)
 
     def _next_uniforms(self) -> np.ndarray:
         if self._uniform_pos == _UNIFORM_BLOCK:
@@ -267,8 +352,7 @@ class BatchedAgents:
     def act(self, obs) -> torch.Tensor:
         """a_t ~ pi(.|s_t; theta) for every agent; obs [K, D] -> int64 [K]."""
         x_np, x = self._obs(obs)
-        w1, b1, w2, b2 = self.actor._views                    # actor.forward_detached, inlined
-        p = torch.softmax(torch.bmm(torch.relu(torch.bmm(x, w1) + b1), w2) + b2, dim=-1)
+        p = torch.softmax(self.actor.forward_acting(x), dim=-1)
         u = self._next_uniforms()   # drawn in greedy mode too, so the stream position is mode-independent
         a = choose_actions(p.numpy().reshape(self.K, self.num_actions), u, greedy=self.greedy and not self._train)
         self._last_obs, self._last_obs_t = x_np, x
@@ -325,17 +409,6 @@ class BatchedAgents:
         """Learn from r_t, s_{t+1} (s1 [K, 1, D]); returns the bool [K] mask of updated agents (None: nobody)."""
         raise NotImplementedError
 
-    def _log_pi_grad(self, x, h, logits, act, w, params) -> np.ndarray:
-        """d/d theta of -(sum w log pi(act|x)) for the actor (x [n, T, D], act/w [n, T]) -> numpy [n, P]."""
-        log_softmax = torch.log_softmax(logits, dim=-1)
-        grad_log_pi = torch.from_numpy(-w).unsqueeze(-1)                      # d loss / d log pi
-        grad_ls = torch.zeros_like(logits).scatter_add_(-1, act.unsqueeze(-1), grad_log_pi)
-        # The op autograd itself runs for log_softmax's backward, called directly: that is what keeps
-        # this gradient bit-identical to autograd's (reference.py). The same formula in public ops,
-        # g - exp(log_softmax) * g.sum(-1), rounds differently in 4-15 % of the entries.
-        grad_logits = torch._log_softmax_backward_data(grad_ls, log_softmax, -1, DTYPE)
-        return self.actor.backward(x, h, grad_logits.reshape(h.shape[0], h.shape[1], -1), params)
-
     # ------------------------------------------------------------------ state
     def state_dict(self) -> Dict[str, Any]:
         sd: Dict[str, Any] = {
@@ -352,6 +425,7 @@ class BatchedAgents:
         return sd
 
     def load_state_dict(self, sd: Dict[str, Any]) -> None:
+        self._metrics = _Metrics(self.K)      # the diagnostics of updates made before the save are gone
         with torch.no_grad():
             self.actor.flat.copy_(sd["actor"])
             if self.has_critic:
@@ -398,6 +472,27 @@ class _EpisodeBuffer:
         self.rew[self._k, t] = rew
 
 
+@dataclass
+class EpisodeBatch:
+    """The finished episodes of n agents, padded to the longest (T steps): what an episodic update sees.
+
+    rows:  int64 [n] (None when all K agents finished together); valid: bool [n, T] real steps;
+    obs [n, T, D], actions [n, T], rewards [n, T], R [n, T] the discounted reward-to-go,
+    beta [n, 1]; log_probs [n, T, A] = log pi(.|s_t; theta) and log_pi [n, T] = log pi(a_t|s_t)
+    (both differentiable in theta).
+    """
+    rows: Optional[torch.Tensor]
+    valid: torch.Tensor
+    obs: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    R: torch.Tensor
+    beta: torch.Tensor
+    log_probs: torch.Tensor
+    log_pi: torch.Tensor
+
+
+@register("r_reinforce", aliases=("r-reinforce", "rreinforce", "reinforce"))
 class RReinforce(BatchedAgents):
     """Risk-sensitive REINFORCE (Alg. 1); beta = 0 is plain REINFORCE. One update per episode.
 
@@ -406,13 +501,12 @@ class RReinforce(BatchedAgents):
     end of the episode (the usual implementation), with
         weight_t = gamma^t (1/beta) e^{beta R_t}     weight_form "alg1" (default, the paper's), or
         weight_t = gamma^t phi_beta(R_t)             weight_form "centred" (1/beta removed)
-    (see weights.py for the difference), carried in the unit c = max(0, max_t beta R_t) so
-    e^{beta R} never overflows.
-    Agents whose episodes end together are updated in one batched pass over their padded
-    episodes; the other agents are not touched.
+    (see weights.py for the difference and the log domain). Agents whose episodes end together
+    are updated in one batched pass over their padded episodes; the other agents are not touched.
+    A subclass changes the update by overriding actor_loss (see r_reinforce_entropy.py).
     """
 
-    algorithm = "r_reinforce"
+    extra_parameters = {"weight_form": "alg1"}
 
     def __init__(self, *args, weight_form: str = "alg1", **kwargs):
         if weight_form not in WEIGHT_FORMS:
@@ -420,9 +514,6 @@ class RReinforce(BatchedAgents):
         self.weight_form = weight_form
         super().__init__(*args, **kwargs)
         self.buffer = _EpisodeBuffer(self.K, self.obs_size)
-
-    def hyperparameters(self) -> Dict[str, object]:
-        return {**super().hyperparameters(), "weight_form": self.weight_form}
 
     def state_dict(self) -> Dict[str, Any]:
         sd = super().state_dict()
@@ -448,41 +539,61 @@ class RReinforce(BatchedAgents):
         self.buffer.put(self._t, self._last_obs, self._last_action, r)
         if not any_done:
             return None
-        self._update(np.flatnonzero(done))
+        self._update(self._episode_batch(np.flatnonzero(done)), torch.from_numpy(done.copy()))
         return done.copy()
 
-    def _episode_batch(self, idx: np.ndarray):
-        """The finished episodes of agents idx as padded [n, T, ...] arrays, their lengths and R_t."""
-        length = self._t[idx] + 1                              # t was not yet incremented
+    def _episode_batch(self, idx: np.ndarray) -> EpisodeBatch:
+        """The finished episodes of agents idx (t was not yet incremented: length t + 1)."""
+        length = self._t[idx] + 1
         T = int(length.max())
         valid = np.arange(T) < length[:, None]
-        obs = self.buffer.obs[idx, :T]
-        act = self.buffer.act[idx, :T]
-        R = reward_to_go_prefix(self.buffer.rew[idx, :T], length, self.gamma)   # R_t (discounted reward-to-go)
-        return obs, act, valid, R
+        rewards = self.buffer.rew[idx, :T]
+        R = reward_to_go_prefix(rewards, length, self.gamma)          # R_t, the discounted reward-to-go
+        rows = None if idx.shape[0] == self.K else torch.from_numpy(idx)
+        obs = torch.from_numpy(self.buffer.obs[idx, :T])
+        actions = torch.from_numpy(self.buffer.act[idx, :T])
+        log_probs = torch.log_softmax(self.actor(obs, rows), dim=-1)                # log pi(.|s_t) [n, T, A]
+        log_pi = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)            # log pi(a_t|s_t) [n, T]
+        beta = (self.beta if rows is None else self.beta[rows]).unsqueeze(1)
+        return EpisodeBatch(rows, torch.from_numpy(valid), obs, actions, torch.from_numpy(rewards),
+                            torch.from_numpy(R), beta, log_probs, log_pi)
 
-    def _update(self, idx: np.ndarray) -> None:
-        obs, act, valid, R = self._episode_batch(idx)
-        beta = self._beta_np[idx]
-        c = np.maximum(np.where(valid, beta[:, None] * R, -np.inf).max(axis=1), 0.0)   # unit e^{c} of this episode
-        w = r_reinforce_weights_np(R, valid, beta, self.gamma, c)       # gamma^t phi_beta(R_t) e^{-c}
-        if self.weight_form == "alg1":
-            w = w + alg1_constant_np(valid, beta, self.gamma, c)        # gamma^t (1/beta) e^{beta R_t - c}
-        rows = None if idx.shape[0] == self.K else idx
-        x = torch.from_numpy(obs)
-        params = self.actor.detached_params(None if rows is None else torch.from_numpy(idx))
-        h, logits = self.actor.forward_detached(x, params)
-        grad = self._log_pi_grad(x, h, logits, torch.from_numpy(act), w, params)   # ascend sum_t w_t log pi
-        self.actor_opt.step_rows([grad], rows, c)
-        self._last_update = {"actor": (rows, grad), "units": {"actor": _scatter(self.K, idx, c)}}
+    def actor_loss(self, ep: EpisodeBatch) -> torch.Tensor:
+        """Alg. 1 per agent [n]: -sum_t gamma^t w(R_t) log pi(a_t|s_t), w(R) = (1/beta) e^{beta R}."""
+        weight, log_weight = r_reinforce_weights(ep.R, ep.valid, ep.beta, self.gamma, self.weight_form)
+        ep.log_weight = log_weight       # type: ignore[attr-defined]   # kept for the metrics
+        return -(weight * ep.log_pi).sum(dim=1)
+
+    def _update(self, ep: EpisodeBatch, mask: torch.Tensor) -> None:
+        actor_loss = self.actor_loss(ep)
+        grads = self._descend({"actor": actor_loss}, None if ep.rows is None else mask)
+        self._record_episode_metrics(ep, {"actor_loss": actor_loss}, grads)
+
+    def _record_episode_metrics(self, ep: EpisodeBatch, losses: Dict[str, torch.Tensor],
+                                grads: Dict[str, torch.Tensor], extra: Optional[Callable] = None) -> None:
+        lr_actor = self.actor_opt.lr
+        lr_critic = self.critic_opt.lr if self.has_critic else None
+        log_weight = getattr(ep, "log_weight", None)
+
+        def compute() -> Dict[str, torch.Tensor]:
+            rows = slice(None) if ep.rows is None else ep.rows
+            out = {name: loss.detach() for name, loss in losses.items()}
+            out["entropy"] = _masked_mean(_entropy(ep.log_probs.detach()), ep.valid)
+            out["lr_actor"] = lr_actor[rows]
+            out["actor_grad_norm"] = grads["actor"][rows].norm(dim=1)
+            if "critic" in grads and lr_critic is not None:
+                out["critic_grad_norm"] = grads["critic"][rows].norm(dim=1)
+                out["lr_critic"] = lr_critic[rows]
+            if log_weight is not None:
+                out["log_weight_min"], out["log_weight_max"] = _log_weight_range(log_weight, ep.valid)
+            if extra is not None:
+                out.update(extra())
+            return out
+
+        self._metrics.record(ep.rows, compute)
 
 
-def _scatter(K: int, idx: np.ndarray, values: np.ndarray) -> np.ndarray:
-    out = np.zeros(K)
-    out[idx] = values
-    return out
-
-
+@register("reinforce_baseline", aliases=("reinforce-baseline", "reinforce_bl"))
 class ReinforceBaseline(RReinforce):
     """REINFORCE with a learned state-value baseline (risk-neutral only, beta must be 0).
 
@@ -490,87 +601,94 @@ class ReinforceBaseline(RReinforce):
     the critic V is fit at episode end by one Adam step (lr alpha_bar) on the MSE to R_t.
     """
 
-    algorithm = "reinforce_baseline"
     has_critic = True
+    extra_parameters: Dict[str, Any] = {}
 
     def _check_beta(self) -> None:
         if bool((self.beta != 0).any()):
             raise ValueError("reinforce_baseline is the risk-neutral baseline method: beta must be 0 "
                              f"(got {self.beta.tolist()}); use r_reinforce for beta != 0")
 
-    def _update(self, idx: np.ndarray) -> None:
-        obs, act, valid, R = self._episode_batch(idx)
-        rows = None if idx.shape[0] == self.K else idx
-        x, idx_t = torch.from_numpy(obs), (None if rows is None else torch.from_numpy(idx))
-        critic_params = self.critic.detached_params(idx_t)
-        h_c, V = self.critic.forward_detached(x, critic_params)
-        V = V.squeeze(-1).numpy()                                      # V(s_t) [n, T]
-        w = np.where(valid, gamma_powers(self.gamma, R.shape[1]) * (R - V), 0.0)                    # actor loss -(sum w log pi)
-        # critic loss sum_k mean_t (V - R)^2: its gradient in V, as autograd forms it
-        grad_V = np.where(valid, 1.0 / valid.sum(axis=1).astype(np.float64)[:, None], 0.0) * (2.0 * (V - R))
-        params = self.actor.detached_params(idx_t)
-        h, logits = self.actor.forward_detached(x, params)
-        ga = self._log_pi_grad(x, h, logits, torch.from_numpy(act), w, params)
-        gc = self.critic.backward(x, h_c, torch.from_numpy(grad_V).unsqueeze(-1), critic_params)
-        zero = np.zeros(idx.shape[0])
-        self.actor_opt.step_rows([ga], rows, zero)
-        self.critic_opt.step_rows([gc], rows, zero)
-        self._last_update = {"actor": (rows, ga), "critic": (rows, gc),
-                             "units": {"actor": np.zeros(self.K), "critic": np.zeros(self.K)}}
+    def _update(self, ep: EpisodeBatch, mask: torch.Tensor) -> None:
+        discount = gamma_powers(self.gamma, ep.R.shape[1])                            # gamma^t
+        V = self.critic(ep.obs, ep.rows).squeeze(-1)                                   # V(s_t) [n, T]
+        advantage = torch.where(ep.valid, discount * (ep.R - V.detach()), torch.zeros_like(V))
+        actor_loss = -(advantage * ep.log_pi).sum(dim=1)
+        squared_error = torch.where(ep.valid, (V - ep.R) ** 2, torch.zeros_like(V))
+        critic_loss = squared_error.sum(dim=1) / ep.valid.sum(dim=1)                   # mean over t
+        grads = self._descend({"actor": actor_loss, "critic": critic_loss}, None if ep.rows is None else mask)
+        self._record_episode_metrics(
+            ep, {"actor_loss": actor_loss, "critic_loss": critic_loss}, grads,
+            extra=lambda: {"td_error_abs": _masked_mean((V.detach() - ep.R).abs(), ep.valid)})
 
 
+@register("r_ac", aliases=("r-ac", "rac", "oac"))
 class RActorCritic(BatchedAgents):
     """Risk-sensitive online actor-critic (Alg. 2); beta = 0 is the risk-neutral OAC of eq. (ac).
 
-    Critic output v_w(s) in reward units, Vbar(s) = exp(beta v(s)). At every step t:
-        delta_t   = r_t + gamma v(s_{t+1}) - v(s_t)     (v(s_{t+1}) := 0 at a true terminal,
-                                                           bootstrapped at a truncation; detached)
-        actor:  theta += alpha     gamma^t e^{ beta v(s_t)} phi_beta(delta_t) grad log pi(a_t|s_t)
-                (= Alg. 2 with 1/beta, NOT the printed 1/|beta| -- see weights.py: 1/|beta| ascends
-                 the wrong way for beta < 0 with Vbar(terminal) = 1)
-        critic: w     += alpha_bar gamma^t e^{2beta v(s_t)} phi_beta(delta_t) grad v(s_t)
-                (= Alg. 2's step divided by the constant beta^2)
-    Both use theta_t, w_t (the values before this step's updates). The factors gamma^t e^{beta v}
-    and gamma^t e^{2 beta v} are the gradient units c (so Adam sees phi_beta(delta_t) grad ...).
-    Losses (differentiated in closed form): actor -(w log pi(a_t|s_t)), critic -(w v(s_t)),
-    w = phi_beta(delta_t) held fixed.
+    Critic output v_w(s) in reward units, Vbar(s) = exp(beta v(s)). At every step t, with the TD error
+        delta_t = r_t + gamma v(s_{t+1}) - v(s_t)     (v(s_{t+1}) := 0 at a true terminal,
+                                                         bootstrapped at a truncation; detached)
+    and e^{Rhat} - Vbar(s_t) = e^{beta v(s_t)} beta phi_beta(delta_t)   (Rhat = beta r_t + gamma log Vbar(s_{t+1})):
+        actor:  theta += alpha     gamma^t (1/beta)(e^{Rhat} - Vbar(s_t)) grad log pi(a_t|s_t)
+                       = alpha     gamma^t e^{beta v(s_t)} phi_beta(delta_t) grad log pi(a_t|s_t)
+                (1/beta, NOT the printed 1/|beta| -- see weights.py)
+        critic: w     += alpha_bar gamma^t (e^{Rhat} - Vbar(s_t)) grad Vbar(s_t) / beta^2
+                       = alpha_bar gamma^t e^{2 beta v(s_t)} phi_beta(delta_t) grad v(s_t)
+                (Alg. 2's step divided by the constant beta^2)
+    Both use theta_t, w_t (the values before this step's updates).
     """
 
-    algorithm = "r_ac"
     has_critic = True
+    updates_every_step = True
+    extra_parameters = {"variant": "paper"}
     # Alg. 2 weighs the step at time t by gamma^t (both networks). False drops that factor, as most
     # actor-critic code does: an ablation only (scripts/rac_ablation.py "no_gamma_t"), not Alg. 2.
     discount_updates = True
 
+    def _step_inputs(self, s1: torch.Tensor, term: np.ndarray):
+        """log pi(.|s_t) [K, A], log pi(a_t|s_t) [K], v(s_t) [K] (differentiable), v(s_{t+1}) [K] (detached)."""
+        log_probs = torch.log_softmax(self.actor(self._last_obs_t), dim=-1).squeeze(1)
+        log_pi = log_probs.gather(1, torch.from_numpy(self._last_action).unsqueeze(1)).squeeze(1)
+        v = self.critic(torch.cat([self._last_obs_t, s1], dim=1)).squeeze(-1)        # [K, 2]: s_t, s_{t+1}
+        return log_probs, log_pi, v[:, 0], v[:, 1].detach()
+
     def _learn(self, r, s1, term, done, any_done):
-        K = self.K
-        x = self._last_obs_t                                          # s_t [K, 1, D]
-        actor_params, critic_params = self.actor.detached_params(), self.critic.detached_params()
-        h_a, logits = self.actor.forward_detached(x, actor_params)
-        h_c, v_s = self.critic.forward_detached(x, critic_params)
-        _, v_next = self.critic.forward_detached(s1, critic_params)
-        v_s, v_next = v_s.reshape(K).numpy(), v_next.reshape(K).numpy()
-        # td_error(): 0-bootstrap only if terminated
-        delta = r + self.gamma * np.where(term, 0.0, v_next) - v_s
-        delta_t = torch.from_numpy(delta)
-        # phi_beta(delta_t), the normalised weight (weights.phi with beta's pieces precomputed)
-        w = torch.where(self._beta_zero, delta_t, torch.expm1(self.beta * delta_t) / self._safe_beta).numpy()
-        t_log_gamma = self._t.astype(np.float64) * math.log(self.gamma) * self.discount_updates
-        unit_actor = self._beta_np * v_s + t_log_gamma                # gamma^t e^{beta v(s_t)}
-        unit_critic = 2.0 * self._beta_np * v_s + t_log_gamma         # gamma^t e^{2 beta v(s_t)}
-        ga = self._log_pi_grad(x, h_a, logits.squeeze(1), torch.from_numpy(self._last_action), w, actor_params)
-        gc = self.critic.backward(x, h_c, torch.from_numpy(-w).reshape(K, 1, 1), critic_params)
-        self.actor_opt.step_rows([ga], None, unit_actor)
-        self.critic_opt.step_rows([gc], None, unit_critic)
-        self._last_update = {"actor": (None, ga), "critic": (None, gc),
-                             "units": {"actor": unit_actor, "critic": unit_critic}}
+        beta, gamma = self.beta, self.gamma
+        log_probs, log_pi, v_s, v_next = self._step_inputs(s1, term)
+        v_next = torch.where(torch.from_numpy(term), torch.zeros_like(v_next), v_next)   # Vbar(terminal) = 1
+        delta = torch.from_numpy(r) + gamma * v_next - v_s.detach()                       # TD error delta_t
+        log_discount = torch.from_numpy(self._t * (self.log_gamma * self.discount_updates))   # log gamma^t
+        # the weights gamma^t e^{beta v} phi(delta) and gamma^t e^{2 beta v} phi(delta), their
+        # exponents in the log domain (shifted by c only where float64 cannot hold them)
+        actor_exponent = beta * v_s.detach() + log_discount
+        critic_exponent = 2 * beta * v_s.detach() + log_discount
+        phi_delta = phi(delta, beta)
+        actor_weight = torch.exp(actor_exponent - log_domain_shift(actor_exponent)) * phi_delta
+        critic_weight = torch.exp(critic_exponent - log_domain_shift(critic_exponent)) * phi_delta
+        actor_loss = -actor_weight * log_pi
+        critic_loss = -critic_weight * v_s
+        grads = self._descend({"actor": actor_loss, "critic": critic_loss})
         self._last_delta = delta
-        return np.ones(K, dtype=bool)
+        lr_actor, lr_critic = self.actor_opt.lr, self.critic_opt.lr
+
+        def compute() -> Dict[str, torch.Tensor]:
+            log_phi = torch.where(beta == 0, torch.log(delta.abs()),
+                                  log_abs_expm1(beta * delta) - torch.log(torch.where(beta == 0, 1.0, beta.abs())))
+            log_weights = torch.stack([actor_exponent + log_phi, critic_exponent + log_phi], dim=1)
+            return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),
+                    "td_error_abs": delta.abs(), "entropy": _entropy(log_probs.detach()),
+                    "actor_grad_norm": grads["actor"].norm(dim=1), "critic_grad_norm": grads["critic"].norm(dim=1),
+                    "log_weight_min": log_weights.amin(dim=1), "log_weight_max": log_weights.amax(dim=1),
+                    "lr_actor": lr_actor, "lr_critic": lr_critic}
+
+        self._metrics.record(None, compute)
+        return np.ones(self.K, dtype=bool)
 
     @property
     def last_delta(self) -> torch.Tensor:
         """TD errors delta_t [K] of the last update."""
-        return torch.from_numpy(self._last_delta.copy())
+        return self._last_delta.clone()
 
 
 class AuthorsActorCritic(RActorCritic):
@@ -581,10 +699,11 @@ class AuthorsActorCritic(RActorCritic):
         actor:  loss  -gamma^t  sign |beta| (target_t - Vbar(s_t)) log pi(a_t|s_t)
         critic: loss   gamma^t (target_t - Vbar(s_t))^2
     (sign = -1 for beta < 0 on a task with negative rewards, else +1); at beta = 0 the usual TD
-    actor-critic. The gradients are literal (unit 0): nothing here can overflow for the betas used.
+    actor-critic. Literal, as in their code (no log domain: their targets stay below e^{beta r}).
     """
 
     variant = "authors"
+    extra_parameters = {"variant": "paper", "reward_sign": 1.0}
     # Vbar stored for a terminal s_{t+1}: their code multiplies by 0, so log Vbar(terminal) = log 1e-15.
     # Set it to 1.0 (log Vbar = 0, the value of a return of 0) to ablate exactly that choice.
     terminal_value = 0.0
@@ -593,74 +712,80 @@ class AuthorsActorCritic(RActorCritic):
         self.reward_sign = float(reward_sign)
         super().__init__(*args, **kwargs)
 
-    def hyperparameters(self) -> Dict[str, object]:
-        return {**super().hyperparameters(), "reward_sign": self.reward_sign}
-
     def _learn(self, r, s1, term, done, any_done):
-        K, gamma, beta = self.K, self.gamma, self._beta_np
-        x = self._last_obs_t                                          # s_t [K, 1, D]
-        actor_params, critic_params = self.actor.detached_params(), self.critic.detached_params()
-        h_a, logits = self.actor.forward_detached(x, actor_params)
-        h_c, value = self.critic.forward_detached(x, critic_params)
-        _, new_value = self.critic.forward_detached(s1, critic_params)
-        value = value.reshape(K).numpy()
-        new_value = np.where(term, self.terminal_value, new_value.reshape(K).numpy())
-        with np.errstate(divide="ignore"):
-            risk_target = np.exp(beta * r + gamma * np.log(AUTHORS_TERMINAL_FLOOR + np.maximum(new_value, 0.0)))
-        advantage = np.where(beta != 0, risk_target, r + gamma * new_value) - value
-        sign = np.where((self.reward_sign < 0) & (beta < 0), -1.0, 1.0)
-        advantage_actor = np.where(beta != 0, sign * np.abs(beta) * advantage, advantage)
-        discount = gamma ** self._t.astype(np.float64)                 # gamma^t
-        ga = self._log_pi_grad(x, h_a, logits.squeeze(1), torch.from_numpy(self._last_action),
-                               discount * advantage_actor, actor_params)
-        gc = self.critic.backward(x, h_c, torch.from_numpy(-2.0 * discount * advantage).reshape(K, 1, 1),
-                                  critic_params)
-        zero = np.zeros(K)
-        self.actor_opt.step_rows([ga], None, zero)
-        self.critic_opt.step_rows([gc], None, zero)
-        self._last_update = {"actor": (None, ga), "critic": (None, gc), "units": {"actor": zero, "critic": zero}}
-        self._last_delta = advantage
-        return np.ones(K, dtype=bool)
+        beta, gamma = self.beta, self.gamma
+        log_probs, log_pi, value, new_value = self._step_inputs(s1, term)
+        new_value = torch.where(torch.from_numpy(term), torch.full_like(new_value, self.terminal_value), new_value)
+        reward = torch.from_numpy(r)
+        risk_target = torch.exp(beta * reward + gamma * torch.log(AUTHORS_TERMINAL_FLOOR + torch.relu(new_value)))
+        advantage = torch.where(beta != 0, risk_target, reward + gamma * new_value) - value
+        sign = -1.0 if self.reward_sign < 0 else 1.0
+        scale = torch.where(beta < 0, sign * beta.abs(), beta.abs())
+        advantage_actor = torch.where(beta != 0, scale * advantage, advantage).detach()
+        discount = torch.from_numpy(gamma ** self._t.astype(np.float64))                # gamma^t
+        actor_loss = -discount * log_pi * advantage_actor
+        critic_loss = discount * advantage ** 2
+        grads = self._descend({"actor": actor_loss, "critic": critic_loss})
+        self._last_delta = advantage.detach()
+        lr_actor, lr_critic = self.actor_opt.lr, self.critic_opt.lr
+
+        def compute() -> Dict[str, torch.Tensor]:
+            return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),
+                    "td_error_abs": advantage.detach().abs(), "entropy": _entropy(log_probs.detach()),
+                    "actor_grad_norm": grads["actor"].norm(dim=1), "critic_grad_norm": grads["critic"].norm(dim=1),
+                    "lr_actor": lr_actor, "lr_critic": lr_critic}
+
+        self._metrics.record(None, compute)
+        return np.ones(self.K, dtype=bool)
 
 
 AUTHORS_TERMINAL_FLOOR = 1e-15   # their log(1e-15 + relu(Vbar)): log Vbar(terminal) = -34.5
-VARIANTS = ("paper", "authors")  # r_ac: "paper" = Alg. 2 as derived here, "authors" = their released update
+RActorCritic.variants = {"paper": RActorCritic, "authors": AuthorsActorCritic}   # type: ignore[attr-defined]
+VARIANTS = tuple(RActorCritic.variants)   # type: ignore[attr-defined]
 
-_CLASSES: Dict[str, Type[BatchedAgents]] = {"r_reinforce": RReinforce, "reinforce_baseline": ReinforceBaseline, "r_ac": RActorCritic}
+# why a parameter does nothing for an algorithm that does not list it
+_UNUSED_REASON = {"lr_critic": "it has no critic", "critic_hidden": "it has no critic",
+                  "weight_form": "R-REINFORCE's weight, r_reinforce only",
+                  "variant": "it chooses r_ac's update, r_ac only",
+                  "reward_sign": "used by r_ac's variant 'authors' only"}
 
 
-def canonical_algorithm(name: str) -> str:
-    key = str(name).strip().lower()
-    if key not in _ALIASES:
-        raise ValueError(f"unknown algorithm {name!r}; choose one of {ALGORITHMS}")
-    return _ALIASES[key]
+def parameters_of(algorithm: str, variant: Optional[str] = None) -> Dict[str, Any]:
+    """The optional make_agents parameters `algorithm` uses (name -> default)."""
+    cls = algorithm_class(algorithm)
+    variants = getattr(cls, "variants", None)
+    if variant is not None and variants and variant in variants:
+        cls = variants[variant]
+    return cls.optional_parameters()
 
 
 def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 16, *,
                 beta: ArrayLike = 0.0, gamma: float = 0.99, lr_actor: ArrayLike = 1e-3,
-                lr_critic: ArrayLike = 1e-3, seed: ArrayLike = 0,
-                num_agents: Optional[int] = None, weight_form: str = "alg1",
-                variant: str = "paper", reward_sign: float = 1.0,
-                critic_hidden: Optional[int] = None, lr_decay_episodes: float = 0.0) -> BatchedAgents:
+                seed: ArrayLike = 0, num_agents: Optional[int] = None, lr_decay_episodes: float = 0.0,
+                **options: Any) -> BatchedAgents:
     """K batched agents of one algorithm; per-agent arguments are scalars (broadcast) or length-K.
 
-    weight_form ("alg1" | "centred") is R-REINFORCE's weight (see weights.py); the other
-    algorithms have no such choice and refuse a non-default value.
-    variant ("paper" | "authors") is R-AC's update: Alg. 2 (default) or the authors' released
-    code; reward_sign (+1 CartPole, -1 Acrobot) is needed by the latter only.
+    options are the algorithm's own parameters (BatchedAgents.optional_parameters): lr_critic and
+    critic_hidden (algorithms with a critic), weight_form ("alg1" | "centred", r_reinforce; see
+    weights.py), variant ("paper" | "authors", r_ac: Alg. 2 or the authors' released update) and
+    reward_sign (+1 CartPole, -1 Acrobot; variant "authors" only), and a registered algorithm's
+    extra_parameters. A parameter the algorithm does not use is refused (a ValueError that says
+    why) unless it is None: a setting that would do nothing is an error, never silently ignored.
     """
-    cls = _CLASSES[canonical_algorithm(algorithm)]
-    extra: Dict[str, Any] = {}
-    if issubclass(cls, RReinforce):
-        extra["weight_form"] = weight_form
-    elif weight_form != "alg1":
-        raise ValueError(f"weight_form applies to r_reinforce only, not {algorithm!r}")
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    if variant == "authors":
-        if cls is not RActorCritic:
-            raise ValueError(f"variant 'authors' applies to r_ac only, not {algorithm!r}")
-        cls, extra["reward_sign"] = AuthorsActorCritic, reward_sign
-    return cls(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
-               lr_critic=lr_critic, seed=seed, num_agents=num_agents, critic_hidden=critic_hidden,
-               lr_decay_episodes=lr_decay_episodes, **extra)
+    name = canonical_algorithm(algorithm)
+    cls = algorithm_class(name)
+    variant = options.get("variant")
+    variants = getattr(cls, "variants", None)
+    if variant is not None and variants:
+        if variant not in variants:
+            raise ValueError(f"variant must be one of {tuple(variants)}, got {variant!r}")
+        cls = variants[variant]
+    accepted = cls.optional_parameters()
+    unused = [key for key, value in options.items() if value is not None and key not in accepted]
+    if unused:
+        reasons = "; ".join(f"{key} ({_UNUSED_REASON.get(key, 'not one of its parameters')})" for key in unused)
+        raise ValueError(f"{name} does not use {reasons}: the setting would do nothing, leave it out "
+                         f"({name}'s own parameters: {', '.join(sorted(accepted)) or 'none'})")
+    given = {key: value for key, value in options.items() if value is not None and key != "variant"}
+    return cls(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor, seed=seed,
+               num_agents=num_agents, lr_decay_episodes=lr_decay_episodes, **given)

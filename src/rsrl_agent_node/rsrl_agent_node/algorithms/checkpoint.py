@@ -3,7 +3,7 @@
 save() writes to a temporary file in the same directory, flushes, fsyncs and os.replace()s it
 over the target, so a crash leaves either the old or the new checkpoint, never a torn one.
 load() uses torch.load(weights_only=True) only (no pickled code is ever executed) and restores
-everything a bit-identical continuation needs: weights, Adam moments/steps/units, RNG counters,
+everything a bit-identical continuation needs: weights, Adam moments and steps, RNG counters,
 the in-progress episode (buffers, pending observation), counters.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ import torch
 
 from rsrl_common.atomic_file import atomic_write
 
-from .agents import FORMAT, make_agents
+from .agents import FORMAT, make_agents, parameters_of
 
 PathLike = Union[str, os.PathLike]
 SUFFIX = ".pt"
@@ -35,12 +35,15 @@ def agents_from_state(sd: dict):
     if not isinstance(sd, dict) or sd.get("format") != FORMAT:
         raise CheckpointError(f"not an rsrl agents checkpoint (format {sd.get('format') if isinstance(sd, dict) else type(sd)!r}, expected {FORMAT!r})")
     h = dict(sd["hyper"])
+    # only the parameters this algorithm uses (older checkpoints list lr_critic, weight_form, ...
+    # for every algorithm, and make_agents refuses a parameter that would do nothing)
+    used = parameters_of(h["algorithm"], h.get("variant"))
+    options = {key: h[key] for key in used if key in h}
+    if "variant" in used:
+        options["variant"] = h.get("variant", "paper")
     agents = make_agents(h["algorithm"], h["obs_size"], h["num_actions"], h["hidden"], beta=h["beta"],
-                         gamma=h["gamma"], lr_actor=h["lr_actor"], lr_critic=h["lr_critic"], seed=h["seed"],
-                         num_agents=h["num_agents"],
-                         **({"weight_form": h["weight_form"]} if "weight_form" in h else {}),
-                         variant=h.get("variant", "paper"), reward_sign=h.get("reward_sign", 1.0),
-                         critic_hidden=h.get("critic_hidden"), lr_decay_episodes=h.get("lr_decay_episodes", 0.0))
+                         gamma=h["gamma"], lr_actor=h["lr_actor"], seed=h["seed"], num_agents=h["num_agents"],
+                         lr_decay_episodes=h.get("lr_decay_episodes", 0.0), **options)
     agents.load_state_dict(sd)
     return agents
 

@@ -23,6 +23,18 @@ DEFAULTS: Dict[str, Dict[str, float]] = {
 # critic_hidden 0: the critic is as wide as the actor (`hidden`).
 
 
+def defaults_for(algorithm: str) -> Dict[str, float]:
+    """DEFAULTS of `algorithm`, or of the nearest built-in algorithm it derives from (a registered
+    algorithm file inherits its parent's defaults), or plain 1e-3 learning rates."""
+    from .registry import algorithm_class
+
+    for cls in algorithm_class(algorithm).__mro__:
+        name = getattr(cls, "algorithm", None)
+        if name in DEFAULTS:
+            return DEFAULTS[name]
+    return {"lr_actor": 1e-3, "lr_critic": 1e-3, "critic_hidden": 0}
+
+
 def describe_defaults(which: str) -> str:
     """'r_reinforce 0.01, reinforce_baseline 0.01, r_ac 0.00025' for which = "lr_actor" | "lr_critic"
     | "critic_hidden" (0 shown as "= hidden")."""

@@ -48,20 +48,28 @@ Critic: Alg. 2's w += alpha_bar gamma^t (e^{Rhat} - Vbar(s_t)) grad Vbar(s_t)
         would stall the critic for small beta since the step vanishes like beta^2), so at
         beta = 0 it is exactly the OAC critic step delta grad v.
 
-Units (numerical safety for |beta R| >= 100)
---------------------------------------------
-Each update's gradient is carried as g_unit * e^{c} with c per agent: the loss we
-differentiate is the literal one times e^{-c}, formed in the log domain so no e^{+-100}
-is ever materialised, and BatchedAdam re-expresses its moments when c changes (see
-batched_adam.py). Adam is scale-invariant up to eps, so this is the same algorithm in other units
-and keeps its trajectory and optimum. Units used:
-    R-REINFORCE actor: c = max(0, max_t beta R_t)  (per episode; 0 when every beta R_t <= 0,
-                       e.g. beta <= 0 with non-negative rewards, where |phi| <= 1/|beta| or <= R,
-                       and the "alg1" weight |e^{beta R}/beta| <= 1/|beta|)
-    R-AC actor:        c = beta v(s_t) + t log gamma   -> normalised weight phi_beta(delta_t)
-    R-AC critic:       c = 2 beta v(s_t) + t log gamma -> normalised weight phi_beta(delta_t)
+The log domain (numerical safety for |beta R| up to 1,000 and beyond)
+---------------------------------------------------------------------
+e^{beta R} overflows float64 for beta R > 709, and Adam squares the gradient, so its second
+moment overflows from beta R ~ 350; for beta R below about log(eps) = -18.4 the literal gradient
+is smaller than Adam's eps = 1e-8 and the step shrinks towards zero, and from -745 the weight
+itself is 0: the update is lost. So every update computes its exponents in the log domain and
+multiplies its loss by e^{-c}, c = 0 while the update's largest exponent m lies in
+LOG_SCALE_RANGE = [log(1e-8), 300] (the literal update, what reference.py computes) and c = m
+outside it (the largest weight then has exponent 0). Exponents m per update:
+    R-REINFORCE "alg1":    m = max_t beta R_t over the episode
+    R-REINFORCE "centred": m = max_t beta R_t, shifted only above the range (its weights tend to
+                           -1/beta, not 0, as beta R -> -inf: nothing is lost below)
+    R-AC actor:            m = beta v(s_t) + t log gamma      (weight gamma^t e^{beta v} phi(delta))
+    R-AC critic:           m = 2 beta v(s_t) + t log gamma    (weight gamma^t e^{2 beta v} phi(delta))
+What the factor e^{-c} does: it scales one update's loss by a positive constant, so that update's
+gradient keeps its direction; Adam's first step is invariant to it (up to eps); later steps mix the
+rescaled gradient into Adam's moments with weight e^{-c} relative to the literal one, which float64
+could not have held. docs/maths.md says more.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import torch
@@ -108,52 +116,60 @@ def reward_to_go_prefix(rewards: np.ndarray, lengths: np.ndarray, gamma: float) 
 _GAMMA_POWERS: dict = {}
 
 
-def gamma_powers(gamma: float, T: int) -> np.ndarray:
-    """gamma^t for t < T, formed as torch's gamma ** arange(T) (memoised per (gamma, T))."""
+def gamma_powers(gamma: float, T: int) -> torch.Tensor:
+    """gamma^t for t < T (memoised per (gamma, T))."""
     key = (float(gamma), int(T))
     g = _GAMMA_POWERS.get(key)
     if g is None:
         if len(_GAMMA_POWERS) > 4096:
             _GAMMA_POWERS.clear()
-        g = _GAMMA_POWERS[key] = (gamma ** torch.arange(T, dtype=torch.float64)).numpy()
+        g = _GAMMA_POWERS[key] = gamma ** torch.arange(T, dtype=torch.float64)
     return g
 
 
-def r_reinforce_weights_np(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamma: float,
-                           c: np.ndarray) -> np.ndarray:
-    """Normalised R-REINFORCE weights gamma^t phi_beta(R_t) e^{-c_k} (0 on padding); [K, T].
+# exponents m of an update's weights for which the literal weights are used (c = 0); see above
+LOG_SCALE_RANGE = (math.log(1e-8), 300.0)
 
-    phi_beta(x) e^{-c} without forming e^{beta x} or e^{-c} separately when they are huge: for
-    beta x > 1 it is (e^{beta x - c} - e^{-c}) / beta (no cancellation: e^{beta x} > e);
-    otherwise expm1(beta x) e^{-c} / beta (expm1 is bounded by e - 1 there and exact near 0);
-    beta == 0 gives x e^{-c}. A branch no element selects is skipped. exp and expm1 stay torch
-    calls, so the same formula in torch (tests/torch_weights.py) gives the same bits, which the
-    closed-form-vs-autograd test relies on.
-    """
-    emc = torch.exp(torch.from_numpy(-c)).numpy()[:, None]          # e^{-c}
-    zero = beta == 0
-    if zero.all():
-        phi_c = R * emc
-    else:
-        bs = np.where(zero, 1.0, beta)[:, None]
-        bx = beta[:, None] * R
-        big = bx > 1.0
-        if big.any():
-            small = torch.expm1(torch.from_numpy(np.where(big, 0.0, bx))).numpy() * emc / bs
-            large = (torch.exp(torch.from_numpy(np.where(big, bx, 0.0) - c[:, None])).numpy() - emc) / bs
-            phi_c = np.where(big, large, small)
-        else:
-            phi_c = torch.expm1(torch.from_numpy(bx)).numpy() * emc / bs
-        if zero.any():
-            phi_c = np.where(zero[:, None], R * emc, phi_c)
-    return np.where(valid, gamma_powers(gamma, R.shape[1]) * phi_c, 0.0)
+
+def log_domain_shift(m: torch.Tensor, lower: bool = True) -> torch.Tensor:
+    """c = 0 where the largest exponent m lies in LOG_SCALE_RANGE, else c = m (lower=False: only
+    above the range)."""
+    low, high = LOG_SCALE_RANGE
+    outside = (m > high) | (m < low) if lower else m > high
+    return torch.where(outside, m, torch.zeros_like(m))
+
+
+def log_abs_expm1(x: torch.Tensor) -> torch.Tensor:
+    """log|e^x - 1| without overflow (x > 30: x, exact to e^{-30})."""
+    return torch.where(x > 30, x, torch.log(torch.abs(torch.expm1(torch.clamp(x, max=30.0)))))
 
 
 WEIGHT_FORMS = ("alg1", "centred")
 
 
-def alg1_constant_np(valid: np.ndarray, beta: np.ndarray, gamma: float, c: np.ndarray) -> np.ndarray:
-    """gamma^t (1/beta) e^{-c_k}: what "alg1" adds to the centred weights (0 where beta == 0
-    or on padding), so that gamma^t phi_beta(R_t) e^{-c} + this = gamma^t (1/beta) e^{beta R_t - c}."""
-    per_agent = np.where(beta != 0, np.exp(-c) / np.where(beta == 0, 1.0, beta), 0.0)
-    return np.where(valid, gamma_powers(gamma, valid.shape[1]) * per_agent[:, None], 0.0)
+def r_reinforce_weights(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor, gamma: float,
+                        weight_form: str):
+    """Alg. 1's per-step weights gamma^t w(R_t) e^{-c} (0 on padding) and the literal log|gamma^t w(R_t)|.
+
+    R, valid [n, T] (reward-to-go, mask of real steps), beta [n, 1]:
+        "alg1":    w(R) = (1/beta) e^{beta R}          "centred": w(R) = (e^{beta R} - 1) / beta
+    and w(R) = R where beta == 0 (both forms). c per episode: log_domain_shift of max_t beta R_t.
+    """
+    T = R.shape[1]
+    discount = gamma_powers(gamma, T)                                        # gamma^t
+    zero = beta == 0
+    safe_beta = torch.where(zero, torch.ones_like(beta), beta)
+    bR = beta * R
+    largest = torch.where(valid, bR, torch.full_like(bR, -math.inf)).amax(dim=1, keepdim=True)
+    if weight_form == "alg1":
+        c = torch.where(zero, torch.zeros_like(beta), log_domain_shift(largest))
+        w = torch.exp(bR - c) / safe_beta                                   # (1/beta) e^{beta R - c}
+        log_w = bR - torch.log(torch.abs(safe_beta))
+    else:
+        c = torch.where(zero, torch.zeros_like(beta), log_domain_shift(largest, lower=False))
+        # (e^{beta R} - 1) e^{-c}: expm1 where c = 0 (exact near beta R = 0), two exps where shifted
+        w = torch.where(c == 0, torch.expm1(bR), torch.exp(bR - c) - torch.exp(-c)) / safe_beta
+        log_w = log_abs_expm1(bR) - torch.log(torch.abs(safe_beta))
+    w = torch.where(zero, R, w)
+    log_w = torch.where(zero, torch.log(torch.abs(R)), log_w) + torch.log(discount)
+    return torch.where(valid, discount * w, torch.zeros_like(w)), log_w
