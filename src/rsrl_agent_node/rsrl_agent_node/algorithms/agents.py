@@ -39,9 +39,9 @@ from .rng import choose_actions, mixed_seeds, uniform_block
 from .weights import (
     WEIGHT_FORMS,
     gamma_powers,
-    log_abs_expm1,
+    log_abs_phi,
     log_domain_shift,
-    phi,
+    r_reinforce_log_weights,
     r_reinforce_weights,
     reward_to_go_prefix,
 )
@@ -103,33 +103,41 @@ class _Metrics:
     """The last update's diagnostics per agent, computed only when read.
 
     An update records a closure over tensors it made anyway (losses, log-probabilities, gradients,
-    weights); nothing is reduced or converted until someone reads `metrics`. Records that a later
-    all-agents update supersedes are dropped, and a long backlog of partial updates (R-REINFORCE:
-    a few agents per episode end) is folded now and then, so memory stays bounded.
+    weights) and the rows it updated; nothing is reduced or converted until someone reads
+    `metrics`. owner[k] is the record of agent k's latest update: a record no agent owns any more
+    is dropped at the next clean-up, so at most about 2 K records are ever kept.
     """
 
     def __init__(self, K: int):
         self.K = K
         self.values = {name: np.full(K, np.nan) for name in METRIC_NAMES}
-        self.pending: List[tuple] = []
+        self.records: Dict[int, tuple] = {}
+        self.owner = np.full(K, -1)
+        self.next_id = 0
 
-    def record(self, rows: Optional[torch.Tensor], compute: Callable[[], Dict[str, torch.Tensor]]) -> None:
-        """rows: the updated agents (None: all); compute() -> {metric: tensor [n]} for those rows."""
+    def record(self, rows: Optional[torch.Tensor], compute: Callable[[], Dict[str, Any]]) -> None:
+        """rows: the updated agents (None: all); compute() -> {metric: [n] values} for those rows."""
         if rows is None:
-            self.pending.clear()
-        self.pending.append((rows, compute))
-        if len(self.pending) > 64:
-            self.fold()
-
-    def fold(self) -> None:
-        for rows, compute in self.pending:
-            sel = slice(None) if rows is None else rows.numpy()
-            for name, value in compute().items():
-                self.values[name][sel] = value.detach().numpy()
-        self.pending.clear()
+            self.records.clear()
+            self.owner[:] = self.next_id
+        else:
+            self.owner[rows.numpy()] = self.next_id
+            if len(self.records) >= 2 * self.K:
+                alive = set(np.unique(self.owner).tolist())
+                self.records = {i: r for i, r in self.records.items() if i in alive}
+        self.records[self.next_id] = (rows, compute)
+        self.next_id += 1
 
     def read(self) -> Dict[str, np.ndarray]:
-        self.fold()
+        for i, (rows, compute) in self.records.items():
+            chosen = self.owner[rows.numpy() if rows is not None else slice(None)] == i
+            if not chosen.any():
+                continue
+            target = (np.arange(self.K) if rows is None else rows.numpy())[chosen]
+            for name, value in compute().items():
+                value = value.detach().numpy() if torch.is_tensor(value) else np.asarray(value)
+                self.values[name][target] = value[chosen]
+        self.records.clear()       # folded into values
         return {name: v.copy() for name, v in self.values.items()}
 
 
@@ -214,6 +222,7 @@ class BatchedAgents:
         if not bool(torch.isfinite(self.beta).all()):
             raise ValueError(f"beta must be finite, got {self.beta.tolist()}")
         self._check_beta()
+        self._beta_np = self.beta.numpy().copy()
         # Agent k draws its initial weights from its own generator, actor first then critic,
         # exactly as a K = 1 agent with seed_k would.
         gens = [torch.Generator().manual_seed(int(s)) for s in self.seed.tolist()]
@@ -317,11 +326,13 @@ class BatchedAgents:
         losses: {"actor": [n], "critic": [n]}; mask [K] bool: the agents that update (None: all).
         Returns the gradients {net: [K, P]}.
         """
-        nets = list(losses)
-        leaves = [getattr(self, net).flat for net in nets]
-        total = torch.stack([losses[net].sum() for net in nets]).sum()
-        grads = dict(zip(nets, torch.autograd.grad(total, leaves)))
-        for net in nets:
+        networks = {net: getattr(self, net) for net in losses}
+        total = torch.zeros((), dtype=torch.float64)
+        for loss in losses.values():
+            total = total + loss.sum()
+        layer_grads = iter(torch.autograd.grad(total, [p for mlp in networks.values() for p in mlp.layers]))
+        grads = {net: mlp.flat_grad([next(layer_grads) for _ in mlp.layers]) for net, mlp in networks.items()}
+        for net in networks:
             getattr(self, net + "_opt").step([grads[net]], mask)
         self._last_grads = grads
         return grads
@@ -479,7 +490,8 @@ class EpisodeBatch:
     rows:  int64 [n] (None when all K agents finished together); valid: bool [n, T] real steps;
     obs [n, T, D], actions [n, T], rewards [n, T], R [n, T] the discounted reward-to-go,
     beta [n, 1]; log_probs [n, T, A] = log pi(.|s_t; theta) and log_pi [n, T] = log pi(a_t|s_t)
-    (both differentiable in theta).
+    (both differentiable in theta). The constants also as numpy arrays (valid_np, R_np, beta_np),
+    where per-step weights are cheaper to form.
     """
     rows: Optional[torch.Tensor]
     valid: torch.Tensor
@@ -490,6 +502,9 @@ class EpisodeBatch:
     beta: torch.Tensor
     log_probs: torch.Tensor
     log_pi: torch.Tensor
+    valid_np: np.ndarray
+    R_np: np.ndarray
+    beta_np: np.ndarray
 
 
 @register("r_reinforce", aliases=("r-reinforce", "rreinforce", "reinforce"))
@@ -507,6 +522,7 @@ class RReinforce(BatchedAgents):
     """
 
     extra_parameters = {"weight_form": "alg1"}
+    exponential_weights = True     # the metrics report the range of Alg. 1's weights
 
     def __init__(self, *args, weight_form: str = "alg1", **kwargs):
         if weight_form not in WEIGHT_FORMS:
@@ -554,15 +570,14 @@ class RReinforce(BatchedAgents):
         actions = torch.from_numpy(self.buffer.act[idx, :T])
         log_probs = torch.log_softmax(self.actor(obs, rows), dim=-1)                # log pi(.|s_t) [n, T, A]
         log_pi = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)            # log pi(a_t|s_t) [n, T]
-        beta = (self.beta if rows is None else self.beta[rows]).unsqueeze(1)
+        beta = self._beta_np[idx][:, None]
         return EpisodeBatch(rows, torch.from_numpy(valid), obs, actions, torch.from_numpy(rewards),
-                            torch.from_numpy(R), beta, log_probs, log_pi)
+                            torch.from_numpy(R), torch.from_numpy(beta), log_probs, log_pi, valid, R, beta)
 
     def actor_loss(self, ep: EpisodeBatch) -> torch.Tensor:
         """Alg. 1 per agent [n]: -sum_t gamma^t w(R_t) log pi(a_t|s_t), w(R) = (1/beta) e^{beta R}."""
-        weight, log_weight = r_reinforce_weights(ep.R, ep.valid, ep.beta, self.gamma, self.weight_form)
-        ep.log_weight = log_weight       # type: ignore[attr-defined]   # kept for the metrics
-        return -(weight * ep.log_pi).sum(dim=1)
+        weight = r_reinforce_weights(ep.R_np, ep.valid_np, ep.beta_np, self.gamma, self.weight_form)
+        return -(torch.from_numpy(weight) * ep.log_pi).sum(dim=1)
 
     def _update(self, ep: EpisodeBatch, mask: torch.Tensor) -> None:
         actor_loss = self.actor_loss(ep)
@@ -571,20 +586,22 @@ class RReinforce(BatchedAgents):
 
     def _record_episode_metrics(self, ep: EpisodeBatch, losses: Dict[str, torch.Tensor],
                                 grads: Dict[str, torch.Tensor], extra: Optional[Callable] = None) -> None:
-        lr_actor = self.actor_opt.lr
-        lr_critic = self.critic_opt.lr if self.has_critic else None
-        log_weight = getattr(ep, "log_weight", None)
+        lr_actor = self.actor_opt.lr_array
+        lr_critic = self.critic_opt.lr_array if self.has_critic else None
+        exponential = self.exponential_weights
 
         def compute() -> Dict[str, torch.Tensor]:
             rows = slice(None) if ep.rows is None else ep.rows
             out = {name: loss.detach() for name, loss in losses.items()}
             out["entropy"] = _masked_mean(_entropy(ep.log_probs.detach()), ep.valid)
-            out["lr_actor"] = lr_actor[rows]
+            lr_rows = slice(None) if ep.rows is None else ep.rows.numpy()
+            out["lr_actor"] = lr_actor[lr_rows]
             out["actor_grad_norm"] = grads["actor"][rows].norm(dim=1)
             if "critic" in grads and lr_critic is not None:
                 out["critic_grad_norm"] = grads["critic"][rows].norm(dim=1)
-                out["lr_critic"] = lr_critic[rows]
-            if log_weight is not None:
+                out["lr_critic"] = lr_critic[lr_rows]
+            if exponential:
+                log_weight = r_reinforce_log_weights(ep.R, ep.beta, self.gamma, self.weight_form)
                 out["log_weight_min"], out["log_weight_max"] = _log_weight_range(log_weight, ep.valid)
             if extra is not None:
                 out.update(extra())
@@ -603,6 +620,7 @@ class ReinforceBaseline(RReinforce):
 
     has_critic = True
     extra_parameters: Dict[str, Any] = {}
+    exponential_weights = False
 
     def _check_beta(self) -> None:
         if bool((self.beta != 0).any()):
@@ -654,32 +672,30 @@ class RActorCritic(BatchedAgents):
         return log_probs, log_pi, v[:, 0], v[:, 1].detach()
 
     def _learn(self, r, s1, term, done, any_done):
-        beta, gamma = self.beta, self.gamma
+        beta, gamma = self._beta_np, self.gamma
         log_probs, log_pi, v_s, v_next = self._step_inputs(s1, term)
-        v_next = torch.where(torch.from_numpy(term), torch.zeros_like(v_next), v_next)   # Vbar(terminal) = 1
-        delta = torch.from_numpy(r) + gamma * v_next - v_s.detach()                       # TD error delta_t
-        log_discount = torch.from_numpy(self._t * (self.log_gamma * self.discount_updates))   # log gamma^t
-        # the weights gamma^t e^{beta v} phi(delta) and gamma^t e^{2 beta v} phi(delta), their
-        # exponents in the log domain (shifted by c only where float64 cannot hold them)
-        actor_exponent = beta * v_s.detach() + log_discount
-        critic_exponent = 2 * beta * v_s.detach() + log_discount
-        phi_delta = phi(delta, beta)
-        actor_weight = torch.exp(actor_exponent - log_domain_shift(actor_exponent)) * phi_delta
-        critic_weight = torch.exp(critic_exponent - log_domain_shift(critic_exponent)) * phi_delta
-        actor_loss = -actor_weight * log_pi
-        critic_loss = -critic_weight * v_s
+        # the step's constants, in numpy (cheaper than tensor ops on [K] vectors)
+        v = v_s.detach().numpy()
+        delta = r + gamma * np.where(term, 0.0, v_next.numpy()) - v             # TD error; Vbar(terminal) = 1
+        # the weights gamma^t e^{beta v} phi(delta) (actor) and gamma^t e^{2 beta v} phi(delta)
+        # (critic), formed as sign(delta) e^{log|weight| - c}: c = 0 (the literal weight) unless
+        # float64 cannot hold it (weights.log_domain_shift); phi(delta) has the sign of delta
+        log_discount = self._t * (self.log_gamma * self.discount_updates)          # log gamma^t
+        log_weights = np.stack([beta * v, 2 * beta * v]) + log_discount + log_abs_phi(delta, beta)   # [2, K]
+        with np.errstate(invalid="ignore"):
+            c = log_domain_shift(np.where(np.isfinite(log_weights), log_weights, 0.0))
+            weights = torch.from_numpy(np.where(delta == 0, 0.0, np.sign(delta) * np.exp(log_weights - c)))
+        actor_loss = -weights[0] * log_pi
+        critic_loss = -weights[1] * v_s
         grads = self._descend({"actor": actor_loss, "critic": critic_loss})
         self._last_delta = delta
-        lr_actor, lr_critic = self.actor_opt.lr, self.critic_opt.lr
+        lr_actor, lr_critic = self.actor_opt.lr_array, self.critic_opt.lr_array
 
-        def compute() -> Dict[str, torch.Tensor]:
-            log_phi = torch.where(beta == 0, torch.log(delta.abs()),
-                                  log_abs_expm1(beta * delta) - torch.log(torch.where(beta == 0, 1.0, beta.abs())))
-            log_weights = torch.stack([actor_exponent + log_phi, critic_exponent + log_phi], dim=1)
+        def compute() -> Dict[str, Any]:
             return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),
-                    "td_error_abs": delta.abs(), "entropy": _entropy(log_probs.detach()),
+                    "td_error_abs": np.abs(delta), "entropy": _entropy(log_probs.detach()),
                     "actor_grad_norm": grads["actor"].norm(dim=1), "critic_grad_norm": grads["critic"].norm(dim=1),
-                    "log_weight_min": log_weights.amin(dim=1), "log_weight_max": log_weights.amax(dim=1),
+                    "log_weight_min": log_weights.min(axis=0), "log_weight_max": log_weights.max(axis=0),
                     "lr_actor": lr_actor, "lr_critic": lr_critic}
 
         self._metrics.record(None, compute)
@@ -688,7 +704,7 @@ class RActorCritic(BatchedAgents):
     @property
     def last_delta(self) -> torch.Tensor:
         """TD errors delta_t [K] of the last update."""
-        return self._last_delta.clone()
+        return torch.tensor(self._last_delta)
 
 
 class AuthorsActorCritic(RActorCritic):
@@ -726,8 +742,8 @@ class AuthorsActorCritic(RActorCritic):
         actor_loss = -discount * log_pi * advantage_actor
         critic_loss = discount * advantage ** 2
         grads = self._descend({"actor": actor_loss, "critic": critic_loss})
-        self._last_delta = advantage.detach()
-        lr_actor, lr_critic = self.actor_opt.lr, self.critic_opt.lr
+        self._last_delta = advantage.detach().numpy().copy()
+        lr_actor, lr_critic = self.actor_opt.lr_array, self.critic_opt.lr_array
 
         def compute() -> Dict[str, torch.Tensor]:
             return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),

@@ -30,13 +30,15 @@ def _linear_init(fan_in: int, fan_out: int, gen: torch.Generator):
 
 
 class BatchedMLP:
-    """K MLPs in -> h (ReLU) -> out, all parameters in one [K, P] leaf tensor `flat`.
+    """K MLPs in -> h (ReLU) -> out, all parameters in one [K, P] tensor `flat`.
 
     Row k of `flat` is agent k's network: W1 [in, h], b1 [h], W2 [h, out], b2 [out], flattened in
-    that order (`unflatten` gives the [K, ...] views). One leaf per network keeps the optimiser to
-    a few tensor ops per step (on nets this small the cost is per-op overhead, not arithmetic), and
-    autograd on any loss built from forward() fills flat.grad row by row: agent k's row only
-    depends on agent k's loss, so the gradient of the sum of the K losses is every agent's own.
+    that order (`unflatten` gives the [K, ...] views). The four layers are autograd leaves
+    (`layers`: W1 [K, in, h], b1 [K, 1, h], W2 [K, h, out], b2 [K, 1, out]) on flat's memory, so a
+    loss built from forward() has per-layer gradients, which flat_grad() lays out like flat: the
+    optimiser then steps one [K, P] tensor (on nets this small the cost is per-op overhead, not
+    arithmetic). Agent k's rows only depend on agent k's loss, so the gradient of the sum of the K
+    agents' losses is every agent's own.
     """
 
     def __init__(self, in_size: int, hidden: int, out_size: int, generators: Sequence[torch.Generator]):
@@ -51,11 +53,12 @@ class BatchedMLP:
             b2.append(d)
         layers = [torch.stack(t) for t in (w1, b1, w2, b2)]
         self.shapes = [tuple(t.shape[1:]) for t in layers]
-        self.flat = torch.cat([t.reshape(t.shape[0], -1) for t in layers], dim=1).requires_grad_(True)
+        self.flat = torch.cat([t.reshape(t.shape[0], -1) for t in layers], dim=1)
         self.num_params = self.flat.shape[1]
-        # views of the current parameters without autograd, for acting (flat is only ever
-        # updated in place by the optimiser, so these views stay valid)
-        self._acting_params = self.unflatten(self.flat.detach())
+        # views of flat (biases as [K, 1, n], to broadcast over T): leaves for the losses, plain
+        # tensors for acting. flat is only ever updated in place, so they always see its values.
+        self.layers = [view.detach().requires_grad_(True) for view in self._layers(self.flat)]
+        self._acting_params = self._layers(self.flat)
 
     def unflatten(self, flat: torch.Tensor) -> List[torch.Tensor]:
         """Views [W1, b1, W2, b2] ([n, in, h], [n, h], [n, h, out], [n, out]) of a [n, P] tensor."""
@@ -65,6 +68,14 @@ class BatchedMLP:
             out.append(flat[:, i:i + n].reshape((flat.shape[0],) + shp))
             i += n
         return out
+
+    def _layers(self, flat: torch.Tensor) -> List[torch.Tensor]:
+        w1, b1, w2, b2 = self.unflatten(flat)
+        return [w1, b1.unsqueeze(1), w2, b2.unsqueeze(1)]
+
+    def flat_grad(self, layer_grads: Sequence[torch.Tensor]) -> torch.Tensor:
+        """Gradients of the four layers -> one [K, P] tensor laid out like flat."""
+        return torch.cat([g.reshape(self.K, -1) for g in layer_grads], dim=1)
 
     @property
     def params(self) -> List[torch.Tensor]:
@@ -78,14 +89,14 @@ class BatchedMLP:
         """x [K, D] -> [K, out], or x [K, T, D] -> [K, T, out] (a whole padded episode per agent).
 
         With rows (int64 [n]) only those agents are evaluated (x then has n rows); autograd still
-        reaches the full flat [K, P] (zero gradient for the other agents).
+        reaches the full layers (zero gradient for the other agents).
         """
-        w1, b1, w2, b2 = self.unflatten(self.flat if rows is None else self.flat[rows])
+        w1, b1, w2, b2 = self.layers if rows is None else [p[rows] for p in self.layers]
         squeeze = x.dim() == 2
         if squeeze:
             x = x.unsqueeze(1)
-        h = torch.relu(torch.baddbmm(b1.unsqueeze(1), x, w1))
-        y = torch.baddbmm(b2.unsqueeze(1), h, w2)
+        h = torch.relu(torch.baddbmm(b1, x, w1))
+        y = torch.baddbmm(b2, h, w2)
         return y.squeeze(1) if squeeze else y
 
     __call__ = forward
@@ -94,12 +105,12 @@ class BatchedMLP:
     def forward_acting(self, x: torch.Tensor) -> torch.Tensor:
         """forward(x) for x [K, 1, D] without autograd (the acting path)."""
         w1, b1, w2, b2 = self._acting_params
-        h = torch.relu(torch.baddbmm(b1.unsqueeze(1), x, w1))
-        return torch.baddbmm(b2.unsqueeze(1), h, w2)
+        h = torch.relu(torch.baddbmm(b1, x, w1))
+        return torch.baddbmm(b2, h, w2)
 
     def numpy_copy(self, k: int = 0) -> NumpyMLP:
         """A frozen numpy copy of agent k's network (acting without torch's per-call overhead)."""
-        w1, b1, w2, b2 = (t[k].numpy().copy() for t in self._acting_params)
+        w1, b1, w2, b2 = (t[k].numpy().copy() for t in self.unflatten(self.flat.detach()))
         return NumpyMLP(w1, b1, w2, b2)
 
 

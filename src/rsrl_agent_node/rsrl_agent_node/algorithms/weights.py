@@ -81,8 +81,21 @@ def _safe_beta(beta: torch.Tensor) -> torch.Tensor:
 
 def phi(x: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     """phi_beta(x) = expm1(beta x)/beta, and exactly x where beta == 0 (beta broadcasts against x)."""
-    beta = torch.as_tensor(beta, dtype=x.dtype).expand_as(x) if not torch.is_tensor(beta) else beta.expand_as(x)
-    return torch.where(beta == 0, x, torch.expm1(beta * x) / _safe_beta(beta))
+    beta = torch.as_tensor(beta, dtype=x.dtype)
+    zero = beta == 0
+    if bool(zero.all()):
+        return x.clone()
+    return torch.where(zero, x, torch.expm1(beta * x) / _safe_beta(beta))
+
+
+def log_abs_phi(x: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """log|phi_beta(x)| (numpy) without overflow: log|expm1(beta x)| - log|beta|, log|x| at beta = 0
+    (-inf where x = 0). phi_beta(x) has the sign of x."""
+    zero = beta == 0
+    bx = beta * x
+    with np.errstate(divide="ignore", over="ignore"):
+        log_abs_expm1 = np.where(bx > 30, bx, np.log(np.abs(np.expm1(np.minimum(bx, 30.0)))))
+        return np.where(zero, np.log(np.abs(x)), log_abs_expm1 - np.log(np.abs(np.where(zero, 1.0, beta))))
 
 
 def reward_to_go_prefix(rewards: np.ndarray, lengths: np.ndarray, gamma: float) -> np.ndarray:
@@ -131,12 +144,12 @@ def gamma_powers(gamma: float, T: int) -> torch.Tensor:
 LOG_SCALE_RANGE = (math.log(1e-8), 300.0)
 
 
-def log_domain_shift(m: torch.Tensor, lower: bool = True) -> torch.Tensor:
+def log_domain_shift(m, lower: bool = True):
     """c = 0 where the largest exponent m lies in LOG_SCALE_RANGE, else c = m (lower=False: only
-    above the range)."""
+    above the range). numpy or torch, elementwise."""
     low, high = LOG_SCALE_RANGE
     outside = (m > high) | (m < low) if lower else m > high
-    return torch.where(outside, m, torch.zeros_like(m))
+    return m * outside     # m where outside, else exactly 0
 
 
 def log_abs_expm1(x: torch.Tensor) -> torch.Tensor:
@@ -147,29 +160,36 @@ def log_abs_expm1(x: torch.Tensor) -> torch.Tensor:
 WEIGHT_FORMS = ("alg1", "centred")
 
 
-def r_reinforce_weights(R: torch.Tensor, valid: torch.Tensor, beta: torch.Tensor, gamma: float,
-                        weight_form: str):
-    """Alg. 1's per-step weights gamma^t w(R_t) e^{-c} (0 on padding) and the literal log|gamma^t w(R_t)|.
+def r_reinforce_weights(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamma: float,
+                        weight_form: str) -> np.ndarray:
+    """Alg. 1's per-step weights gamma^t w(R_t) e^{-c} (0 on padding), numpy [n, T].
 
     R, valid [n, T] (reward-to-go, mask of real steps), beta [n, 1]:
         "alg1":    w(R) = (1/beta) e^{beta R}          "centred": w(R) = (e^{beta R} - 1) / beta
     and w(R) = R where beta == 0 (both forms). c per episode: log_domain_shift of max_t beta R_t.
     """
-    T = R.shape[1]
-    discount = gamma_powers(gamma, T)                                        # gamma^t
+    discount = gamma_powers(gamma, R.shape[1]).numpy()                      # gamma^t
+    zero = beta == 0
+    safe_beta = np.where(zero, 1.0, beta)
+    bR = beta * R
+    largest = np.where(valid, bR, -np.inf).max(axis=1, keepdims=True)       # max_t beta R_t
+    with np.errstate(over="ignore", invalid="ignore"):
+        if weight_form == "alg1":
+            c = np.where(zero, 0.0, log_domain_shift(largest))
+            w = np.exp(bR - c) / safe_beta                                  # (1/beta) e^{beta R - c}
+        else:
+            c = np.where(zero, 0.0, log_domain_shift(largest, lower=False))
+            # (e^{beta R} - 1) e^{-c}: expm1 where c = 0 (exact near beta R = 0), two exps where shifted
+            w = np.where(c == 0, np.expm1(bR), np.exp(bR - c) - np.exp(-c)) / safe_beta
+    w = np.where(zero, R, w)
+    return np.where(valid, discount * w, 0.0)
+
+
+def r_reinforce_log_weights(R: torch.Tensor, beta: torch.Tensor, gamma: float, weight_form: str) -> torch.Tensor:
+    """log|gamma^t w(R_t)| of the literal weights (before any shift), [n, T] (for the metrics)."""
     zero = beta == 0
     safe_beta = torch.where(zero, torch.ones_like(beta), beta)
     bR = beta * R
-    largest = torch.where(valid, bR, torch.full_like(bR, -math.inf)).amax(dim=1, keepdim=True)
-    if weight_form == "alg1":
-        c = torch.where(zero, torch.zeros_like(beta), log_domain_shift(largest))
-        w = torch.exp(bR - c) / safe_beta                                   # (1/beta) e^{beta R - c}
-        log_w = bR - torch.log(torch.abs(safe_beta))
-    else:
-        c = torch.where(zero, torch.zeros_like(beta), log_domain_shift(largest, lower=False))
-        # (e^{beta R} - 1) e^{-c}: expm1 where c = 0 (exact near beta R = 0), two exps where shifted
-        w = torch.where(c == 0, torch.expm1(bR), torch.exp(bR - c) - torch.exp(-c)) / safe_beta
-        log_w = log_abs_expm1(bR) - torch.log(torch.abs(safe_beta))
-    w = torch.where(zero, R, w)
-    log_w = torch.where(zero, torch.log(torch.abs(R)), log_w) + torch.log(discount)
-    return torch.where(valid, discount * w, torch.zeros_like(w)), log_w
+    log_w = bR if weight_form == "alg1" else log_abs_expm1(bR)
+    log_w = torch.where(zero, torch.log(torch.abs(R)), log_w - torch.log(torch.abs(safe_beta)))
+    return log_w + torch.arange(R.shape[1], dtype=torch.float64) * math.log(gamma)
