@@ -57,9 +57,10 @@ def score(returns: np.ndarray) -> dict:
 
 def run_case(algorithm: str, beta: float, seeds: int, episodes: int) -> dict:
     hp = DEFAULTS[algorithm]
+    critic = {"lr_critic": hp["lr_critic"], "critic_hidden": int(hp["critic_hidden"]) or None} \
+        if algorithm != "r_reinforce" else {}
     agents = make_agents(algorithm, 4, 2, 16, beta=beta, gamma=0.99, lr_actor=hp["lr_actor"],
-                         lr_critic=hp["lr_critic"], seed=list(range(seeds)),
-                         critic_hidden=int(hp["critic_hidden"]) or None)
+                         seed=list(range(seeds)), **critic)
     env = make_vector_env("CartPole", seeds, CAP, seed=0)     # env k: the node's stream for seed k
     t0 = time.monotonic()
     records = run_episodes(agents, env, episodes)

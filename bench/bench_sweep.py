@@ -39,8 +39,9 @@ def sequential_train(spec, beta, lr, seed, episodes):
     """Seconds and agent-steps of one K = 1 training run of `episodes` episodes."""
     env = make_vector_env(spec.env, 1, spec.max_episode_steps, spec.nominal_length, spec.length_convention,
                           seed=sweep_runner.TRAIN_ENV_OFFSET + seed)
+    critic = {"lr_critic": lr * spec.critic_lr_ratio} if spec.algorithm != "r_reinforce" else {}
     agent = make_agents(spec.algorithm, env.observation_size, env.num_actions, spec.hidden, beta=beta,
-                        gamma=spec.gamma, lr_actor=lr, lr_critic=lr * spec.critic_lr_ratio, seed=seed)
+                        gamma=spec.gamma, lr_actor=lr, seed=seed, **critic)
     obs, done_eps, steps = env.reset(), 0, 0
     t0 = time.perf_counter()
     while done_eps < episodes:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from rsrl_agent_node.algorithms import make_agents
+from rsrl_agent_node.algorithms import make_agents, parameters_of
 from rsrl_env_node.vector_env import make_vector_env
 from rsrl_research import claims as claims_report
 from rsrl_research import engine as sweep_runner
@@ -33,9 +33,10 @@ def single_agent_run(spec, beta, lr, seed, episodes):
     """The authors' sequential loop for ONE agent: its own K=1 agent and its own 1-env VectorEnv."""
     env = make_vector_env(spec.env, 1, spec.max_episode_steps, spec.nominal_length, spec.length_convention,
                           seed=sweep_runner.TRAIN_ENV_OFFSET + seed)
+    critic = {"lr_critic": lr * spec.critic_lr_ratio, "critic_hidden": spec.critic_hidden or None} \
+        if "lr_critic" in parameters_of(spec.algorithm) else {}
     agent = make_agents(spec.algorithm, env.observation_size, env.num_actions, spec.hidden, beta=beta,
-                        gamma=spec.gamma, lr_actor=lr, lr_critic=lr * spec.critic_lr_ratio, seed=seed,
-                        critic_hidden=spec.critic_hidden or None)
+                        gamma=spec.gamma, lr_actor=lr, seed=seed, **critic)
     obs = env.reset()
     returns = []
     while len(returns) < episodes:
