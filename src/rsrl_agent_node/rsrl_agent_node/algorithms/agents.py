@@ -590,9 +590,9 @@ class RReinforce(BatchedAgents):
         lr_critic = self.critic_opt.lr_array if self.has_critic else None
         exponential = self.exponential_weights
 
-        def compute() -> Dict[str, torch.Tensor]:
+        def compute() -> Dict[str, Any]:
             rows = slice(None) if ep.rows is None else ep.rows
-            out = {name: loss.detach() for name, loss in losses.items()}
+            out: Dict[str, Any] = {name: loss.detach() for name, loss in losses.items()}
             out["entropy"] = _masked_mean(_entropy(ep.log_probs.detach()), ep.valid)
             lr_rows = slice(None) if ep.rows is None else ep.rows.numpy()
             out["lr_actor"] = lr_actor[lr_rows]
@@ -745,7 +745,7 @@ class AuthorsActorCritic(RActorCritic):
         self._last_delta = advantage.detach().numpy().copy()
         lr_actor, lr_critic = self.actor_opt.lr_array, self.critic_opt.lr_array
 
-        def compute() -> Dict[str, torch.Tensor]:
+        def compute() -> Dict[str, Any]:
             return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),
                     "td_error_abs": advantage.detach().abs(), "entropy": _entropy(log_probs.detach()),
                     "actor_grad_norm": grads["actor"].norm(dim=1), "critic_grad_norm": grads["critic"].norm(dim=1),

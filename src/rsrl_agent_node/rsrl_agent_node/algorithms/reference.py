@@ -1,8 +1,10 @@
 r"""The paper's algorithms for ONE agent, written with autograd as the paper states them.
 
 Read this file first: it is the specification. The batched core (agents.py) computes the same
-updates for K agents at once with hand-written gradients for speed, and the tests check it
-against this file update by update (tests/test_reference.py).
+updates for K agents at once (the same losses, one backward over the K agents, a batched Adam),
+and tests/test_reference.py checks it against this file: 1e-9 relative after 50 updates.
+Where |beta R| is so large that these literal formulas overflow or lose the update, the core
+works in the log domain (docs/maths.md); this file does not.
 
 Notation as in the paper (Noorani, Mavridis, Baras, "Risk-Sensitive RL with Exponential Criteria"):
     R_t = sum_{t' >= t} gamma^{t'-t} r_{t'}           reward-to-go
