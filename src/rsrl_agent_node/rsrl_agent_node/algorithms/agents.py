@@ -25,7 +25,9 @@ docs/adding_an_algorithm.md).
 """
 from __future__ import annotations
 
+import functools
 import math
+import operator
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
@@ -259,6 +261,7 @@ class BatchedAgents:
         self._uniform_pos = _UNIFORM_BLOCK
         self._t_bound = int(self._t.max())                    # an upper bound of t.max()
         self._last_obs_t = torch.from_numpy(self._last_obs.reshape(self.K, 1, self.obs_size))
+        self._logits: Optional[torch.Tensor] = None          # act()'s actor forward, for a per-step update
 
     # ------------------------------------------------------------------ configuration
     def _check_beta(self) -> None:
@@ -327,9 +330,7 @@ class BatchedAgents:
         Returns the gradients {net: [K, P]}.
         """
         networks = {net: getattr(self, net) for net in losses}
-        total = torch.zeros((), dtype=torch.float64)
-        for loss in losses.values():
-            total = total + loss.sum()
+        total = functools.reduce(operator.add, [loss.sum() for loss in losses.values()])
         layer_grads = iter(torch.autograd.grad(total, [p for mlp in networks.values() for p in mlp.layers]))
         grads = {net: mlp.flat_grad([next(layer_grads) for _ in mlp.layers]) for net, mlp in networks.items()}
         for net in networks:
@@ -363,7 +364,12 @@ class BatchedAgents:
     def act(self, obs) -> torch.Tensor:
         """a_t ~ pi(.|s_t; theta) for every agent; obs [K, D] -> int64 [K]."""
         x_np, x = self._obs(obs)
-        p = torch.softmax(self.actor.forward_acting(x), dim=-1)
+        if self._train and self.updates_every_step:
+            # the update at observe() needs log pi(.|s_t; theta_t): record this forward pass for it
+            self._logits = self.actor(x)
+            p = torch.softmax(self._logits.detach(), dim=-1)
+        else:
+            p = torch.softmax(self.actor.forward_acting(x), dim=-1)
         u = self._next_uniforms()   # drawn in greedy mode too, so the stream position is mode-independent
         a = choose_actions(p.numpy().reshape(self.K, self.num_actions), u, greedy=self.greedy and not self._train)
         self._last_obs, self._last_obs_t = x_np, x
@@ -666,8 +672,10 @@ class RActorCritic(BatchedAgents):
 
     def _step_inputs(self, s1: torch.Tensor, term: np.ndarray):
         """log pi(.|s_t) [K, A], log pi(a_t|s_t) [K], v(s_t) [K] (differentiable), v(s_{t+1}) [K] (detached)."""
-        log_probs = torch.log_softmax(self.actor(self._last_obs_t), dim=-1).squeeze(1)
-        log_pi = log_probs.gather(1, torch.from_numpy(self._last_action).unsqueeze(1)).squeeze(1)
+        logits = self._logits if self._logits is not None else self.actor(self._last_obs_t)   # act()'s forward
+        self._logits = None
+        log_probs = torch.log_softmax(logits, dim=-1).squeeze(1)
+        log_pi = log_probs.gather(1, torch.from_numpy(self._last_action.reshape(-1, 1))).squeeze(1)
         v = self.critic(torch.cat([self._last_obs_t, s1], dim=1)).squeeze(-1)        # [K, 2]: s_t, s_{t+1}
         return log_probs, log_pi, v[:, 0], v[:, 1].detach()
 
