@@ -38,11 +38,11 @@ def run(critic_hidden: int, out: str) -> None:
     while (count < N).any():
         with torch.no_grad():
             x = torch.from_numpy(np.asarray(obs, np.float64).reshape(K, 1, 4))
-            _, logits = ag.actor.forward_detached(x, ag.actor.detached_params())
+            logits = ag.actor.forward_acting(x)
             p = torch.softmax(logits.reshape(K, -1), -1).numpy()
             entropy = -(p * np.log(np.clip(p, 1e-12, 1))).sum(1)
             if first_step.any():
-                _, v = ag.critic.forward_detached(x, ag.critic.detached_params())
+                v = ag.critic.forward_acting(x)
                 ids = np.flatnonzero(first_step & (count < N))
                 rec["v0"][ids, count[ids]] = v.reshape(K).numpy()[ids]
                 first_step[:] = False
