@@ -6,6 +6,11 @@
     rsrl watch --namespace /run1       # the graph started with --ros-args -r __ns:=/run1
     rsrl watch --connect rerun+http://127.0.0.1:9876/proxy   # a viewer that is already running
     rsrl watch --save live.rrd         # no viewer: record what it would show (headless)
+    rsrl watch --web                   # no display: serve the web viewer on 127.0.0.1:9090
+
+The viewer it starts (native, or ``--web``) listens on 127.0.0.1 only (``--bind`` to change
+that): rsrl_bringup.viewer. Without a display (no DISPLAY / WAYLAND_DISPLAY) it refuses the
+native viewer at once, naming the alternatives, with exit code 2.
 
 It subscribes, relative to its namespace, to ``env/step`` (the system and the step plots),
 ``agent/episode`` (the learning curve) and ``eval/risk_report`` (the evaluator's risk table),
@@ -261,9 +266,10 @@ def make_node(view: LiveView, max_rate: float):
     return WatchNode()
 
 
-def spin_at_rate(node, view: LiveView, rate: float, ros_args) -> int:
+def spin_at_rate(node, view: LiveView, rate: float, ros_args, viewer_gone=lambda: None) -> int:
     """Poll the subscriptions ``rate`` times a second (see the module docstring); SIGTERM and
-    Ctrl-C end it. Returns the exit code."""
+    Ctrl-C end it, and so does viewer_gone() returning a reason (the viewer it started has
+    exited). Returns the exit code."""
     import signal
 
     import rclpy
@@ -284,6 +290,10 @@ def spin_at_rate(node, view: LiveView, rate: float, ros_args) -> int:
         period = 1.0 / rate
         while rclpy.ok():
             start = time.monotonic()
+            reason = viewer_gone()
+            if reason is not None:
+                print(f"rsrl watch: {reason}; stopping", file=sys.stderr)
+                break
             while True:  # everything waiting now: one step at most, summaries, reports
                 before = watcher.callbacks
                 executor.spin_once(timeout_sec=0.0)
@@ -311,37 +321,143 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="stream to a running viewer (e.g. rerun+http://127.0.0.1:9876/proxy)")
     where.add_argument("--save", type=Path, metavar="FILE.rrd",
                        help="no viewer: write what it would show to this .rrd file")
+    where.add_argument("--web", action="store_true",
+                       help="serve the web viewer (no display needed) until Ctrl-C")
     parser.add_argument("--port", type=int, default=9876,
-                        help="gRPC port of the viewer it spawns (default 9876)")
+                        help="gRPC port of the viewer it starts (default 9876)")
+    parser.add_argument("--web-port", type=int, default=9090, help="HTTP port of the web viewer")
+    parser.add_argument("--bind", default="127.0.0.1",
+                        help="address the viewer it starts listens on (0.0.0.0: every interface)")
     parser.add_argument("--max-rate", type=float, default=15.0,
                         help="drawings per second at most (default 15)")
     parser.add_argument("--stats", action="store_true", help="print received/drawn/dropped on exit")
 
 
+NO_DISPLAY = ("rsrl watch: error: no display (DISPLAY / WAYLAND_DISPLAY unset) for the native "
+              "viewer; use --save FILE.rrd (record, open later), --connect URL (a viewer running "
+              "elsewhere) or --web (a web viewer on 127.0.0.1:9090)")
+VIEWER_START_TIMEOUT = 10.0  # s; a viewer here listens after ~0.5 s, 2-3 s on a busy machine
+
+
+def _error(text: str) -> int:
+    print(f"rsrl watch: error: {text}", file=sys.stderr)
+    return 2
+
+
+def _check_connect_url(url: str) -> str | None:
+    """None if something listens where `url` points, else why not (checked before anything
+    starts: the SDK would otherwise retry in the background and fail only at exit)."""
+    from urllib.parse import urlparse
+
+    from .viewer import listening
+
+    parsed = urlparse(url)
+    if parsed.scheme not in ("rerun", "rerun+http", "rerun+https") or not parsed.hostname:
+        return f"--connect {url!r}: expected a URL such as rerun+http://127.0.0.1:9876/proxy"
+    port = parsed.port or (443 if parsed.scheme == "rerun+https" else 9876)
+    if not listening(parsed.hostname, port):
+        return f"--connect {url}: no viewer listens on {parsed.hostname}:{port}"
+    return None
+
+
+class StartedViewer:
+    """A viewer process started by `rsrl watch` (native or web), its output kept in a file."""
+
+    def __init__(self, args):
+        import subprocess
+        import tempfile
+
+        from .viewer import viewer_command
+
+        self.web = bool(args.web)
+        self.log = tempfile.TemporaryFile()
+        self.host = "127.0.0.1" if args.bind in ("0.0.0.0", "::", "") else args.bind
+        self.port = args.port
+        self.url = f"rerun+http://{self.host}:{args.port}/proxy"
+        self.proc = subprocess.Popen(
+            viewer_command(args.port, bind=args.bind, web_port=args.web_port if args.web else None),
+            stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def failure(self, timeout: float) -> str | None:
+        from .viewer import wait_until_listening
+
+        reason = wait_until_listening(self.proc, self.host, self.port, timeout)
+        if reason is None:
+            return None
+        self.stop()
+        return f"{reason}: {self.last_line()}"
+
+    def last_line(self) -> str:
+        self.log.seek(0)
+        lines = [line.strip() for line in self.log.read().decode(errors="replace").splitlines() if line.strip()]
+        return lines[-1][-300:] if lines else "(no output)"
+
+    def gone(self) -> str | None:
+        return None if self.proc.poll() is None else f"the viewer exited (code {self.proc.returncode})"
+
+    def stop(self) -> None:
+        """Stop it (the web viewer at exit; a failed native one), by its process group."""
+        import os
+        import signal
+        import subprocess
+
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+                self.proc.wait(timeout=3)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+            except ProcessLookupError:
+                pass
+        self.proc.poll()  # reaped: no defunct `rerun` left behind
+
+
 def main(args: argparse.Namespace) -> int:
     if not 1.0 <= args.max_rate <= 240.0:
-        print(f"rsrl watch: error: --max-rate must be in [1, 240], got {args.max_rate:g}", file=sys.stderr)
-        return 2
+        return _error(f"--max-rate must be in [1, 240], got {args.max_rate:g}")
     if args.save is not None and (args.save.suffix != ".rrd" or not args.save.parent.is_dir()):
-        print(f"rsrl watch: error: --save needs an .rrd file in an existing directory, got "
-              f"{str(args.save)!r}", file=sys.stderr)
-        return 2
+        return _error(f"--save needs an .rrd file in an existing directory, got {str(args.save)!r}")
+    spawn = args.save is None and not args.connect
+    if spawn and not args.web:
+        from .viewer import has_display
+
+        if not has_display():
+            print(NO_DISPLAY, file=sys.stderr)
+            return 2
+    if args.connect:
+        reason = _check_connect_url(args.connect)
+        if reason is not None:
+            return _error(reason)
     import rerun as rr
     import rerun.blueprint as rrb
 
+    started = None
+    if spawn:
+        started = StartedViewer(args)
+        reason = started.failure(VIEWER_START_TIMEOUT)
+        if reason is not None:
+            return _error(reason + ("" if args.web else "; without a working display use --save, --connect or --web"))
+        if args.web:
+            print(f"rsrl watch: web viewer on http://{started.host}:{args.web_port}/?url=rerun%2Bhttp%3A%2F%2F"
+                  f"{started.host}%3A{args.port}%2Fproxy (Ctrl-C stops it)", flush=True)
     rec = rr.RecordingStream(APPLICATION_ID)
     if args.save is not None:
         rec.save(str(args.save))
-    elif args.connect:
-        rec.connect_grpc(args.connect)
     else:
-        rec.spawn(port=args.port, memory_limit="25%")
+        rec.connect_grpc(args.connect or started.url)
     rec.send_recording_name(f"rsrl watch {args.namespace or '/'}")
     view = LiveView(rec, rr, rrb)
     ros_args = ["--ros-args", "-r", f"__ns:={args.namespace}"] if args.namespace else None
-    code = spin_at_rate(lambda: make_node(view, args.max_rate), view, args.max_rate, ros_args)
-    rec.flush()
-    rec.disconnect()
+    code = spin_at_rate(lambda: make_node(view, args.max_rate), view, args.max_rate, ros_args,
+                        viewer_gone=started.gone if started is not None else lambda: None)
+    try:  # bounded: a viewer that went away must not hold the exit (the SDK would wait for it)
+        rec.flush(timeout_sec=2.0)
+        rec.disconnect()
+    except Exception as error:  # the SDK raises RuntimeError once its gRPC sink gave up
+        print(f"rsrl watch: the viewer did not take the last data ({error})", file=sys.stderr)
+    if started is not None and started.web:
+        started.stop()
     if args.stats or args.save is not None:
         print(f"rsrl watch: {view.received} steps received, {view.drawn} drawn, {view.dropped} "
               f"dropped here, at least {view.skipped} skipped in DDS (newer ones came first); {len(view.curve_entities)} return series, "
