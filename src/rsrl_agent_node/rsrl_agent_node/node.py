@@ -34,6 +34,7 @@ from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
+from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
 
@@ -76,6 +77,7 @@ class AgentNode(Node):
         self.summary_msg = EpisodeSummary()
         self.summary_msg.algorithm, self.summary_msg.beta = self.algorithm, self.beta
         self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS, raw=True)
+        expect_one_publisher(self, ENV_STEP, reader="the agent")  # two env nodes: say so (issue 32)
         self.get_logger().info(
             f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
             f"lr_critic {self.lr_critic:g} hidden {self.hidden}"

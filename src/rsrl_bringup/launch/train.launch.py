@@ -5,7 +5,13 @@
 
 The nodes and their parameters come from rsrl_bringup.launch_graph.train_graph(), the same
 description `rsrl launch train` uses. The launch ends when the agent exits after its episodes.
+A node that exits with an error code while the graph runs (e.g. the agent refusing
+`algorithm:=foo`) ends the launch with exit code 1 and a line naming the node and its code
+(launch has no way to hand the node's own code on: an error raised in an event handler is how
+`ros2 launch` exits non-zero).
 """
+import functools
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
@@ -49,10 +55,22 @@ def _nodes(context):
             node = Node(package=spec.package, executable=spec.executable, name=spec.name,
                         namespace=value["namespace"], parameters=[spec.parameters], output="screen")
         actions.append(node)
-        if spec.key == agent_key(graph):
-            actions.append(RegisterEventHandler(OnProcessExit(
-                target_action=node, on_exit=[EmitEvent(event=Shutdown(reason="agent finished"))])))
+        actions.append(RegisterEventHandler(OnProcessExit(
+            target_action=node, on_exit=functools.partial(_on_exit, ends_launch=spec.key == agent_key(graph)))))
     return actions
+
+
+class NodeFailed(RuntimeError):
+    """A node exited with an error: `ros2 launch` logs this one line and exits 1."""
+
+
+def _on_exit(event, context, ends_launch):
+    if event.returncode != 0 and not context.is_shutdown:
+        raise NodeFailed(f"{event.process_name} exited with code {event.returncode}; "
+                         "stopping the graph")
+    if ends_launch:
+        return [EmitEvent(event=Shutdown(reason="agent finished"))]
+    return None
 
 
 def generate_launch_description():

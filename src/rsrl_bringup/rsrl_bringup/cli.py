@@ -15,7 +15,7 @@ COMMANDS = {
     "launch": ("rsrl_bringup.launch_graph",
                "start the node graph (env, agent, evaluator) as `ros2 run` would, stop it on Ctrl-C"),
     "demo": ("rsrl_bringup.demo",
-             "train over ROS topics, evaluate at pole lengths 0.2..0.8, print the risk table"),
+             "train over ROS topics (CartPole or --env Acrobot), evaluate the frozen policy at perturbed pole lengths, print the risk table"),
     "sweep": ("rsrl_research.sweep",
               "reproduce the paper in-process: seeds x betas x learning rates x pole lengths"),
     "replay": ("rsrl_bringup.replay", "replay an MCAP bag in Rerun"),

@@ -1,13 +1,17 @@
 """`rsrl demo` (`make demo`): the main job, end to end over ROS topics.
 
-1. starts env_node (CartPole, lockstep, the paper's 200-step cap), agent_node (R-REINFORCE,
-   beta = -0.1, risk-averse) and eval_node as separate processes, as `ros2 run` would
-   (--one-process: env and agent in one process, `rsrl_bringup env_agent`);
-2. the agent trains for --train-episodes episodes at the nominal pole length 0.5 m, then
-   freezes its policy (after_training = eval);
+1. starts env_node (CartPole, or --env Acrobot; lockstep, the paper's 200-step cap), agent_node
+   (R-REINFORCE, beta = -0.1, risk-averse) and eval_node as separate processes, as `ros2 run`
+   would (--one-process: env and agent in one process, `rsrl_bringup env_agent`);
+2. the agent trains for --train-episodes episodes at the nominal pole length (CartPole 0.5 m,
+   Acrobot 1.0 m), then freezes its policy (after_training = eval);
 3. the demo asks the evaluator for a sweep (its `eval/start_sweep` service): the evaluator sets
-   the env's `pole_length` to 0.2, 0.3, ... 0.8 m through the env's parameter service and waits
-   for --eval-episodes evaluation episodes at each length, recording everything to MCAP;
+   the env's `pole_length` to each test length (CartPole 0.2 ... 0.8 m, Acrobot 0.7 ... 1.3 m)
+   through the env's parameter service and waits for --eval-episodes evaluation episodes at each
+   length, recording everything to MCAP;
+
+The environment's protocol (test lengths, episode cap, hidden units, learning rate) comes from
+its EnvSpec (rsrl_common.env_spec). Bad arguments are refused before any node starts.
 4. prints the risk table (mean, CVaR_0.1, CVaR_0.9 per pole length) and the paths of the bag
    and the report, then stops every node.
 """
@@ -20,19 +24,51 @@ import time
 from pathlib import Path
 
 from rsrl_bringup.launch_graph import ALGORITHMS, Launcher, NodeSpec, apply_overrides, in_one_process
-
-DEFAULT_LENGTHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+from rsrl_common.env_spec import ENV_KINDS, env_spec
 SPIN_TIMEOUT = 0.1  # s: how soon the watcher's spin thread notices close()
 
 
+def test_lengths(args) -> list[float]:
+    """--pole-lengths, or the environment's test lengths."""
+    return [float(x) for x in (args.pole_lengths or env_spec(args.env).test_lengths)]
+
+
+def lr_actor(args) -> float | None:
+    """--lr-actor; else the spec's for R-REINFORCE; else None (the agent's per-algorithm default)."""
+    if args.lr_actor is not None:
+        return float(args.lr_actor)
+    return env_spec(args.env).lr_actor if args.algorithm == "r_reinforce" else None
+
+
+def refusal(args) -> str | None:
+    """Why these arguments cannot run (one line), checked before anything starts."""
+    import math
+
+    spec = env_spec(args.env)
+    for length in test_lengths(args):
+        reason = spec.check_length(length)
+        if reason is not None:
+            return f"--pole-lengths {length:g}: {reason}"
+    for name in ("train_episodes", "eval_episodes"):
+        if getattr(args, name) < 1:
+            return f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}"
+    if not math.isfinite(args.beta):
+        return f"--beta must be a finite number, got {args.beta}"
+    if args.lr_actor is not None and not (math.isfinite(args.lr_actor) and args.lr_actor > 0):
+        return f"--lr-actor must be > 0, got {args.lr_actor}"
+    return None
+
+
 def demo_graph(args) -> list[NodeSpec]:
-    lengths = [float(x) for x in args.pole_lengths]
+    spec = env_spec(args.env)
+    lengths = test_lengths(args)
+    lr = lr_actor(args)
     return [
         NodeSpec("env", "rsrl_env_node", "env_node", "rsrl_env", {
-            "env": "CartPole", "seed": args.seed, "max_episode_steps": 200, "mode": "lockstep"}),
+            "env": spec.kind, "seed": args.seed, "max_episode_steps": spec.episode_cap, "mode": "lockstep"}),
         NodeSpec("agent", "rsrl_agent_node", "agent_node", "rsrl_agent", {
-            "env": "CartPole", "algorithm": args.algorithm, "beta": float(args.beta),
-            **({} if args.lr_actor is None else {"lr_actor": float(args.lr_actor)}),
+            "env": spec.kind, "algorithm": args.algorithm, "beta": float(args.beta), "hidden": spec.hidden,
+            **({} if lr is None else {"lr_actor": lr}),
             "seed": args.seed, "mode": "train",
             "max_episodes": args.train_episodes, "after_training": "eval",
             "log_every": max(1, args.train_episodes // 12)}),
@@ -163,7 +199,7 @@ class Watcher:
         rclpy.try_shutdown(context=self.context)
 
 
-def print_report(bag_dir: Path, started_at: float, out) -> int:
+def print_report(bag_dir: Path, started_at: float, out, nominal_length: float = 0.5) -> int:
     """Find the sweep report the evaluator wrote for this run and print its table."""
     fresh = [p for p in bag_dir.glob("*.json") if p.stat().st_mtime >= started_at]
     sweeps = [p for p in fresh if ".sweep-" in p.name]
@@ -176,7 +212,7 @@ def print_report(bag_dir: Path, started_at: float, out) -> int:
     rows = report["rows"]
     out("")
     out(f"Risk of the return per pole length ({report.get('algorithm', '?')}, "
-        f"beta {report.get('beta', '?')}; trained at 0.5 m, evaluated with the frozen policy)")
+        f"beta {report.get('beta', '?')}; trained at {nominal_length:g} m, evaluated with the frozen policy)")
     out(f"{'pole length [m]':>15} {'episodes':>9} {'mean':>8} {'CVaR_0.1':>9} {'CVaR_0.9':>9}")
     for row in rows:
         cvar = dict(zip(report["alphas"], row["cvar"]))
@@ -199,14 +235,20 @@ def _worth_showing(key: str, line: str) -> bool:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--train-episodes", type=int, default=300, help="training episodes at 0.5 m")
+    parser.add_argument("--env", choices=ENV_KINDS, default="CartPole",
+                        help="environment; its test lengths, episode cap, hidden units and learning "
+                             "rate come from its spec (rsrl_common.env_spec)")
+    parser.add_argument("--train-episodes", type=int, default=300,
+                        help="training episodes at the nominal length (CartPole 0.5 m, Acrobot 1.0 m)")
     parser.add_argument("--eval-episodes", type=int, default=100, help="evaluation episodes per pole length")
-    parser.add_argument("--pole-lengths", type=float, nargs="+", default=DEFAULT_LENGTHS, metavar="L",
-                        help="evaluation pole lengths in metres (CartPole half-length)")
+    parser.add_argument("--pole-lengths", type=float, nargs="+", default=None, metavar="L",
+                        help="evaluation pole lengths in metres (CartPole half-length, Acrobot link 1; "
+                             "default: CartPole 0.2 ... 0.8, Acrobot 0.7 ... 1.3)")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default="r_reinforce", help="learning algorithm")
     parser.add_argument("--beta", type=float, default=-0.1, help="risk parameter (< 0 risk-averse)")
     parser.add_argument("--lr-actor", type=float, default=None,
-                        help="actor learning rate alpha (default: the agent node's default for the algorithm)")
+                        help="actor learning rate alpha (default: r_reinforce the spec's (0.01), else the "
+                             "agent node's default for the algorithm)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the env and the agent")
     parser.add_argument("--bag-dir", default="bags", help="where the evaluator writes the bag and report")
     parser.add_argument("-p", dest="overrides", action="append", default=[], metavar="NODE:name:=value",
@@ -217,6 +259,12 @@ def add_arguments(parser) -> None:
 
 
 def main(args) -> int:
+    import sys
+
+    reason = refusal(args)
+    if reason is not None:
+        print(f"rsrl demo: error: {reason}", file=sys.stderr)
+        return 2
     bag_dir = Path(args.bag_dir).resolve()
     bag_dir.mkdir(parents=True, exist_ok=True)
     graph = demo_graph(args)
@@ -238,11 +286,11 @@ def main(args) -> int:
     code = 130
     try:
         launcher.say(f"[rsrl] every node's full log: {log_path}")
-        launcher.say(f"[rsrl] demo: train {args.algorithm} (beta {args.beta:g}) for {args.train_episodes} "
-                     f"episodes over ROS topics, then evaluate {args.eval_episodes} episodes at each of "
-                     f"{len(args.pole_lengths)} pole lengths")
+        launcher.say(f"[rsrl] demo: train {args.algorithm} (beta {args.beta:g}) on {args.env} for "
+                     f"{args.train_episodes} episodes over ROS topics, then evaluate {args.eval_episodes} "
+                     f"episodes at each of {len(test_lengths(args))} pole lengths")
         launcher.start()
-        watcher = Watcher(launcher, args.train_episodes, args.eval_episodes * len(args.pole_lengths))
+        watcher = Watcher(launcher, args.train_episodes, args.eval_episodes * len(test_lengths(args)))
         watcher.thread.start()
         code = launcher.wait("eval", give_up=lambda: watcher.sweep.failure)
     except KeyboardInterrupt:
@@ -259,4 +307,4 @@ def main(args) -> int:
     if code != 0:
         launcher.say(f"[rsrl] demo failed (exit code {code})")
         return code
-    return print_report(bag_dir, started_at, launcher.say)
+    return print_report(bag_dir, started_at, launcher.say, env_spec(args.env).nominal_length)

@@ -77,6 +77,13 @@ def in_one_process(graph: List[NodeSpec]) -> List[NodeSpec]:
     return [merged] + [spec for spec in graph if spec.key not in ("env", "agent")]
 
 
+def finishes_graph(spec: NodeSpec) -> bool:
+    """An evaluator told to exit when its sweep is done (exit_when_done) ends the graph when it
+    exits: its code is the graph's (0 after a complete sweep, 1 if the sweep failed)."""
+    value = spec.parameters.get("exit_when_done", False)
+    return spec.key == "eval" and (value is True or str(value).strip().lower() in ("true", "1", "yes", "on"))
+
+
 def agent_key(graph: List[NodeSpec]) -> str:
     """The key of the process the agent runs in."""
     return ONE_PROCESS_KEY if any(spec.key == ONE_PROCESS_KEY for spec in graph) else "agent"
@@ -264,8 +271,8 @@ class Launcher:
             self.progress = TrainingProgress(self.namespace, self.episodes, self.say)
 
     def wait(self, until_key: str = "agent", give_up: Callable[[], Optional[str]] = lambda: None) -> int:
-        """Block until the `until_key` child exits (its code), another child dies (1), or
-        give_up() returns a reason (1)."""
+        """Block until the `until_key` child (or another that ends the graph by design, see
+        finishes_graph) exits (its code), another child dies (1), or give_up() returns a reason (1)."""
         while True:
             reason = give_up()
             if reason is not None:
@@ -275,7 +282,7 @@ class Launcher:
                 code = child.popen.poll()
                 if code is None:
                     continue
-                if child.spec.key == until_key:
+                if child.spec.key == until_key or finishes_graph(child.spec):
                     self.say(f"[rsrl] {child.spec.key} finished with exit code {code}")
                     return code
                 self.say(f"[rsrl] {child.spec.key} exited unexpectedly with code {code}; stopping the graph")

@@ -18,6 +18,11 @@ class EnvSpec:
     physical_rate_hz: float      # 1 / integration time step
     joints: tuple[str, ...]      # sensor_msgs/JointState names, in order
     action_effort: tuple[tuple[float, ...], ...]   # per action: force [N] / torque [N m] per joint
+    # the paper's protocol (the authors' code) for this kind: what `rsrl demo --env KIND` runs
+    test_lengths: tuple[float, ...] = ()   # m: the perturbed lengths the frozen policy is tested at
+    episode_cap: int = 200                 # steps (gymnasium's own v1 limit is 500)
+    hidden: int = 16                       # hidden units of the actor
+    lr_actor: float = 0.01                 # R-REINFORCE's learning rate (the authors' best lr)
 
     def check_length(self, value) -> str | None:
         """None if value is a pole length this kind accepts, else the reason (one phrase)."""
@@ -38,11 +43,14 @@ ENV_SPECS: dict[str, EnvSpec] = {
     "CartPole": EnvSpec("CartPole", observation_size=4, num_actions=2, nominal_length=0.5,
                         length_range=(0.05, 5.0), physical_rate_hz=50.0,     # tau 0.02 s
                         joints=("cart", "pole"),                             # push left / right, pole free
-                        action_effort=((-10.0, 0.0), (10.0, 0.0))),
+                        action_effort=((-10.0, 0.0), (10.0, 0.0)),
+                        test_lengths=(0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8), hidden=16),
     "Acrobot": EnvSpec("Acrobot", observation_size=6, num_actions=3, nominal_length=1.0,
                        length_range=(0.2, 3.0), physical_rate_hz=5.0,        # dt 0.2 s
                        joints=("joint1", "joint2"),                          # elbow torque, shoulder free
-                       action_effort=((0.0, -1.0), (0.0, 0.0), (0.0, 1.0))),
+                       action_effort=((0.0, -1.0), (0.0, 0.0), (0.0, 1.0)),
+                       test_lengths=(0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), hidden=64,
+                       lr_actor=0.005),   # results/acrobot_reinforce: the lr of its 30-seed sweep
 }
 ENV_KINDS = tuple(ENV_SPECS)
 

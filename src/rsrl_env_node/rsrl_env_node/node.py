@@ -33,6 +33,7 @@ from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.run_id import new_run_id, run_id_text
+from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_env_node import lockstep
 from rsrl_env_node.vector_env import (
@@ -81,6 +82,7 @@ class EnvNode(Node):
                             "observation_size": self.env.observation_size, "run_id": self.run_id,
                             "run_started.sec": self.run_started.sec, "run_started.nanosec": self.run_started.nanosec}
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_PUBLISH_QOS)
+        expect_one_publisher(self, ENV_STEP)  # a second env node in this namespace: say so
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS, raw=True)
         self.create_service(Reset, RESET_SERVICE, self.on_reset_request)
 
@@ -121,8 +123,9 @@ class EnvNode(Node):
             "Seed of the environments' reset streams (environment i uses seed + i, as gymnasium).",
             read_only=True, int_range=(0, 2**31 - 1)))
         self.max_episode_steps = declare(self, "max_episode_steps", DEFAULT_MAX_EPISODE_STEPS, describe(
-            "Steps after which an episode is truncated (gymnasium's default 500; 200 for the paper's "
-            "protocol).", read_only=True, int_range=(1, 1_000_000)))
+            "Steps after which an episode is truncated. Default 500, gymnasium's v1 limit (a node "
+            "started alone behaves like gymnasium's env); rsrl launch, rsrl demo and train.launch.py "
+            "set 200, the paper's protocol.", read_only=True, int_range=(1, 1_000_000)))
         self.num_envs = declare(self, "num_envs", 1, describe(
             "Number of environments stepped together and published in one message.",
             read_only=True, int_range=(1, 4096)))
@@ -279,8 +282,11 @@ class EnvNode(Node):
         return response
 
     def on_shutdown(self):
+        # finished = ended in a published step; the last one may not have been reset yet (an agent
+        # that stops at max_episodes does not answer its final step), so count the ending ones too
+        finished = int(self.episode.sum() + (self.terminated | self.truncated).sum())
         self.get_logger().info(
-            f"shutting down after {self.steps_taken} steps, {int(self.episode.sum())} finished "
+            f"shutting down after {self.steps_taken} steps, {finished} finished "
             f"episodes; dropped actions: {dict(self.dropped) or 'none'}")
 
 

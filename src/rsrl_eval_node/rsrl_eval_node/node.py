@@ -53,6 +53,7 @@ from rsrl_common.parameters import (
     validate_changes,
 )
 from rsrl_common.run_id import run_id_text
+from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
 from rsrl_eval_node import report as reports
 from rsrl_eval_node.bag_writer import SplitBagWriter, to_plain
@@ -131,6 +132,7 @@ class EvalNode(Node):
         self.agent_mode = ""          # mode of the newest episode summary, once seen
 
         self.step_sub = self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, RECORD_QOS)
+        expect_one_publisher(self, ENV_STEP, reader="the evaluator")  # two env nodes: say so
         self.action_sub = self.create_subscription(Action, ACTION, self.on_action, RECORD_QOS)
         self.episode_sub = self.create_subscription(
             EpisodeSummary, EPISODE_SUMMARY, self.on_episode, RECORD_QOS)
