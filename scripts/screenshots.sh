@@ -46,6 +46,19 @@ rsrl replay "$bag" -o "$work/replay.rrd" | tail -1
 rsrl replay "$bag" -o "$work/replay_distribution.rrd" --risk-tab distribution | tail -1
 
 viewer=$(python -c 'import os, rerun_cli; print(os.path.join(os.path.dirname(rerun_cli.__file__), "rerun"))')
+# The viewer and the rerun CLI run with a config of their own: usage analytics, the update check
+# (api.github.com) and the welcome screen's download off, so nothing leaves this machine
+# (rsrl_bringup.viewer; tests/test_confinement.py checks it with a packet capture).
+quiet=$(mktemp -d)
+trap 'rm -rf "$quiet"' EXIT
+eval "$(python -c '
+import shlex, sys
+from pathlib import Path
+from rsrl_bringup.viewer import quiet_viewer_environment
+env = quiet_viewer_environment(Path(sys.argv[1]))
+for name in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_RUNTIME_DIR"):
+    print(f"export {name}={shlex.quote(env[name])}")
+' "$quiet")"
 shoot() {  # shoot RECORDING OUT.png
   local disp=$(( 300 + RANDOM % 300 )) xpid
   "$viewer" rrd optimize "$1" -o "$work/compact.rrd" >/dev/null 2>&1
@@ -53,7 +66,7 @@ shoot() {  # shoot RECORDING OUT.png
   # height keeps it below the window, so no hover tooltip covers a view.
   Xvfb ":$disp" -screen 0 1600x2200x24 -nolisten tcp >/dev/null 2>&1 & xpid=$!
   sleep 1
-  DISPLAY=":$disp" WGPU_BACKEND=vulkan XDG_RUNTIME_DIR="$(mktemp -d)" \
+  DISPLAY=":$disp" WGPU_BACKEND=vulkan \
     timeout 120 "$viewer" -j 1 --window-size 1600x1000 --screenshot-to "$work/raw.png" "$work/compact.rrd" >/dev/null 2>&1 || true
   kill "$xpid" 2>/dev/null || true
   [ -s "$work/raw.png" ] || { echo "screenshots: the viewer wrote no screenshot of $1" >&2; exit 1; }

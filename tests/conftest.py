@@ -5,6 +5,7 @@ a ROS_DOMAIN_ID no one else on it uses *before* anything imports rclpy (child pr
 The pure cores are imported straight from src/ so their tests need no colcon build.
 """
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -24,6 +25,29 @@ for pkg in ("rsrl_common", "rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node",
 from rsrl_common.dds_domain import claim_for_session  # noqa: E402
 
 DOMAIN_CLAIM = claim_for_session("RSRL_TEST_DOMAIN_ID")
+
+
+# Every Rerun viewer and `rerun` CLI command a test starts inherits a config of its own with usage
+# analytics, the update check and the welcome screen's download off: nothing leaves the machine
+# (rsrl_bringup.viewer; tests/test_confinement.py checks it with a packet capture).
+def _quiet_viewer_home() -> None:
+    import atexit
+    import shutil
+    import tempfile
+
+    home = tempfile.mkdtemp(prefix="rsrl-test-viewer-")
+    atexit.register(shutil.rmtree, home, ignore_errors=True)
+    try:
+        from rsrl_bringup.viewer import quiet_viewer_environment
+
+        quiet = quiet_viewer_environment(Path(home))
+    except (ImportError, OSError, subprocess.SubprocessError):   # no rerun-sdk: no viewer to quiet
+        return
+    for name in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_RUNTIME_DIR"):
+        os.environ[name] = quiet[name]
+
+
+_quiet_viewer_home()
 
 
 def pytest_report_header(config):
