@@ -112,13 +112,77 @@ TRAIN_FILL = {"r_reinforce": 0.75, "reinforce_baseline": 0.75, "r_ac": 0.75}
 TEST_AGENT_STEPS_PER_S, TEST_FILL = 1_500_000, 0.8
 
 
-def estimate_seconds(spec) -> float:
-    """A rough wall-time estimate of one group from the measured throughputs above."""
+def estimate_seconds(spec, step_seconds: tuple[float, float] | None = None) -> float:
+    """A wall-time estimate of one group: from step_seconds (measure_step_seconds(): this
+    machine, now), else from the throughputs above (big batches on a quiet machine)."""
+    if step_seconds is not None:
+        return calibrated_seconds(spec, *step_seconds)
     cost = 1.0 if spec.env == "CartPole" else 3.0
     steps = spec.max_episode_steps * cost
     train = spec.K * spec.train_episodes * steps * TRAIN_FILL[spec.algorithm] / TRAIN_AGENT_STEPS_PER_S[spec.algorithm]
     test = spec.K * len(spec.test_lengths) * spec.test_episodes * steps * TEST_FILL / TEST_AGENT_STEPS_PER_S
     return train + test
+
+
+# A batch moves all its agents one step at a time: its wall time is the number of batched steps
+# times the time of one, whatever the batch size (a small batch is mostly per-step overhead, which
+# the agent-steps/s above leave out: a 12-agent --quick group took 16 s where they said 6 s).
+# Training lasts until the slowest agent has its episodes: TRAIN_BATCH_FILL x the cap per episode,
+# fitted to the recorded runs (0.45 .. 1.0 of the cap in results/, 0.69 in a --quick run of 400
+# episodes: 0.67 is within 1.5x of each; tests/test_sweep_estimate.py). A test loop at one length
+# runs until its longest episode ends, usually at the cap.
+TRAIN_BATCH_FILL, TEST_BATCH_FILL = 0.67, 1.0
+
+
+def calibrated_seconds(spec, train_step_s: float, test_step_s: float) -> float:
+    """The group's wall time from the measured seconds per batched train / test step."""
+    train = spec.train_episodes * spec.max_episode_steps * TRAIN_BATCH_FILL * train_step_s
+    test = len(spec.test_lengths) * spec.max_episode_steps * TEST_BATCH_FILL * test_step_s
+    return train + test
+
+
+def measure_step_seconds(spec, min_seconds: float = 0.25, min_steps: int = 30) -> tuple[float, float]:
+    """Seconds per batched step of the group's training loop and of its test loop, timed on this
+    machine now (its batch size, env, networks and load): at least min_steps steps and
+    min_seconds each, from fresh agents; nothing is kept."""
+    import numpy as np
+    import torch
+
+    from rsrl_agent_node.local_loop import step as loop_step
+    from rsrl_env_node.vector_env import make_vector_env
+
+    from .engine import make_agents_for, make_train_env
+
+    def timed(step) -> float:
+        step()   # first call: lazy allocations, not part of the rate
+        n, t0 = 0, time.perf_counter()
+        while n < min_steps or time.perf_counter() - t0 < min_seconds:
+            step()
+            n += 1
+        return (time.perf_counter() - t0) / n
+
+    rows = spec.agents()
+    agents = make_agents_for(spec)
+    env, obs = make_train_env(spec, [r["seed"] for r in rows])
+    state = {"obs": obs}
+
+    def train_step():
+        state["obs"] = loop_step(agents, env, state["obs"])[0]
+
+    K, E = len(rows), spec.test_episodes
+    test_env = make_vector_env(spec.env, K * E, spec.max_episode_steps, spec.nominal_length, spec.length_convention)
+    test_obs = {"obs": test_env.reset(seed=0)}
+    rng = np.random.default_rng(0)
+    index = torch.arange(K)
+
+    def test_step():   # what engine.test_returns does per step: the frozen actors, then the envs
+        with torch.no_grad():
+            x = torch.from_numpy(test_obs["obs"].astype(np.float64)).reshape(K, E, -1)
+            p = torch.softmax(agents.actor(x, index).reshape(K * E, -1), dim=-1).numpy()
+        actions = (rng.random((K * E, 1)) > np.cumsum(p, axis=1)[:, :-1]).sum(axis=1)
+        test_obs["obs"] = test_env.step(actions)[0]
+
+    return timed(train_step), timed(test_step)
 
 
 def _fmt_minutes(seconds: float) -> str:
@@ -174,13 +238,15 @@ def main(args) -> int:
 
     total = sum(s.K for s in specs)
     print(f"rsrl sweep: preset {name}, {len(specs)} group(s), {total} agents -> {out}", file=sys.stderr)
-    for s in specs:
+    estimates = {}
+    for s in specs:   # timed here, now: a few batched steps of each group (~1 s each)
+        estimates[s.name] = estimate_seconds(s, measure_step_seconds(s))
         print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds; "
               f"{s.train_episodes} train episodes, {s.test_episodes} test episodes x {len(s.test_lengths)} "
               f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}, "
-              f"roughly {_fmt_minutes(estimate_seconds(s))}", file=sys.stderr)
+              f"roughly {_fmt_minutes(estimates[s.name])}", file=sys.stderr)
     if not (args.yes or args.preset or args.quick or args.config):
-        print(f"rsrl sweep: this plan takes roughly {_fmt_minutes(sum(estimate_seconds(s) for s in specs))} "
+        print(f"rsrl sweep: this plan takes roughly {_fmt_minutes(sum(estimates.values()))} "
               "on 2 cores; start it with --yes, or name a preset (--preset paper, --quick for a small one)",
               file=sys.stderr)
         if not any(out.iterdir()):
@@ -206,7 +272,8 @@ def main(args) -> int:
         timing["invocations"] = timing.get("invocations", 0) + 1
         timing.setdefault("command", command)
         timing["groups"] = {g["spec"].name: {"train_seconds": g["train_seconds"], "test_seconds": g["test_seconds"],
-                                             "train_agent_steps": g["train_agent_steps"], "agents": g["spec"].K}
+                                             "train_agent_steps": g["train_agent_steps"], "agents": g["spec"].K,
+                                             "estimated_seconds": round(estimates[g["spec"].name], 1)}
                             for g in groups}
         atomic_write_json(timing_path, timing)
 
