@@ -4,7 +4,6 @@ node in one namespace, the episode cap per entry point, and the episode counts o
 launch. Each runs the real command as a subprocess, on short episodes."""
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import signal
@@ -76,11 +75,11 @@ def test_demo_env_acrobot_trains_evaluates_and_prints_the_table(tmp_path):
 
 
 def test_demo_graph_takes_the_environments_spec():
+    import argparse
+
     from rsrl_bringup import demo
     from rsrl_bringup.cli import DefaultsHelpFormatter
     from rsrl_common.env_spec import env_spec
-
-    import argparse
     parser = argparse.ArgumentParser(formatter_class=DefaultsHelpFormatter)
     demo.add_arguments(parser)
     for kind in ("CartPole", "Acrobot"):

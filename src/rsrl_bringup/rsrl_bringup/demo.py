@@ -25,6 +25,7 @@ from pathlib import Path
 
 from rsrl_bringup.launch_graph import ALGORITHMS, Launcher, NodeSpec, apply_overrides, in_one_process
 from rsrl_common.env_spec import ENV_KINDS, env_spec
+
 SPIN_TIMEOUT = 0.1  # s: how soon the watcher's spin thread notices close()
 
 

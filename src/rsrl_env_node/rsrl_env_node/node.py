@@ -30,10 +30,10 @@ from rclpy.parameter import Parameter
 
 from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.run_id import new_run_id, run_id_text
-from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_env_node import lockstep
 from rsrl_env_node.vector_env import (

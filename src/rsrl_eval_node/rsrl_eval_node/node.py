@@ -44,6 +44,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import (
     accept_integers_for_doubles,
@@ -53,7 +54,6 @@ from rsrl_common.parameters import (
     validate_changes,
 )
 from rsrl_common.run_id import run_id_text
-from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
 from rsrl_eval_node import report as reports
 from rsrl_eval_node.bag_writer import SplitBagWriter, to_plain
