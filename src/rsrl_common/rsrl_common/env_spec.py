@@ -73,6 +73,11 @@ class EnvSpec:
     parameters: tuple[PhysicalParameter, ...] = ()
     max_episode_steps: int = 500           # gymnasium's registration (TimeLimit)
     gym_id: str = ""                       # the gymnasium environment whose physics this is
+    # the paper's protocol (the authors' code) for this kind: what `rsrl demo --env KIND` runs
+    test_lengths: tuple[float, ...] = ()   # m: the perturbed lengths the frozen policy is tested at
+    episode_cap: int = 200                 # steps (gymnasium's own v1 limit is 500)
+    hidden: int = 16                       # hidden units of the actor
+    lr_actor: float = 0.01                 # R-REINFORCE's learning rate (the authors' best lr)
 
     # --- action space -----------------------------------------------------------------------
     @property
@@ -214,12 +219,15 @@ ALL_ENV_SPECS: dict[str, EnvSpec] = {
                         length_range=(0.05, 5.0), physical_rate_hz=50.0,     # tau 0.02 s
                         joints=("cart", "pole"),                             # push left / right, pole free
                         action_effort=((-10.0, 0.0), (10.0, 0.0)),
-                        parameters=_CARTPOLE_PARAMETERS, gym_id="CartPole-v1"),
+                        parameters=_CARTPOLE_PARAMETERS, gym_id="CartPole-v1",
+                        test_lengths=(0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8), hidden=16),
     "Acrobot": EnvSpec("Acrobot", observation_size=6, num_actions=3, nominal_length=1.0,
                        length_range=(0.2, 3.0), physical_rate_hz=5.0,        # dt 0.2 s
                        joints=("joint1", "joint2"),                          # elbow torque, shoulder free
                        action_effort=((0.0, -1.0), (0.0, 0.0), (0.0, 1.0)),
-                       parameters=_ACROBOT_PARAMETERS, gym_id="Acrobot-v1"),
+                       parameters=_ACROBOT_PARAMETERS, gym_id="Acrobot-v1",
+                       test_lengths=(0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3), hidden=64,
+                       lr_actor=0.005),   # results/acrobot_reinforce: the lr of its 30-seed sweep
     "Pendulum": EnvSpec("Pendulum", observation_size=3, num_actions=0, nominal_length=1.0,
                         length_range=(0.2, 5.0), physical_rate_hz=20.0,      # dt 0.05 s
                         joints=("hinge",), action_effort=((1.0,),),          # torque u N m

@@ -44,6 +44,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import (
     accept_integers_for_doubles,
@@ -132,6 +133,7 @@ class EvalNode(Node):
         self.agent_mode = ""          # mode of the newest episode summary, once seen
 
         self.step_sub = self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, RECORD_QOS)
+        expect_one_publisher(self, ENV_STEP, reader="the evaluator")  # two env nodes: say so
         self.action_sub = self.create_subscription(Action, ACTION, self.on_action, RECORD_QOS)
         self.episode_sub = self.create_subscription(
             EpisodeSummary, EPISODE_SUMMARY, self.on_episode, RECORD_QOS)
