@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EpisodeSummary.msg"
   "msg/RiskRow.msg"
   "msg/RiskReport.msg"
+  "msg/AgentMetrics.msg"
   "srv/Reset.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )

@@ -8,6 +8,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 ENV_STEP = "env/step"              # rsrl_msgs/msg/EnvStep, env -> agent, evaluator
 ACTION = "agent/action"            # rsrl_msgs/msg/Action, agent -> env, evaluator
 EPISODE_SUMMARY = "agent/episode"  # rsrl_msgs/msg/EpisodeSummary, agent -> evaluator
+AGENT_METRICS = "agent/metrics"    # rsrl_msgs/msg/AgentMetrics, agent -> evaluator (every metrics_every updates)
 RISK_REPORT = "eval/risk_report"   # rsrl_msgs/msg/RiskReport, evaluator -> anyone
 RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
 
