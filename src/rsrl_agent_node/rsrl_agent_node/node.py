@@ -3,7 +3,9 @@
 A thin rclpy adapter around the algorithm core (rsrl_agent_node.algorithms, K = 1) and the step
 protocol core (protocol.OnlineAgent; read its docstring for the per-entry rules). Subscribes
 `env/step` (rsrl_msgs/EnvStep), publishes `agent/action` (rsrl_msgs/Action) for every message
-and `agent/episode` (rsrl_msgs/EpisodeSummary) after every finished episode. Steps and actions
+and `agent/episode` (rsrl_msgs/EpisodeSummary) after every finished episode; in training,
+`agent/metrics` (rsrl_msgs/AgentMetrics: losses, |TD error|, entropy, gradient norms, weight range,
+step sizes of one update) after every metrics_every-th update. Steps and actions
 are taken and published as their CDR bytes (rsrl_common.cdr), which is faster than rclpy's
 message objects; on the wire they are the same messages.
 
@@ -14,6 +16,9 @@ message objects; on the wire they are the same messages.
 - Checkpoints (checkpoint_dir non-empty): written atomically every checkpoint_every training
   episodes, after max_episodes and at a clean shutdown; a restart with the same checkpoint_dir
   resumes from the newest one (refused if its hyperparameters differ from the parameters).
+- tensorboard_dir non-empty: TensorBoard curves of the training, one point per training episode
+  (its return and the metrics of its updates, training_metrics.py) in
+  <tensorboard_dir>/<env>/<algorithm>_beta<beta>_lr<lr_actor>_seed<seed>.
 - max_episodes > 0: after that many training episodes (counted across restarts) the agent saves
   and then, with after_training 'exit' (default), exits with code 0 so a launched training run
   finishes; with 'eval' it switches to eval mode and keeps answering.
@@ -34,8 +39,8 @@ from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
-from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
-from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary
+from rsrl_common.topics import ACTION, AGENT_METRICS, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
+from rsrl_msgs.msg import Action, AgentMetrics, EnvStep, EpisodeSummary
 
 MODES = ("train", "eval")
 AFTER_TRAINING = ("exit", "eval")
@@ -44,6 +49,7 @@ ENV_SPACES = {kind: (spec.observation_size, spec.num_actions) for kind, spec in 
 HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "critic_hidden",
                    "seed", "env")
 CHECKPOINT_PREFIX = "agent_"
+METRICS_EVERY = 10   # agent/metrics every this many updates by default (bench/bench_metrics.py)
 
 
 class AgentNode(Node):
@@ -63,7 +69,7 @@ class AgentNode(Node):
         self.malformed = 0
         self.other_kind = 0           # messages from an environment of another kind (dropped)
         self.refused_vectorised = 0
-        self.published = {"action entries": 0, "summaries": 0}   # what a recording must hold
+        self.published = {"action entries": 0, "summaries": 0, "metrics": 0}   # what a recording must hold
         self.saved_at = None          # training_episodes of the last checkpoint written
         self.finished = False         # max_episodes reached
 
@@ -75,6 +81,12 @@ class AgentNode(Node):
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.summary_msg = EpisodeSummary()
         self.summary_msg.algorithm, self.summary_msg.beta = self.algorithm, self.beta
+        self.metrics_publisher = self.create_publisher(AgentMetrics, AGENT_METRICS, STREAM_PUBLISH_QOS)
+        self.metrics_codec = MessageCodec(AgentMetrics)   # published as CDR bytes too: cheaper than a message
+        self.metrics_fields = {"header.frame_id": "", "algorithm": self.algorithm, "beta": self.beta, "seed": self.seed}
+        self.metrics_every = self.get_parameter("metrics_every").value
+        self.updates_seen = int(self.agents.updates[0])   # agents.updates at the last step
+        self.curves, self.tensorboard = self._open_tensorboard()
         self.create_subscription(EnvStep, ENV_STEP, self.on_env_step, STREAM_QOS, raw=True)
         self.get_logger().info(
             f"{self.algorithm} beta {self.beta:g} gamma {self.gamma:g} lr_actor {self.lr_actor:g} "
@@ -164,6 +176,14 @@ class AgentNode(Node):
         declare(self, "after_training", "exit", describe(
             "What to do at max_episodes: 'exit' the node (code 0) or switch to 'eval' mode.",
             choices=AFTER_TRAINING), check=check_choice(AFTER_TRAINING))
+        declare(self, "metrics_every", METRICS_EVERY, describe(
+            "Publish agent/metrics (rsrl_msgs/AgentMetrics) after every this many updates (R-AC: "
+            "steps, REINFORCE family: episodes); 0: never. The default keeps the training loop "
+            "within 5 % of its speed without metrics (bench/bench_metrics.py).", int_range=(0, 1_000_000)))
+        declare(self, "tensorboard_dir", "", describe(
+            "Write TensorBoard curves of the training here (one point per training episode: return, "
+            "length and the mean metrics of its updates), in the run <env>/<algorithm>_beta.._lr.._seed..; "
+            "empty: none. `tensorboard --logdir DIR` shows them." + fixed, read_only=True))
         declare(self, "log_every", 10, describe(
             "Log progress every this many training episodes (eval episodes: every one is logged at "
             "debug level).", int_range=(1, 1_000_000)))
@@ -182,6 +202,8 @@ class AgentNode(Node):
                     + ("learning from the next step 0" if p.value == "train" else "policy frozen"))
             elif p.name == "greedy":
                 self.online.frozen.set_greedy(p.value)
+            elif p.name == "metrics_every":
+                self.metrics_every = p.value
 
     # --- agents: fresh, from a checkpoint, or resumed -----------------------------------------
     def _make_or_resume_agents(self):
@@ -216,6 +238,23 @@ class AgentNode(Node):
             agents.abandon_episode()   # the env has moved on; never continue a stale partial episode
         agents.train = True
         return agents, origin
+
+    def _open_tensorboard(self):
+        """(TrainingCurves, TensorBoardRuns) for tensorboard_dir, or (None, None) without one."""
+        directory = self.get_parameter("tensorboard_dir").value
+        if not directory:
+            return None, None
+        from rsrl_agent_node.training_metrics import TensorBoardRuns, TrainingCurves, run_name
+
+        name = f"{self.env_kind.lower()}/{run_name(self.algorithm, self.beta, self.lr_actor, self.seed)}"
+        done = self.online.training_episodes   # resumed: TensorBoard drops the older points after it
+        try:
+            runs = TensorBoardRuns(directory, [name], purge_steps=[done + 1] if done else None)
+        except OSError as e:
+            raise SystemExit(f"cannot write TensorBoard files in tensorboard_dir {directory!r}: {e}") from None
+        runs.add_text(0, "hyperparameters", ", ".join(f"{k} {v}" for k, v in self.agents.hyperparameters().items()))
+        self.get_logger().info(f"TensorBoard curves in {runs.paths[0]}")
+        return TrainingCurves(1, self.algorithms.METRIC_NAMES, updates=self.agents.updates), runs
 
     def save_checkpoint(self, why: str) -> None:
         directory = self.get_parameter("checkpoint_dir").value
@@ -270,6 +309,8 @@ class AgentNode(Node):
         actions, records = self.online.answer_step(step)   # eval: every environment at once
         self.publish_actions(msg, actions)
         self.progress.add_steps(len(step))
+        if mode == "train":
+            self.after_update(msg)
         if records:
             stamp = self.get_clock().now().to_msg()   # the episodes ended in this one message
         for record in records:
@@ -287,6 +328,28 @@ class AgentNode(Node):
         fields["action"] = actions
         self.action_publisher.publish(self.action_codec.encode(fields))
         self.published["action entries"] += len(actions)
+
+    def after_update(self, step: dict):
+        """If the agent learnt from this step (one environment in training: at most one update),
+        publish agent/metrics every metrics_every updates and feed the TensorBoard curves."""
+        updates = int(self.agents.updates[0])
+        if updates == self.updates_seen:
+            return
+        self.updates_seen = updates
+        if self.curves is not None:
+            self.curves.after_step(self.agents)
+        if self.metrics_every and updates % self.metrics_every == 0:
+            self.publish_metrics(step, updates)
+
+    def publish_metrics(self, step: dict, updates: int):
+        fields = self.metrics_fields
+        fields["header.stamp.sec"], fields["header.stamp.nanosec"] = time_fields(self.get_clock())
+        fields["run_id"], fields["env_id"], fields["episode"] = step["run_id"], step["env_id"][0], step["episode"][0]
+        fields["training_episodes"], fields["updates"] = self.online.training_episodes, updates
+        for name, values in self.agents.metrics.items():
+            fields[name] = values[0]
+        self.metrics_publisher.publish(self.metrics_codec.encode(fields))
+        self.published["metrics"] += 1
 
     def publish_summary(self, record, mode: str, run_id: int, stamp):
         msg = self.summary_msg   # reused: publish() serialises it before returning
@@ -306,6 +369,9 @@ class AgentNode(Node):
     def after_training_episode(self, record):
         n = record.training_episodes
         self.progress.add_return(record.episode_return)
+        if self.tensorboard is not None:
+            for k, step, scalars in self.curves.episodes_ended([0], [record.episode_return], [record.length], [n]):
+                self.tensorboard.write(k, step, scalars)
         if n % self.get_parameter("log_every").value == 0:
             self.get_logger().info(
                 f"train episode {n}: return {record.episode_return:g}, mean of last "
@@ -332,7 +398,9 @@ class AgentNode(Node):
         if self.online.training_episodes != self.saved_at:
             self.save_checkpoint("shutdown")
         # the last summary (and answer) must reach reliable subscribers before the process ends
-        for publisher in (self.action_publisher, self.summary_publisher):
+        if self.tensorboard is not None:
+            self.tensorboard.close()
+        for publisher in (self.action_publisher, self.summary_publisher, self.metrics_publisher):
             if publisher.get_subscription_count() > 0:
                 publisher.wait_for_all_acked(Duration(seconds=1.0))
         self.get_logger().info(
@@ -341,7 +409,8 @@ class AgentNode(Node):
             f"{dict(self.online.counts) or 'none'}; abandoned episodes: {dict(self.online.abandoned) or 'none'}; "
             f"malformed messages: {self.malformed}; refused multi-env messages: {self.refused_vectorised}; "
             f"messages from another environment kind: {self.other_kind}; "
-            f"published: {self.published['action entries']} action entries, {self.published['summaries']} summaries")
+            f"published: {self.published['action entries']} action entries, {self.published['summaries']} summaries, "
+            f"{self.published['metrics']} metrics")
 
 
 def main(args=None):
