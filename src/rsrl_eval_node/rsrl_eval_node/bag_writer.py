@@ -73,6 +73,7 @@ DEFAULT_TOPICS: Dict[str, str] = {
     "action": "/action",
     "episode_summary": "/episode_summary",
     "risk_report": "/risk_report",
+    "agent_metrics": "/agent_metrics",
 }
 # One sensor_msgs/JointState topic per environment ({env_id} is filled in).
 DEFAULT_STATE_TOPIC = "/env_state/env_{env_id}"
@@ -82,6 +83,7 @@ _KIND_SCHEMA = {
     "action": schemas.ACTION,
     "episode_summary": schemas.EPISODE_SUMMARY,
     "risk_report": schemas.RISK_REPORT,
+    "agent_metrics": schemas.AGENT_METRICS,
     "state": schemas.JOINT_STATE,
 }
 
@@ -518,6 +520,13 @@ class BagWriter:
                         self._now(log_time_ns))
             self.end_episode()
 
+    def write_agent_metrics(self, msg: Any, log_time_ns: Optional[int] = None,
+                            topic: Optional[str] = None) -> None:
+        """Record one AgentMetrics (on disk with the next episode's flush)."""
+        with self._lock:
+            self._write("agent_metrics", topic or self.topics["agent_metrics"], to_plain(msg),
+                        self._now(log_time_ns))
+
     def end_episode(self, fsync: Optional[bool] = None) -> None:
         """Close the open chunk, flush the file and (rate-limited) fsync it.
 
@@ -723,6 +732,9 @@ class SplitBagWriter:
 
     def write_risk_report(self, msg: Any, **kwargs: Any) -> None:
         self.current.write_risk_report(msg, **kwargs)
+
+    def write_agent_metrics(self, msg: Any, **kwargs: Any) -> None:
+        self.current.write_agent_metrics(msg, **kwargs)
 
     def write_episode_summary(self, msg: Any, **kwargs: Any) -> None:
         self.current.write_episode_summary(msg, **kwargs)

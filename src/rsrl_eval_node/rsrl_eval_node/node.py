@@ -1,7 +1,7 @@
 """eval_node: records a run to MCAP and reports risk metrics per pole length (thin rclpy adapter).
 
-Subscribes `env/step` (rsrl_msgs/EnvStep), `agent/action` (rsrl_msgs/Action) and
-`agent/episode` (rsrl_msgs/EpisodeSummary) and records them, plus the state as
+Subscribes `env/step` (rsrl_msgs/EnvStep), `agent/action` (rsrl_msgs/Action),
+`agent/episode` (rsrl_msgs/EpisodeSummary) and `agent/metrics` (rsrl_msgs/AgentMetrics) and records them, plus the state as
 sensor_msgs/JointState, to a new MCAP file in `bag_dir` (bag_writer: never overwrites; each
 finished episode is flushed to disk, so a SIGKILL loses at most the episodes in progress).
 Episodes are keyed by (run_id, env_id, episode): the env node draws a new run id at each start
@@ -53,12 +53,12 @@ from rsrl_common.parameters import (
     validate_changes,
 )
 from rsrl_common.run_id import run_id_text
-from rsrl_common.topics import ACTION, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
+from rsrl_common.topics import ACTION, AGENT_METRICS, ENV_STEP, EPISODE_SUMMARY, RISK_REPORT
 from rsrl_eval_node import report as reports
 from rsrl_eval_node.bag_writer import SplitBagWriter, to_plain
 from rsrl_eval_node.stream_keys import EpisodeKey, HeldSummaries, KeyTracker
 from rsrl_eval_node.sweep_plan import LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally, SweepPlan, check_sweep_lengths
-from rsrl_msgs.msg import Action, EnvStep, EpisodeSummary, RiskReport, RiskRow
+from rsrl_msgs.msg import Action, AgentMetrics, EnvStep, EpisodeSummary, RiskReport, RiskRow
 
 START_SWEEP_SERVICE = "eval/start_sweep"
 CANCEL_SWEEP_SERVICE = "eval/cancel_sweep"
@@ -134,6 +134,9 @@ class EvalNode(Node):
         self.action_sub = self.create_subscription(Action, ACTION, self.on_action, RECORD_QOS)
         self.episode_sub = self.create_subscription(
             EpisodeSummary, EPISODE_SUMMARY, self.on_episode, RECORD_QOS)
+        self.metrics_sub = self.create_subscription(   # recorded as it comes (agent_node: metrics_every)
+            AgentMetrics, AGENT_METRICS, lambda msg: self.bag.write_agent_metrics(msg, topic=self.metrics_sub.topic_name),
+            RECORD_QOS)
         self.report_pub = self.create_publisher(RiskReport, RISK_REPORT, 10)
         self.create_service(Trigger, START_SWEEP_SERVICE, self.on_start_sweep)
         self.create_service(Trigger, CANCEL_SWEEP_SERVICE, self.on_cancel_sweep)
@@ -147,7 +150,7 @@ class EvalNode(Node):
                 max_bytes=self.get_parameter("max_bag_size_mb").value * 1024 * 1024,
                 topics={"env_step": self.step_sub.topic_name, "action": self.action_sub.topic_name,
                         "episode_summary": self.episode_sub.topic_name,
-                        "risk_report": self.report_pub.topic_name},
+                        "risk_report": self.report_pub.topic_name, "agent_metrics": self.metrics_sub.topic_name},
                 state_topic=namespace + "/env_state/env_{env_id}",
                 metadata={"node": self.get_fully_qualified_name(),
                           "alphas": str(list(self.alphas))})

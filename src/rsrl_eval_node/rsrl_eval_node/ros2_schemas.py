@@ -51,8 +51,9 @@ ACTION = "rsrl_msgs/msg/Action"
 EPISODE_SUMMARY = "rsrl_msgs/msg/EpisodeSummary"
 RISK_REPORT = "rsrl_msgs/msg/RiskReport"
 RISK_ROW = "rsrl_msgs/msg/RiskRow"
+AGENT_METRICS = "rsrl_msgs/msg/AgentMetrics"
 JOINT_STATE = "sensor_msgs/msg/JointState"
-RECORDED_TYPES = (ENV_STEP, ACTION, EPISODE_SUMMARY, RISK_REPORT, JOINT_STATE)
+RECORDED_TYPES = (ENV_STEP, ACTION, EPISODE_SUMMARY, RISK_REPORT, AGENT_METRICS, JOINT_STATE)
 
 _REPO_MSGS = Path(__file__).resolve().parents[3] / "msgs"
 
