@@ -357,11 +357,13 @@ class Interrupted(Exception):
 # ------------------------------------------------------------------ training
 def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepProgress] = None,
                 stop: Callable[[], bool] = lambda: False,
-                stop_after_episodes: Optional[int] = None) -> Dict[str, Any]:
+                stop_after_episodes: Optional[int] = None, curves: Optional[Callable] = None) -> Dict[str, Any]:
     """Train (or resume training) the group's batch; returns the training result arrays.
 
     stop(): polled after every batched step; when True the state is checkpointed and
     Interrupted raised. stop_after_episodes (tests): stop once every agent has that many.
+    curves(spec, counts, agents) (tensorboard_log.SweepTensorBoard): called when training starts
+    or resumes; what it returns sees every step (after_step) and every episode end (episodes_ended).
     """
     import torch
 
@@ -408,8 +410,11 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
     t0 = time.monotonic()
     next_ckpt = (int(count.mean()) // spec.checkpoint_every + 1) * spec.checkpoint_every
     label = f"{spec.name} train"
+    log = curves(spec, count, agents) if curves is not None else None
     while not bool((count >= N).all()):
         obs, reward, terminated, truncated = loop_step(agents, env, obs)
+        if log is not None:
+            log.after_step(agents)
         steps += int((count < N).sum())
         done = terminated | truncated
         if done.any():
@@ -418,6 +423,8 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
                 returns[ids, count[ids]] = agents.last_episode_return.numpy()[ids]
                 lengths[ids, count[ids]] = agents.last_episode_length.numpy()[ids]
                 count[ids] += 1
+                if log is not None:
+                    log.episodes_ended(ids, returns[ids, count[ids] - 1], lengths[ids, count[ids] - 1], count[ids])
                 for k in ids.tolist():
                     if rule.add(k, float(returns[k, count[k] - 1])):
                         agents.stop_learning(np.arange(K) == k)
@@ -583,12 +590,12 @@ def check_group_dir(spec: GroupSpec, group_dir: Path) -> None:
 
 def run_group(spec: GroupSpec, group_dir: Path, progress: Optional[SweepProgress] = None,
               stop: Callable[[], bool] = lambda: False,
-              stop_after_episodes: Optional[int] = None) -> Dict[str, Any]:
+              stop_after_episodes: Optional[int] = None, curves: Optional[Callable] = None) -> Dict[str, Any]:
     """Train then test one group in group_dir (resuming whatever is there). Returns arrays + timing."""
     group_dir = Path(group_dir)
     check_group_dir(spec, group_dir)
     ckpt = Checkpointer(group_dir)
-    train = train_group(spec, ckpt, progress, stop, stop_after_episodes)
+    train = train_group(spec, ckpt, progress, stop, stop_after_episodes, curves)
     test = test_group(spec, ckpt, progress, stop)
     return {"spec": spec, "agents": spec.agents(), "train_returns": train["returns"],
             "train_lengths": train["lengths"], "test_returns": test["returns"],

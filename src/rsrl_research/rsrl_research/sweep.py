@@ -63,6 +63,12 @@ def add_arguments(parser) -> None:
                              "(HOST:6379); without ADDRESS a local Ray instance on 127.0.0.1. Same results, bit for bit")
     parser.add_argument("--shard-seeds", type=int, metavar="N",
                         help="with --ray: seed indices per shard (default: about one shard per CPU of the cluster)")
+    parser.add_argument("--tensorboard", metavar="DIR",
+                        help="write TensorBoard curves of the training to DIR, one run per agent "
+                             "(<env>/<algorithm>_beta.._lr.._seed..): return, length and the update metrics; "
+                             "view them with `tensorboard --logdir DIR` (docs/training_metrics.md)")
+    parser.add_argument("--tensorboard-every", type=int, default=10, metavar="N",
+                        help="with --tensorboard: one point per agent every N training episodes (their means)")
     parser.add_argument("--report-only", action="store_true", help="only rebuild table/figures/report of a finished --out")
     parser.add_argument("--compare", metavar="DIR",
                         help="with --report-only: compare the verdicts with another finished run of the same "
@@ -153,6 +159,18 @@ def main(args) -> int:
     except ValueError as e:
         print(f"rsrl sweep: {e}", file=sys.stderr)
         return 2
+    tensorboard = None
+    if getattr(args, "tensorboard", None):
+        if args.ray is not None or args.report_only:
+            print("rsrl sweep: --tensorboard writes while training in this process; it does not combine with "
+                  + ("--ray" if args.ray is not None else "--report-only"), file=sys.stderr)
+            return 2
+        from .tensorboard_log import SweepTensorBoard
+        try:
+            tensorboard = SweepTensorBoard(args.tensorboard, args.tensorboard_every)
+        except ValueError as e:
+            print(f"rsrl sweep: {e}", file=sys.stderr)
+            return 2
     out = Path(args.out or f"runs/sweep-{name}-{time.strftime('%Y%m%d-%H%M%S')}")
     out.mkdir(parents=True, exist_ok=True)
     command = "rsrl sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["sweep"] \
@@ -221,7 +239,7 @@ def main(args) -> int:
             groups.extend(sharded)
         else:
             for s in specs:
-                groups.append(run_group(s, out / s.name, progress, stop=lambda: stop["requested"]))
+                groups.append(run_group(s, out / s.name, progress, stop=lambda: stop["requested"], curves=tensorboard))
     except Interrupted as e:
         save_timing()
         print(f"rsrl sweep: {e}; state saved. Resume with the same command and --out {out}", file=sys.stderr)
@@ -231,6 +249,8 @@ def main(args) -> int:
         return 2
     finally:
         signal.signal(signal.SIGINT, previous)
+        if tensorboard is not None:
+            tensorboard.close()
     save_timing()
     report = analyse(groups, out, timing["command"], timing["wall_seconds"], name)
     print(f"rsrl sweep: done in {timing['wall_seconds'] / 60:.1f} min; report {report}", file=sys.stderr)
