@@ -58,7 +58,7 @@ ALPHAS = (0.1, 0.9)  # the paper's tails, as the evaluator reports them
 MAX_SYSTEM_VIEWS = 4  # one drawing per environment, up to this many (all are recorded)
 MAX_LENGTH_GROUPS = 12  # more distinct pole lengths than this are binned for the returns plot
 RENDER_FPS = {"CartPole": 50, "Acrobot": 15}  # gymnasium's metadata["render_fps"]
-RISK_TABS = ("table", "chart", "distribution")
+RISK_TABS = ("table", "chart", "distribution", "metrics")
 
 # gymnasium's colours, except the cart and track: gymnasium's black disappears on Rerun's dark
 # theme, so they are mid-greys that read on both themes
@@ -100,7 +100,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the parts of the layout that need the others are left out")
     parser.add_argument("--risk-tab", choices=RISK_TABS, default="table",
                         help="which tab of the risk panel is open at the start: the evaluator's "
-                             "table (default), the mean/CVaR chart or the return distribution")
+                             "table (default), the mean/CVaR chart, the return distribution or the "
+                             "agent's training metrics (replay_metrics)")
     parser.add_argument("--recover", action="store_true",
                         help="for a truncated bag, also write <bag>.recovered.mcap, a finished "
                              "copy that `rerun BAG` can open")
@@ -688,10 +689,11 @@ def blueprint(rrb, env_ids: Sequence[int], kind: str, max_length: float, have: D
     if "/risk/distribution" in have["risk"]:
         tabs.append(rrb.Spatial2DView(name="return distribution per pole length",
                                       origin="/risk/distribution"))
+    tabs += [have["metrics"]] if have.get("metrics") is not None else []   # replay_metrics.view()
     tabs.append(rrb.TextDocumentView(name="about this replay", origin="/info"))
-    wanted = {"table": "/risk/table", "chart": "/risk/chart", "distribution": "/risk/distribution"}[
-        have.get("risk_tab", "table")]
-    active = next((i for i, v in enumerate(tabs) if str(v.origin) == wanted), 0)
+    wanted = {"table": "/risk/table", "chart": "/risk/chart", "distribution": "/risk/distribution",
+              "metrics": "/metrics"}[have.get("risk_tab", "table")]
+    active = next((i for i, v in enumerate(tabs) if str(getattr(v, "origin", "/metrics")) == wanted), 0)
     right.append(rrb.Tabs(*tabs, active_tab=active))
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[2] * len(left[:-1]) + [1]) if left
@@ -916,11 +918,14 @@ def _run(args: argparse.Namespace) -> int:
     # the charts take matplotlib (~2 s); --episode is for looking at one episode quickly
     risk_entities = log_risk(rec, rr, contents, table, risk_markdown(table, worst, first_frames),
                              trained_at, charts=not args.episode)
+    from . import replay_metrics
+    metrics_tab, metrics_note = replay_metrics.replay(rec, rr, rrb, bag, table.algorithm)
+    print(metrics_note)
     rec.log("/info", rr.TextDocument(_info_markdown(bag, contents, tracks, drawn, n_frames, notes),
                                      media_type=rr.MediaType.MARKDOWN), static=True)
     have = {"system": bool(drawn), "plots": bool(drawn), "actions": have_actions,
             "reward": with_reward, "state": state, "returns": return_entities, "risk": risk_entities,
-            "curve_name": curve_name(curve), "risk_tab": getattr(args, "risk_tab", "table")}
+            "curve_name": curve_name(curve), "risk_tab": getattr(args, "risk_tab", "table"), "metrics": metrics_tab}
     rec.send_blueprint(blueprint(rrb, env_ids, kind or "CartPole", max_length, have,
                                  timeline="bag_time" if indexed else "frame"))
     rec.flush()
