@@ -140,3 +140,21 @@ def test_metrics_every_decimates_and_a_bad_value_is_refused(tmp_path):
     train = {s.training_episodes: s for s in summaries.snapshot() if s.mode == "train"}
     assert all(m.episode == train[m.training_episodes].episode for m in got)
     assert all(np.isnan(m.critic_loss) and np.isnan(m.td_error_abs) and np.isfinite(m.entropy) for m in got)
+
+
+def test_rsrl_launch_train_tensorboard_writes_the_agents_curves(tmp_path):
+    from ros_support import Process, node_executable
+    from test_training_metrics import scalars
+
+    from rsrl_agent_node.algorithms.defaults import DEFAULTS
+
+    tb = tmp_path / "tb"
+    run = Process([node_executable("rsrl_bringup", "rsrl"), "launch", "train", "--algorithm", "r_ac", "--episodes", "5",
+                   "--seed", "3", "--namespace", "/launch_tb", "--tensorboard", str(tb)], tmp_path / "rsrl.log")
+    wait_for(lambda: not run.alive(), 120, "rsrl launch to finish 5 episodes", poll=0.2)
+    assert run.popen.returncode == 0, run.output[-3000:]
+    assert "tensorboard_dir:=" in run.output   # the agent's parameter, on its command line
+    curves = scalars(tb / "cartpole" / f"r_ac_beta0_lr{DEFAULTS['r_ac']['lr_actor']:g}_seed3")
+    assert [step for step, _ in curves["train/episode_return"]] == [1, 2, 3, 4, 5]
+    assert all(0.0 < value <= np.log(2) + 1e-6 for _, value in curves["metrics/entropy"])
+    assert len(curves["metrics/td_error_abs"]) == 5 and len(curves["metrics/critic_grad_norm"]) == 5

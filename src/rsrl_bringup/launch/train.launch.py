@@ -24,6 +24,7 @@ ARGUMENTS = {
     "max_episode_steps": ("200", "episode cap (paper: 200)"),
     "eval": ("false", "also start the evaluator node"),
     "checkpoint_dir": ("", "agent checkpoint directory (empty: none)"),
+    "tensorboard_dir": ("", "the agent's TensorBoard curves (empty: none)"),
     "namespace": ("", "namespace of the whole graph, e.g. /run1"),
     "one_process": ("false", "run the env and agent nodes in one process (rsrl_bringup env_agent)"),
 }
@@ -35,7 +36,7 @@ def _nodes(context):
                         episodes=int(value["episodes"]), seed=int(value["seed"]),
                         max_episode_steps=int(value["max_episode_steps"]),
                         evaluate=value["eval"].lower() in ("1", "true", "yes"),
-                        checkpoint_dir=value["checkpoint_dir"])
+                        checkpoint_dir=value["checkpoint_dir"], tensorboard_dir=value["tensorboard_dir"])
     if value["one_process"].lower() in ("1", "true", "yes"):
         graph = in_one_process(graph)
     actions = []

@@ -47,7 +47,7 @@ class NodeSpec:
 
 def train_graph(env: str = "CartPole", algorithm: str = "r_reinforce", beta: float = 0.0,
                 episodes: int = 500, seed: int = 0, max_episode_steps: int = 200,
-                evaluate: bool = False, checkpoint_dir: str = "") -> List[NodeSpec]:
+                evaluate: bool = False, checkpoint_dir: str = "", tensorboard_dir: str = "") -> List[NodeSpec]:
     """The training graph: env (lockstep, one environment) + agent (+ evaluator)."""
     graph = [
         NodeSpec("env", "rsrl_env_node", "env_node", "rsrl_env", {
@@ -58,6 +58,8 @@ def train_graph(env: str = "CartPole", algorithm: str = "r_reinforce", beta: flo
             "mode": "train", "max_episodes": int(episodes), "after_training": "exit",
             "checkpoint_dir": checkpoint_dir, "log_every": max(1, int(episodes) // 20)}),
     ]
+    if tensorboard_dir:   # the agent writes TensorBoard curves there (docs/training_metrics.md)
+        graph[1].parameters["tensorboard_dir"] = tensorboard_dir
     if evaluate:
         graph.append(NodeSpec("eval", "rsrl_eval_node", "eval_node", "rsrl_eval", {}))
     return graph
@@ -317,6 +319,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--eval", dest="evaluate", action=argparse.BooleanOptionalAction, default=False,
                         help="also start the evaluator node")
     parser.add_argument("--checkpoint-dir", default="", help="agent checkpoints (resume on restart)")
+    parser.add_argument("--tensorboard", metavar="DIR", default="",
+                        help="the agent writes TensorBoard curves of its training to DIR "
+                             "(`tensorboard --logdir DIR`; agent parameter tensorboard_dir)")
     parser.add_argument("--one-process", action="store_true",
                         help="run the env and agent nodes in one process (rsrl_bringup env_agent): the same "
                              "nodes and topics, a faster lockstep loop")
@@ -333,7 +338,8 @@ def main(args) -> int:
         raise SystemExit(f"--namespace {args.namespace!r}: expected an absolute ROS namespace such as /run1")
     graph = train_graph(env=args.env, algorithm=args.algorithm, beta=args.beta, episodes=args.episodes,
                         seed=args.seed, max_episode_steps=args.max_episode_steps,
-                        evaluate=args.evaluate, checkpoint_dir=args.checkpoint_dir)
+                        evaluate=args.evaluate, checkpoint_dir=args.checkpoint_dir,
+                        tensorboard_dir=os.path.abspath(args.tensorboard) if args.tensorboard else "")
     apply_overrides(graph, args.overrides)
     if args.one_process:
         graph = in_one_process(graph)
