@@ -18,11 +18,10 @@ NAMES = ("actor_loss", "critic_loss", "log_weight_min", "log_weight_max", "lr_ac
 
 def scalars(run_dir):
     """{tag: [(step, value), ...]} of one TensorBoard run directory, every point kept."""
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from rsrl_research.tensorboard_log import read_scalars
 
-    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
-    acc.Reload()
-    return {tag: [(e.step, e.value) for e in acc.Scalars(tag)] for tag in acc.Tags()["scalars"]}
+    [(_, tags)] = read_scalars(run_dir).items()   # the run directory itself is the run "."
+    return {tag: [(int(step), float(value)) for step, value in points] for tag, points in tags.items()}
 
 
 class FakeAgents:

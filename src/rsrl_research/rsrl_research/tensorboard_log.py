@@ -8,11 +8,14 @@ agent it gets one point (TensorBoard step = its training episode count): the mea
 length of those episodes and the metrics of the updates made in them (training_metrics.TrainingCurves).
 A resumed sweep (the same --out) continues each run from its checkpoint: TensorBoard drops the
 points the interrupted invocation wrote after it (purge_step).
+
+read_scalars(DIR) gives every run's curves back as arrays (tensorboard's own reader), for a
+diagnosis in a few lines of numpy (docs/training_metrics.md).
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -66,3 +69,19 @@ class SweepTensorBoard:
         for group in self.groups:
             group.close()
         self.groups.clear()
+
+
+def read_scalars(log_dir) -> Dict[str, Dict[str, np.ndarray]]:
+    """{run: {tag: float64 [n, 2] of (step, value)}} of every run under log_dir, every point kept
+    (tensorboard's EventMultiplexer, which `tensorboard --logdir` uses; purged points dropped)."""
+    from tensorboard.backend.event_processing.event_multiplexer import EventMultiplexer
+
+    multiplexer = EventMultiplexer(size_guidance={"scalars": 0, "tensors": 0})
+    multiplexer.AddRunsFromDirectory(str(log_dir))
+    multiplexer.Reload()
+    out: Dict[str, Dict[str, np.ndarray]] = {}
+    for run in sorted(multiplexer.Runs()):
+        acc = multiplexer.GetAccumulator(run)
+        out[run] = {tag: np.array([(e.step, e.value) for e in acc.Scalars(tag)], dtype=np.float64).reshape(-1, 2)
+                    for tag in acc.Tags()["scalars"]}
+    return out
