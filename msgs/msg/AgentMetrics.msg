@@ -36,14 +36,17 @@ uint32 seed
 
 # --- the update --------------------------------------------------------------------------
 # Actor (policy) loss, the surrogate whose gradient the update descends:
-# - r_reinforce:        -sum_t w_t log pi(a_t|s_t), w_t the exponential weights of Alg. 1
-#                       (in the log-domain scale the core uses; see log_weight_*);
+# - r_reinforce:        -sum_t gamma^t w(R_t) log pi(a_t|s_t), w(R) = (1/beta) e^{beta R} (Alg. 1;
+#                       weight_form centred: (e^{beta R} - 1)/beta);
 # - reinforce_baseline: -sum_t gamma^t (R_t - V(s_t)) log pi(a_t|s_t);
-# - r_ac:               -w_t log pi(a_t|s_t), w_t = phi_beta(delta_t) (Alg. 2).
+# - r_ac:               -gamma^t e^{beta v(s_t)} phi_beta(delta_t) log pi(a_t|s_t) (Alg. 2).
+# Where float64 cannot hold e^{beta R} the weights are scaled down by a common factor (the
+# log-domain shift of algorithms/weights.py), and so is the loss.
 float64 actor_loss
 
-# Critic loss: reinforce_baseline the mean squared error of V(s_t) to R_t [return^2];
-# r_ac the TD surrogate of Alg. 2's critic step; NaN for r_reinforce.
+# Critic loss: reinforce_baseline mean_t (V(s_t) - R_t)^2 [return^2]; r_ac
+# -gamma^t e^{2 beta v(s_t)} phi_beta(delta_t) v(s_t), Alg. 2's critic step as a loss; NaN for
+# r_reinforce.
 float64 critic_loss
 
 # Mean |TD error| over the update's steps [reward units]: r_ac |delta_t| =
@@ -60,10 +63,11 @@ float64 entropy
 float64 actor_grad_norm
 float64 critic_grad_norm
 
-# Range of the exponential weights of the update in the log domain: min and max over its
-# steps of log|w_t| (r_reinforce: w_t = gamma^t (1/beta) e^{beta R_t}, or its centred form;
-# r_ac: the per-step weight of the actor step). A wide range means a few steps dominate the
-# update. NaN where an algorithm has no such weights.
+# Range of the exponential weights of the update in the log domain, before any shift: min and
+# max of log|w| (r_reinforce: over the episode's steps, w_t = gamma^t w(R_t); r_ac: over the
+# step's actor and critic weights gamma^t e^{beta v(s_t)} phi_beta(delta_t) and
+# gamma^t e^{2 beta v(s_t)} phi_beta(delta_t)). A wide range means a few steps dominate the
+# update. NaN for reinforce_baseline (no exponential weights).
 float64 log_weight_min
 float64 log_weight_max
 
