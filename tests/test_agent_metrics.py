@@ -48,6 +48,7 @@ def test_metrics_topic_bag_replay_and_tensorboard(tmp_path):
     from test_training_metrics import scalars
 
     from rsrl_agent_node.algorithms import METRIC_NAMES
+    from rsrl_agent_node.training_metrics import SAMPLE_EVERY_STEP
     from rsrl_bringup import replay_metrics
     from rsrl_bringup.cli import main as rsrl
 
@@ -99,12 +100,16 @@ def test_metrics_topic_bag_replay_and_tensorboard(tmp_path):
     assert rsrl(["replay", str(bag), "-o", str(tmp_path / "replay.rrd")]) == 0
     assert (tmp_path / "replay.rrd").stat().st_size > 1000
 
-    # TensorBoard: a point per episode, its return and the mean |delta| of its updates
+    # TensorBoard: a point per episode, its return and the mean |delta| of its sampled updates
+    # (R-AC: every SAMPLE_EVERY_STEP-th), the same values as the topic's messages of those updates
     run = tb / "cartpole" / "r_ac_beta-0.001_lr0.002_seed5"
     curves = scalars(run)
     assert curves["train/episode_return"] == [(s.training_episodes, s.episode_return) for s in items]
-    np.testing.assert_allclose([v for _, v in curves["metrics/td_error_abs"]],
-                               [np.mean([m.td_error_abs for m in ms]) for ms in per_episode], rtol=1e-6)
+    sampled = [(s.training_episodes, [m.td_error_abs for m in ms if m.updates % SAMPLE_EVERY_STEP == 0])
+               for ms, s in zip(per_episode, items)]
+    expected = [(step, np.mean(tds)) for step, tds in sampled if tds]
+    assert [step for step, _ in curves["metrics/td_error_abs"]] == [step for step, _ in expected]
+    np.testing.assert_allclose([v for _, v in curves["metrics/td_error_abs"]], [v for _, v in expected], rtol=1e-6)
 
 
 def test_metrics_every_decimates_and_a_bad_value_is_refused(tmp_path):
@@ -156,5 +161,8 @@ def test_rsrl_launch_train_tensorboard_writes_the_agents_curves(tmp_path):
     assert "tensorboard_dir:=" in run.output   # the agent's parameter, on its command line
     curves = scalars(tb / "cartpole" / f"r_ac_beta0_lr{DEFAULTS['r_ac']['lr_actor']:g}_seed3")
     assert [step for step, _ in curves["train/episode_return"]] == [1, 2, 3, 4, 5]
+    # R-AC's metrics are sampled every 10th update: an episode without one has no metrics point
+    steps = [step for step, _ in curves["metrics/entropy"]]
+    assert len(steps) >= 3 and set(steps) <= {1, 2, 3, 4, 5}
     assert all(0.0 < value <= np.log(2) + 1e-6 for _, value in curves["metrics/entropy"])
-    assert len(curves["metrics/td_error_abs"]) == 5 and len(curves["metrics/critic_grad_norm"]) == 5
+    assert [step for step, _ in curves["metrics/critic_grad_norm"]] == steps

@@ -76,6 +76,17 @@ def test_curves_aggregate_the_updates_of_each_window_of_episodes():
         TrainingCurves(1, NAMES, every=0)
 
 
+def test_curves_read_only_the_sampled_updates():
+    agents = FakeAgents(1)
+    curves = TrainingCurves(1, NAMES, sample=3)
+    for loss in range(1, 8):   # updates 1..7: 3 and 6 are sampled
+        agents.update(0, actor_loss=float(loss))
+        curves.after_step(agents)
+    assert agents.reads == 2
+    [(_, _, point)] = curves.episodes_ended([0], [1.0], [7], [1])
+    assert point["metrics/actor_loss"] == (3.0 + 6.0) / 2
+
+
 def test_tensorboard_runs_hold_every_point(tmp_path):
     names = [run_name("r_ac", -0.001, 0.00025, 3), run_name("r_reinforce", 0.1, 0.01, 0)]
     assert names == ["r_ac_beta-0.001_lr0.00025_seed3", "r_reinforce_beta0.1_lr0.01_seed0"]

@@ -251,7 +251,7 @@ class AgentNode(Node):
         directory = self.get_parameter("tensorboard_dir").value
         if not directory:
             return None, None
-        from rsrl_agent_node.training_metrics import TensorBoardRuns, TrainingCurves, run_name
+        from rsrl_agent_node.training_metrics import TensorBoardRuns, TrainingCurves, run_name, sample_for
 
         name = f"{self.env_kind.lower()}/{run_name(self.algorithm, self.beta, self.lr_actor, self.seed)}"
         done = self.online.training_episodes   # resumed: TensorBoard drops the older points after it
@@ -261,7 +261,8 @@ class AgentNode(Node):
             raise SystemExit(f"cannot write TensorBoard files in tensorboard_dir {directory!r}: {e}") from None
         runs.add_text(0, "hyperparameters", ", ".join(f"{k} {v}" for k, v in self.agents.hyperparameters().items()))
         self.get_logger().info(f"TensorBoard curves in {runs.paths[0]}")
-        return TrainingCurves(1, self.algorithms.METRIC_NAMES, updates=self.agents.updates), runs
+        return TrainingCurves(1, self.algorithms.METRIC_NAMES, updates=self.agents.updates,
+                              sample=sample_for(self.agents)), runs
 
     def save_checkpoint(self, why: str) -> None:
         directory = self.get_parameter("checkpoint_dir").value

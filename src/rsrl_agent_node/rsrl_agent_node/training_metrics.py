@@ -12,9 +12,12 @@ other. TensorBoard gets one point per agent per `every` training episodes instea
                                           runs.write(k, step, scalars)
 
 A point holds `train/episode_return` and `train/episode_length` (the mean over the episodes of the
-window) and `metrics/<name>`: the mean over every update made in the window, except
+window) and `metrics/<name>`: the mean over the sampled updates of the window, except
 `log_weight_min` (the minimum), `log_weight_max` (the maximum) and the learning rates (the last
-value). Keys that do not apply to the algorithm (NaN) are left out. The x axis (TensorBoard's step)
+value). The sample is every `sample`-th update of an agent (its update count a multiple of it):
+the core computes the metrics when they are read, which costs about as much as a small update,
+so an algorithm that updates at every step (R-AC) is sampled every SAMPLE_EVERY_STEP updates and
+the REINFORCE family (an update per episode) at every update (sample_for()). Keys that do not apply to the algorithm (NaN) are left out. The x axis (TensorBoard's step)
 is the agent's training episode count, as EpisodeSummary.training_episodes counts it.
 
 TensorBoardRuns writes one run (a directory with an event file) per agent, named by run_name():
@@ -35,6 +38,12 @@ METRIC_PREFIX = "metrics/"
 MINIMUM = ("log_weight_min",)
 MAXIMUM = ("log_weight_max",)
 LAST = ("lr_actor", "lr_critic")
+SAMPLE_EVERY_STEP = 10   # updates between two reads for an algorithm that updates at every step
+
+
+def sample_for(agents) -> int:
+    """The sample of TrainingCurves for these agents: 1 for an update per episode, else SAMPLE_EVERY_STEP."""
+    return SAMPLE_EVERY_STEP if getattr(agents, "updates_every_step", False) else 1
 
 
 def run_name(algorithm: str, beta: float, lr_actor: float, seed: int) -> str:
@@ -45,11 +54,14 @@ def run_name(algorithm: str, beta: float, lr_actor: float, seed: int) -> str:
 class TrainingCurves:
     """Per-agent aggregates of the metrics of the updates made over windows of `every` episodes."""
 
-    def __init__(self, K: int, names: Sequence[str], every: int = 1, updates=None):
-        """updates: the agents' update counts now (resumed agents); default 0."""
+    def __init__(self, K: int, names: Sequence[str], every: int = 1, updates=None, sample: int = 1):
+        """updates: the agents' update counts now (resumed agents); default 0. sample: take in the
+        metrics of the updates whose count is a multiple of it."""
         if every < 1:
             raise ValueError(f"every must be >= 1 training episodes, got {every}")
-        self.K, self.names, self.every = int(K), tuple(names), int(every)
+        if sample < 1:
+            raise ValueError(f"sample must be >= 1 updates, got {sample}")
+        self.K, self.names, self.every, self.sample = int(K), tuple(names), int(every), int(sample)
         # agents.updates at the last after_step()
         self._seen = np.zeros(K, dtype=np.int64) if updates is None else np.array(updates, dtype=np.int64)
         # one row per metric name, one column per agent, so that a step is a few array operations
@@ -65,13 +77,13 @@ class TrainingCurves:
         self._episodes = np.zeros(K, dtype=np.int64)
 
     def after_step(self, agents) -> None:
-        """Take in the metrics of the agents that updated since the last call (reads agents.metrics
-        only if some did)."""
+        """Take in the metrics of the agents whose last update since the last call is a sampled one
+        (reads agents.metrics only if there is one)."""
         updates = np.asarray(agents.updates)
-        new = updates != self._seen
+        new = (updates != self._seen) & (updates % self.sample == 0)
+        self._seen = updates.copy()
         if not new.any():
             return
-        self._seen = updates.copy()
         metrics = agents.metrics
         value = np.stack([np.asarray(metrics[n], dtype=np.float64) for n in self.names])   # [names, K]
         fresh = new[None, :] & np.isfinite(value)

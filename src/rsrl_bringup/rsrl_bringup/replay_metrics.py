@@ -16,7 +16,7 @@ view() is the "training metrics" tab of the replay's layout (a grid of these plo
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -45,14 +45,18 @@ def read_metrics(bag: Path) -> Optional[Dict[str, np.ndarray]]:
     from mcap.reader import NonSeekingReader, make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    factory, decoders = DecoderFactory(), {}
+    factory = DecoderFactory()
+    decoders: Dict[int, Callable] = {}
     rows: List[Tuple[int, object]] = []
 
     def take(schema, channel, message) -> None:
         if schema is None or schema.name != SCHEMA:
             return
         if channel.id not in decoders:
-            decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+            decoder = factory.decoder_for(channel.message_encoding, schema)
+            if decoder is None:
+                raise ValueError(f"{bag}: no decoder for {SCHEMA} in {channel.message_encoding!r}")
+            decoders[channel.id] = decoder
         rows.append((message.log_time, decoders[channel.id](message.data)))
 
     with open(bag, "rb") as f:

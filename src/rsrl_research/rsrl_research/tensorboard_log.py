@@ -5,7 +5,8 @@
 Agent k of a group is the run DIR/<env>/<algorithm>_beta<beta>_lr<lr>_seed<seed> (the agent
 node's naming, rsrl_agent_node.training_metrics.run_name). Every `every` training episodes of an
 agent it gets one point (TensorBoard step = its training episode count): the mean return and
-length of those episodes and the metrics of the updates made in them (training_metrics.TrainingCurves).
+length of those episodes and the metrics of the updates made in them (training_metrics.TrainingCurves:
+R-AC's every tenth update, every update of the REINFORCE family).
 A resumed sweep (the same --out) continues each run from its checkpoint: TensorBoard drops the
 points the interrupted invocation wrote after it (purge_step).
 
@@ -25,7 +26,7 @@ DEFAULT_EVERY = 10   # episodes per point: tensorboard's writer costs ~150 us a 
 class GroupCurves:
     """The TensorBoard runs of one group's agents, fed by engine.train_group."""
 
-    def __init__(self, log_dir: Path, spec, counts: np.ndarray, updates: np.ndarray, every: int):
+    def __init__(self, log_dir: Path, spec, counts: np.ndarray, updates: np.ndarray, every: int, sample: int = 1):
         from rsrl_agent_node.algorithms import METRIC_NAMES
         from rsrl_agent_node.training_metrics import TensorBoardRuns, TrainingCurves, run_name
 
@@ -33,7 +34,7 @@ class GroupCurves:
         self.names = [f"{spec.env.lower()}/{run_name(spec.algorithm, r['beta'], r['lr'], r['seed'])}" for r in rows]
         resumed = bool(np.any(counts > 0))
         self.runs = TensorBoardRuns(log_dir, self.names, purge_steps=(counts + 1).tolist() if resumed else None)
-        self.curves = TrainingCurves(len(rows), METRIC_NAMES, every=every, updates=updates)
+        self.curves = TrainingCurves(len(rows), METRIC_NAMES, every=every, updates=updates, sample=sample)
         if not resumed:
             for k, r in enumerate(rows):
                 self.runs.add_text(k, "hyperparameters", f"group {spec.name}: " + ", ".join(
@@ -61,7 +62,10 @@ class SweepTensorBoard:
         self.groups: List[GroupCurves] = []
 
     def __call__(self, spec, counts, agents) -> Optional[GroupCurves]:
-        group = GroupCurves(self.log_dir, spec, np.asarray(counts), np.asarray(agents.updates), self.every)
+        from rsrl_agent_node.training_metrics import sample_for
+
+        group = GroupCurves(self.log_dir, spec, np.asarray(counts), np.asarray(agents.updates), self.every,
+                            sample_for(agents))
         self.groups.append(group)
         return group
 
