@@ -919,7 +919,8 @@ def _run(args: argparse.Namespace) -> int:
     risk_entities = log_risk(rec, rr, contents, table, risk_markdown(table, worst, first_frames),
                              trained_at, charts=not args.episode)
     from . import replay_metrics
-    metrics_tab, metrics_note = replay_metrics.replay(rec, rr, rrb, bag, table.algorithm)
+    metrics_tab, metrics_note = replay_metrics.replay(rec, rr, rrb, bag, table.algorithm, None if indexed or not drawn
+                                                      else np.unique(np.concatenate([t.log_times_ns for t in drawn])))
     print(metrics_note)
     rec.log("/info", rr.TextDocument(_info_markdown(bag, contents, tracks, drawn, n_frames, notes),
                                      media_type=rr.MediaType.MARKDOWN), static=True)

@@ -8,8 +8,9 @@ updates). This module reads them back and logs them as Rerun time series, one pl
   ``/metrics/lr/{actor,critic}``; a series that is NaN throughout (it does not apply to the
   algorithm, e.g. the critic of r_reinforce) is left out;
 * on the timelines ``update`` (AgentMetrics.updates), ``episode`` (AgentMetrics.episode, the env's
-  episode counter like the rest of the replay) and ``bag_time``; each series is one chunk
-  (``send_columns``), so a long run loads at once.
+  episode counter like the rest of the replay), ``bag_time`` and, when the replay draws steps,
+  ``frame`` (the last replayed EnvStep recorded before the message, as the learning curve does);
+  each series is one chunk (``send_columns``), so a long run loads at once.
 
 view() is the "training metrics" tab of the replay's layout (a grid of these plots over the whole run).
 """
@@ -88,11 +89,16 @@ def read_metrics(bag: Path) -> Optional[Dict[str, np.ndarray]]:
     return out
 
 
-def log_metrics(rec, rr, metrics: Dict[str, np.ndarray]) -> Dict[str, List[str]]:
-    """Log the series; returns plot title -> its entities (only series with a finite value)."""
+def log_metrics(rec, rr, metrics: Dict[str, np.ndarray], step_times_ns: Optional[np.ndarray] = None
+                ) -> Dict[str, List[str]]:
+    """Log the series; returns plot title -> its entities (only series with a finite value).
+    step_times_ns: the sorted log times of the replayed steps (frame i = the i-th)."""
     times = [rr.TimeColumn("update", sequence=metrics["updates"]),
              rr.TimeColumn("episode", sequence=metrics["episode"]),
              rr.TimeColumn("bag_time", timestamp=metrics["log_time_ns"].astype("datetime64[ns]"))]
+    if step_times_ns is not None and len(step_times_ns):
+        frames = np.maximum(np.searchsorted(step_times_ns, metrics["log_time_ns"], "right") - 1, 0)
+        times.append(rr.TimeColumn("frame", sequence=frames.astype(np.int64)))
     plots: Dict[str, List[str]] = {}
     for title, series in PLOTS.items():
         for leaf, field, name in series:
@@ -116,12 +122,12 @@ def view(rrb, plots: Dict[str, List[str]], algorithm: str = ""):
     return rrb.Grid(*views, grid_columns=2, name=f"training metrics{f' ({algorithm})' if algorithm else ''}")
 
 
-def replay(rec, rr, rrb, bag: Path, algorithm: str = ""):
+def replay(rec, rr, rrb, bag: Path, algorithm: str = "", step_times_ns: Optional[np.ndarray] = None):
     """The hook of `rsrl replay`: log the bag's metrics; returns the tab for the layout (None
     without metrics) and a one-line note."""
     metrics = read_metrics(bag)
     if metrics is None:
         return None, "no training metrics in the bag (agent/metrics: agent_node metrics_every > 0, recorded by the evaluator)"
-    plots = log_metrics(rec, rr, metrics)
+    plots = log_metrics(rec, rr, metrics, step_times_ns)
     return view(rrb, plots, algorithm), (f"{len(metrics['updates'])} training metrics messages "
                                          f"(updates {metrics['updates'][0]}-{metrics['updates'][-1]})")
