@@ -117,6 +117,8 @@ def view(rrb, plots: Dict[str, List[str]], algorithm: str = ""):
     whole = [rrb.VisibleTimeRange(t, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
              for t in ("update", "episode", "bag_time", "frame", "step")]
     views = [rrb.TimeSeriesView(name=title, origin=ORIGIN, contents=entities, time_ranges=whole,
+                                axis_x=rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                                             end=rrb.TimeRangeBoundary.infinite())),
                                 plot_legend=rrb.PlotLegend(visible=len(entities) > 1))
              for title, entities in plots.items()]
     return rrb.Grid(*views, grid_columns=2, name=f"training metrics{f' ({algorithm})' if algorithm else ''}")
