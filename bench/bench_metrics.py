@@ -149,13 +149,14 @@ def over_topics(algorithm: str, episodes: int, repeats: int, every: list[int], s
 
 
 def in_process(K: int, steps: int, sweep_every: int, seed: int = 0) -> dict:
-    """The sweep's loop for R-AC with K agents: plain, + TrainingCurves.after_step, + TensorBoard points."""
+    """The sweep's loop for R-AC with K agents: plain, + TrainingCurves.after_step (R-AC's metrics
+    read every 10th update, as `rsrl sweep --tensorboard` does), + TensorBoard points."""
     import numpy as np
     import torch
 
     from rsrl_agent_node.algorithms import METRIC_NAMES, make_agents
     from rsrl_agent_node.local_loop import step as loop_step
-    from rsrl_agent_node.training_metrics import TensorBoardRuns, TrainingCurves
+    from rsrl_agent_node.training_metrics import TensorBoardRuns, TrainingCurves, sample_for
     from rsrl_env_node.vector_env import make_vector_env
     torch.set_num_threads(1)
 
@@ -164,7 +165,7 @@ def in_process(K: int, steps: int, sweep_every: int, seed: int = 0) -> dict:
                              seed=list(range(seed, seed + K)), critic_hidden=64)
         env = make_vector_env("CartPole", K, 200, 0.5, "paper")
         obs = env.reset(seed=seed)
-        curves = TrainingCurves(K, METRIC_NAMES, every=sweep_every) if mode != "plain" else None
+        curves = TrainingCurves(K, METRIC_NAMES, every=sweep_every, sample=sample_for(agents)) if mode != "plain" else None
         runs = TensorBoardRuns(log_dir, [f"agent{k}" for k in range(K)]) if mode == "tensorboard" else None
         count = np.zeros(K, dtype=np.int64)
         t0 = time.process_time()
