@@ -161,7 +161,7 @@ class EvalNode(Node):
         self.get_logger().info(
             f"recording to {self.bag.path}; reports beside it (.json .csv .md); alphas "
             f"{list(self.alphas)}; subscribed to '{self.step_sub.topic_name}', "
-            f"'{self.action_sub.topic_name}', '{self.episode_sub.topic_name}'")
+            f"'{self.action_sub.topic_name}', '{self.episode_sub.topic_name}', '{self.metrics_sub.topic_name}'")
         if self.get_parameter("sweep_autostart").value:
             ok, message = self.start_sweep()
             if ok:
