@@ -145,8 +145,11 @@ class TensorBoardRuns:
     def write(self, k: int, step: int, scalars: Dict[str, float]) -> None:
         from tensorboard.compat.proto.summary_pb2 import Summary
 
+        writer = self.writers[k].file_writer   # SummaryWriter's own (None once closed)
+        if writer is None:
+            raise RuntimeError(f"the TensorBoard run {self.paths[k]} is closed")
         summary = Summary(value=[Summary.Value(tag=tag, simple_value=value) for tag, value in scalars.items()])
-        self.writers[k].file_writer.add_summary(summary, int(step))
+        writer.add_summary(summary, int(step))
 
     def add_text(self, k: int, tag: str, text: str) -> None:
         self.writers[k].add_text(tag, text, 0)
