@@ -56,6 +56,7 @@ def _random_value(rng: random.Random, kind: str, n: int):
         "string": lambda: rng.choice(["", "CartPole", "Acrobot", "ü-β ✓", "x" * rng.randint(0, 13)]),
         "sequence<uint32>": lambda: [rng.randint(0, U32) for _ in range(n)],
         "sequence<int32>": lambda: [rng.randint(-I32, I32 - 1) for _ in range(n)],
+        "sequence<uint64>": lambda: [rng.choice([0, 2**64 - 1, rng.randint(0, 2**64 - 1)]) for _ in range(n)],
         "sequence<double>": lambda: [real() for _ in range(n * rng.choice([1, 4, 6]))],
         "sequence<boolean>": lambda: [rng.random() < 0.5 for _ in range(n)],
         "sequence<string>": lambda: [rng.choice(["", "cart", "pole", "ü-β ✓", "x" * rng.randint(0, 9)])

@@ -354,3 +354,42 @@ def test_one_environment_fast_path_equals_the_vectorised_step(convention):
                 obs1 = one.reset(mask=done2[:1])
             obs2 = two.reset(mask=done2)
     assert ends >= 50   # many episodes, each at another length
+
+
+@pytest.mark.parametrize("kind", ["CartPole", "Acrobot"])
+def test_every_episode_is_gymnasium_reset_with_its_episode_seed(kind):
+    """seed_every_episode (the env node's mode): episode k of environment i is gymnasium's
+    reset(seed=episode_seed(seed + i, k)), steps included; a seeded reset restarts the streams;
+    an environment's episodes do not depend on how many episodes the others played."""
+    from rsrl_env_node.vector_env import episode_seed
+
+    vec = make_vector_env(kind, 3, 30, seed=40, seed_every_episode=True)
+    obs = vec.reset()
+    index = [0, 0, 0]
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(400):
+        for i in range(3):
+            assert int(vec.episode_seed[i]) == episode_seed(40 + i, index[i])
+        actions = rng.integers(0, vec.num_actions, 3)
+        first_steps = {}   # env at step 0 -> gymnasium's observation after its first step
+        for i in np.flatnonzero(vec.episode_steps == 0):
+            g = gym.make(GYM_IDS[kind])
+            np.testing.assert_array_equal(obs[i], g.reset(seed=int(vec.episode_seed[i]))[0])
+            first_steps[i] = g.step(int(actions[i]))[0]
+            checked += 1
+        obs, _, terminated, truncated = vec.step(actions)
+        for i, g_obs in first_steps.items():
+            np.testing.assert_array_equal(obs[i], g_obs)
+        done = terminated | truncated
+        if done.any():
+            obs = vec.reset(mask=done)
+            for i in np.flatnonzero(done):
+                index[i] += 1
+    assert checked > 20
+    vec.reset(seed=7, mask=np.array([False, True, False]))
+    assert int(vec.episode_seed[1]) == episode_seed(8, 0)
+    # one environment alone with the same stream seed plays the same episodes
+    alone = make_vector_env(kind, 1, 30, seed=41, seed_every_episode=True)
+    alone.reset()
+    assert int(alone.episode_seed[0]) == episode_seed(41, 0)

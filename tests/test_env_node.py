@@ -62,24 +62,46 @@ def test_seeded_episodes_over_dds_equal_the_core(tmp_path):
     across an episode boundary (next-step autoreset) and a truncation."""
     from rsrl_env_node.vector_env import make_vector_env
 
+    from rsrl_common.topics import JOINT_STATES, STREAM_QOS
+    from sensor_msgs.msg import JointState
+
     env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
         "-p", "seed:=123", "-p", "max_episode_steps:=40"])
+    joint_states = []
     try:
         with spinning_node("scripted_agent") as node:
+            node.create_subscription(JointState, JOINT_STATES, joint_states.append, STREAM_QOS)
             agent = ScriptedAgent(node, choose=_action_script)
             wait_for(lambda: any(k[0] >= 3 for k in agent.unique_steps()), 60,
                      "three finished episodes", process=env_proc)
     finally:
         env_proc.interrupt()
     received = agent.unique_steps()
+    # the env node's own sensor_msgs/JointState: cart position / pole angle, their rates, the force
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in joint_states}
+    paired = 0
+    for msg in received.values():
+        js = by_stamp.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        if js is None:
+            continue
+        obs = np.asarray(msg.observation)
+        assert list(js.name) == ["cart", "pole"] and js.header.frame_id == "CartPole"
+        np.testing.assert_allclose(js.position, obs[[0, 2]], rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(js.velocity, obs[[1, 3]], rtol=1e-6, atol=1e-7)
+        step = int(msg.step[0])
+        expected_force = 0.0 if step == 0 else [-10.0, 10.0][_action_script(int(msg.episode[0]), step - 1)]
+        assert list(js.effort) == [expected_force, 0.0]
+        paired += 1
+    assert paired > 30, f"only {paired} JointState messages match a step"
 
-    core = make_vector_env("CartPole", num_envs=1, max_episode_steps=40, seed=123)
+    core = make_vector_env("CartPole", num_envs=1, max_episode_steps=40, seed=123, seed_every_episode=True)
     obs = core.reset()
     episode, step = 0, 0
     checked = 0
     while episode < 3:
         msg = received[(episode, step)]
         np.testing.assert_array_equal(np.asarray(msg.observation), obs[0].astype(np.float64))
+        assert list(msg.episode_seed) == core.episode_seed.tolist()   # every message of the episode
         assert msg.observation_size == 4 and msg.header.frame_id == "CartPole"
         assert list(msg.pole_length) == [0.5]
         checked += 1
@@ -119,7 +141,7 @@ def test_stale_duplicate_future_and_invalid_actions_are_dropped_not_applied(tmp_
     steps = agent.unique_steps()
 
     from rsrl_env_node.vector_env import make_vector_env
-    core = make_vector_env("CartPole", seed=5)
+    core = make_vector_env("CartPole", seed=5, seed_every_episode=True)
     core.reset()
     core.step(np.array([0]))
     obs, *_ = core.step(np.array([1]))
@@ -215,9 +237,12 @@ def test_reset_service_with_seed_restarts_the_same_initial_state(tmp_path):
             wait_for(lambda: agent.unique_steps().get((1, 0)), 10, "episode 1", process=env_proc)
     finally:
         env_proc.interrupt()
-    assert responses[0].success and responses[0].episode == 1
+    assert responses[0].success and responses[0].episode == 1 and list(responses[0].episodes) == [1]
+    assert responses[0].run_id == agent.unique_steps()[(1, 0)].run_id != 0
     assert not responses[1].success and "seed" in responses[1].message
-    expected = make_vector_env("CartPole", seed=77).reset()[0]
+    from rsrl_env_node.vector_env import episode_seed
+    assert list(agent.unique_steps()[(1, 0)].episode_seed) == [episode_seed(77, 0)]
+    expected = make_vector_env("CartPole", seed=77, seed_every_episode=True).reset()[0]
     np.testing.assert_array_equal(np.asarray(agent.unique_steps()[(1, 0)].observation),
                                   expected.astype(np.float64))
 
@@ -241,7 +266,7 @@ def test_realtime_mode_advances_by_itself_holding_the_last_action(tmp_path):
     # (The first steps may go out before the subscription matches: realtime waits for nobody.)
     # (On a loaded machine the subscription may match only after episode 0: the core then
     # follows the env node through its resets, which continue the same seeded stream.)
-    core = make_vector_env("Acrobot", seed=3)
+    core = make_vector_env("Acrobot", seed=3, seed_every_episode=True)
     core.reset()
     compared, episode, t = 0, 0, 0
     while (episode, t) < max(steps):

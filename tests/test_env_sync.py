@@ -22,7 +22,7 @@ class PerEntryEval:
         self.syncs, self.episodes, self.counts = {}, {}, Counter()
         self.training_episodes = int(agents.episodes_completed[0])
 
-    def answer(self, env_id, e, t, obs, reward, terminated, truncated, pole_length):
+    def answer(self, env_id, e, t, obs, reward, terminated, truncated, pole_length, episode_seed):
         sync = self.syncs.setdefault(env_id, EnvSync())
         episode = self.episodes.setdefault(env_id, EpisodeAccumulator(GAMMA))
         kind, reason = sync.classify(e, t)
@@ -40,7 +40,7 @@ class PerEntryEval:
             record = episode.finish(env_id, e, terminated, self.training_episodes) if synced else None
             sync.answered(e, t, 0, done=True, synced=synced)
             return 0, record
-        action = self.frozen.act(env_id, obs)
+        action = self.frozen.act(env_id, obs, episode_seed, t)
         sync.answered(e, t, action, done=False, synced=synced)
         return action, None
 
@@ -94,11 +94,12 @@ def test_table_answers_as_the_per_entry_rules(seed):
         terminated = np.array([d and rng.random() < 0.6 for *_, d in entries])
         truncated = np.array([d for *_, d in entries]) & ~terminated
         pole = rng.uniform(0.2, 0.8, n)
+        seeds = np.array([1000 * i + e + 2**40 for i, e, *_ in entries], dtype=np.uint64)   # per episode
         step = StepArrays(np.array([x[0] for x in entries]), np.array([x[1] for x in entries]),
-                          np.array([x[2] for x in entries]), obs, reward, terminated, truncated, pole)
+                          np.array([x[2] for x in entries]), obs, reward, terminated, truncated, pole, seeds)
         actions, records = online.answer_step(step)
         expected = [reference.answer(i, e, t, obs[k], float(reward[k]), bool(terminated[k]), bool(truncated[k]),
-                                     float(pole[k])) for k, (i, e, t, _) in enumerate(entries)]
+                                     float(pole[k]), int(seeds[k])) for k, (i, e, t, _) in enumerate(entries)]
         assert actions.tolist() == [a for a, _ in expected], m
         assert records == [r for _, r in expected if r is not None], m
         records_seen += len(records)
@@ -108,7 +109,6 @@ def test_table_answers_as_the_per_entry_rules(seed):
             online.set_mode("eval")
             reference.desync()
     assert dict(online.counts) == dict(reference.counts)
-    assert online.frozen.copies == reference.frozen.copies
     # the stream must exercise what it claims to
     assert records_seen >= 100 and actions_seen == {0, 1}
     assert set(online.counts) == {"duplicate", "restart", "episode_jump", "old_episode", "future_episode",

@@ -40,6 +40,17 @@ bool[] terminated
 # terminal state: learning should bootstrap from this observation.
 bool[] truncated
 
+# Seed of each environment's current episode (the same in every message of the episode). The
+# episode's initial state is gymnasium's `reset(seed=episode_seed)`, so an episode is reproduced
+# from this number, its pole length and its actions (docs/reproducibility.md). Environment i
+# draws its episode seeds from a stream of stream seed `seed + i` (the env node's `seed`
+# parameter, or after an `env/reset` with `use_seed`, that request's `seed`): episode k after the
+# stream was seeded (k = 0 for the episode the seeding starts) gets
+# numpy SeedSequence(seed + i, spawn_key=(k,)).generate_state(1, uint64)[0] >> 1.
+# A policy that samples (the agent's frozen policy) seeds its sampler per episode from its own
+# seed and this one, so the episode's actions depend on those two numbers only.
+uint64[] episode_seed
+
 # Pole length in force for this episode [m]: CartPole's half pole length `length`
 # (nominal 0.5), Acrobot's first link LINK_LENGTH_1 (nominal 1.0).
 float64[] pole_length

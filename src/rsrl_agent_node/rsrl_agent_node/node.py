@@ -253,7 +253,7 @@ class AgentNode(Node):
             step = self.protocol.read_step(
                 msg["env_id"], msg["episode"], msg["step"], msg["observation_size"], msg["observation"],
                 msg["reward"], msg["terminated"], msg["truncated"], msg["pole_length"],
-                ENV_SPACES[self.env_kind][0])
+                ENV_SPACES[self.env_kind][0], episode_seed=msg["episode_seed"])
         except self.protocol.MalformedStep as e:
             self.malformed += 1
             self.get_logger().error(f"dropped a malformed env step ({e}); malformed so far: {self.malformed}",

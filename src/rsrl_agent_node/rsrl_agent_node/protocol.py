@@ -19,21 +19,22 @@ Protocol (per environment, lockstep):
   = env reset or restart) abandons the partial episode (core's abandon_episode: nothing is
   learnt from it), is counted by reason, and is still answered -- by a frozen copy of the
   policy, so the loop never deadlocks -- until the next step 0 resynchronises.
-In eval mode every environment is acted for by a frozen copy of the policy (one K = 1 copy per
-environment: the core's act() takes [K, D] for K agents, so N environments need N copies);
-only complete episodes (seen from step 0) are reported. The rules per entry live in env_sync.py;
+In eval mode every environment is acted for by the frozen policy (FrozenPolicy), which samples
+each episode from its own stream, episode_stream(agent seed, EnvStep.episode_seed): an eval
+episode's actions depend on the two seeds only (docs/reproducibility.md). Only complete episodes
+(seen from step 0) are reported. The rules per entry live in env_sync.py;
 eval mode applies them to all the environments of a message at once (env_sync.EnvSyncTable).
 """
 from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
 from .algorithms.policy import NumpyMLP
-from .algorithms.rng import choose_actions, mixed_seeds, uniform_block
+from .algorithms.rng import choose_actions, mixed_seeds, splitmix64, uniform_block
 from .env_sync import DUPLICATE_KIND, NEXT, REASONS, RESTART, START, EnvSync, EnvSyncTable, RowMap, RowSync
 from .episode_stats import EpisodeAccumulator, EpisodeRecord
 
@@ -55,6 +56,7 @@ class Entry:
     terminated: bool
     truncated: bool
     pole_length: float
+    episode_seed: int = 0     # EnvStep.episode_seed
 
     @property
     def done(self) -> bool:
@@ -72,24 +74,33 @@ class StepArrays:
     terminated: np.ndarray    # bool [n]
     truncated: np.ndarray     # bool [n]
     pole_length: np.ndarray   # float64 [n]
+    episode_seed: Optional[np.ndarray] = None   # uint64 [n] (None: 0 for every entry)
+
+    def __post_init__(self) -> None:
+        if self.episode_seed is None:
+            object.__setattr__(self, "episode_seed", np.zeros(len(self.env_id), dtype=np.uint64))
 
     def __len__(self) -> int:
         return len(self.env_id)
 
     def entries(self) -> List[Entry]:
+        seeds = self.episode_seed
+        assert seeds is not None
         return [Entry(int(self.env_id[i]), int(self.episode[i]), int(self.step[i]), self.observation[i],
                       float(self.reward[i]), bool(self.terminated[i]), bool(self.truncated[i]),
-                      float(self.pole_length[i])) for i in range(len(self.env_id))]
+                      float(self.pole_length[i]), int(seeds[i])) for i in range(len(self.env_id))]
 
 
 def read_step(env_id, episode, step, observation_size, observation, reward, terminated, truncated,
-              pole_length, expected_observation_size: int) -> StepArrays:
+              pole_length, expected_observation_size: int, episode_seed=None) -> StepArrays:
     """Check one EnvStep's arrays and return them as StepArrays; MalformedStep says what is wrong."""
     n = len(env_id)
     if n == 0:
         raise MalformedStep("no environments in the message")
     lengths = {"episode": len(episode), "step": len(step), "reward": len(reward),
                "terminated": len(terminated), "truncated": len(truncated), "pole_length": len(pole_length)}
+    if episode_seed is not None:
+        lengths["episode_seed"] = len(episode_seed)
     bad = {k: v for k, v in lengths.items() if v != n}
     if bad:
         raise MalformedStep(f"arrays of different lengths: env_id {n}, " +
@@ -108,45 +119,66 @@ def read_step(env_id, episode, step, observation_size, observation, reward, term
         raise MalformedStep("an env_id appears twice")
     return StepArrays(ids, np.asarray(episode, dtype=np.int64), np.asarray(step, dtype=np.int64),
                       obs.reshape(n, expected_observation_size), rew, np.asarray(terminated, dtype=bool),
-                      np.asarray(truncated, dtype=bool), np.asarray(pole_length, dtype=np.float64))
+                      np.asarray(truncated, dtype=bool), np.asarray(pole_length, dtype=np.float64),
+                      None if episode_seed is None else np.asarray(episode_seed, dtype=np.uint64))
 
 
 UNIFORM_BLOCK = 64
+_EPISODE_STREAM_TAG = np.uint64(0x45504953)   # "EPIS": an episode stream is never an agent's training stream
+
+
+def episode_stream(agent_seed, episode_seed) -> np.ndarray:
+    """The key of the sampling stream a policy with seed `agent_seed` uses in the episode whose
+    seed is `episode_seed` (EnvStep.episode_seed): uint64, one per episode seed given.
+
+    The rule every policy node follows in evaluation (docs/reproducibility.md): the action at
+    step t of an episode uses uniform number t of this stream, uniform_block(key, t) (the
+    project's counter-based numbers, rsrl_agent_node.algorithms.rng), so an episode's actions
+    depend on (agent seed, episode seed) and its observations only -- not on how many episodes
+    ran before, nor on timing. A node whose sampler cannot take uniforms (a torch distribution)
+    seeds its generator with int(key) at the episode's step 0 instead.
+    """
+    seeds = np.atleast_1d(np.asarray(episode_seed, dtype=np.uint64))
+    agent = mixed_seeds(np.array([int(agent_seed)], dtype=np.int64))[0]
+    return splitmix64((agent ^ _EPISODE_STREAM_TAG) ^ splitmix64(seeds))
+
+
+def episode_uniforms(keys: np.ndarray, steps) -> np.ndarray:
+    """Uniform number `steps[i]` of episode stream `keys[i]` (float64 [n]): what step t samples with."""
+    return uniform_block(np.asarray(keys, dtype=np.uint64), np.asarray(steps, dtype=np.int64), 1)[:, 0]
 
 
 class FrozenPolicy:
-    """Frozen copies of the agent, one per environment, refreshed when the agent learnt.
+    """The agent's policy frozen, acting for any number of environments, seeded per episode.
 
-    Environment i acts as a K = 1 copy of the agent whose seed is seed + i would (the core's
-    act() with train off): the copy's weights are the agent's at the time, its sampling stream
-    starts at the agent's draw counter then and advances by one per action (greedy too).
-    A copy is only its draw counter here (one row per environment); the weights are one numpy
-    copy of the agent's actor (policy.NumpyMLP), evaluated once for all environments of a message.
-    Its probabilities equal the core's torch ones to 1e-12 and the draws are the same numbers, so
-    the actions are the core's unless a probability lies within ~1e-15 of its uniform draw
-    (tests/test_frozen_policy.py). Whoever makes the agent learn calls invalidate() afterwards
-    (OnlineAgent does, after every observe() that updated or ended an episode); the copies are
-    then rebuilt if the agent's update or episode count changed.
+    The weights are one numpy copy of the agent's actor (policy.NumpyMLP), evaluated once for all
+    environments of a message, refreshed when the agent learnt (whoever makes it learn calls
+    invalidate(); OnlineAgent does after every observe() that updated or ended an episode). Its
+    probabilities equal the core's torch ones to 1e-12 (tests/test_frozen_policy.py).
+    Sampling: the action at step t of the episode with seed `episode_seed` uses uniform number t
+    of episode_stream(agent seed, episode_seed) -- the same action for the same (episode seed,
+    step, observation) whatever ran before, which is what makes an evaluation independent of
+    timing. Greedy takes the most probable action. Each environment's row keeps the stream of
+    its current episode with UNIFORM_BLOCK numbers drawn ahead (draw t is a pure function of
+    (key, t), so drawing ahead changes no number).
     """
 
     def __init__(self, agents, greedy: bool = False):
         self.agents = agents
         self.greedy = bool(greedy)
         self._version: Optional[Tuple[int, int]] = None   # None: check whether the agent learnt (invalidate)
-        self._checked: Optional[Tuple[int, int]] = None   # the (updates, episodes) the copies belong to
+        self._checked: Optional[Tuple[int, int]] = None   # the (updates, episodes) the copy belongs to
         self._policy: Optional[NumpyMLP] = None           # the agent's actor at this version
         self._rows = RowMap()
-        self._ids = np.zeros(0, dtype=np.int64)          # per row: env id,
-        self._has_copy = np.zeros(0, dtype=bool)          # a copy at this version,
-        self._counter = np.zeros(0, dtype=np.int64)       # its draw counter,
-        self._mixed = np.zeros(0, dtype=np.uint64)        # its stream (seed + env id),
+        self._seed = np.zeros(0, dtype=np.uint64)         # per row: the episode seed of its stream,
+        self._has_stream = np.zeros(0, dtype=bool)        # whether it has one yet,
+        self._key = np.zeros(0, dtype=np.uint64)          # the stream's key,
         self._first = np.zeros(0, dtype=np.int64)         # and its pre-drawn block: draws
         self._block = np.zeros((0, UNIFORM_BLOCK))        # first .. first + UNIFORM_BLOCK - 1
 
     @property
-    def copies(self) -> Dict[int, int]:
-        """env_id -> draw counter of its copy, for the environments with a copy at this version."""
-        return {int(i): int(c) for i, c, has in zip(self._ids, self._counter, self._has_copy) if has}
+    def agent_seed(self) -> int:
+        return int(self.agents.seed[0])
 
     def invalidate(self) -> None:
         """The agent may have learnt (an update or an episode end): check at the next action."""
@@ -156,7 +188,6 @@ class FrozenPolicy:
         if self._version is None:   # something may have been learnt since the last check
             version = (int(self.agents.updates_done.sum()), int(self.agents.episodes_completed.sum()))
             if version != self._checked or self._policy is None:
-                self._has_copy[:] = False
                 self._checked = version
                 self._policy = self.agents.actor.numpy_copy(0)
             self._version = version
@@ -166,47 +197,46 @@ class FrozenPolicy:
     def set_greedy(self, greedy: bool) -> None:
         self.greedy = bool(greedy)
 
-    def act(self, env_id: int, observation: np.ndarray) -> int:
-        return int(self.act_many([env_id], np.asarray(observation)[None])[0])
+    def act(self, env_id: int, observation: np.ndarray, episode_seed: int = 0, step: int = 0) -> int:
+        return int(self.act_many([env_id], np.asarray(observation)[None], [episode_seed], [step])[0])
 
-    def act_many(self, env_ids, observations: np.ndarray) -> np.ndarray:
-        """Actions (int64 [n]) for distinct environments env_ids (ints) at observations [n, D]."""
+    def act_many(self, env_ids, observations: np.ndarray, episode_seeds=None, steps=None) -> np.ndarray:
+        """Actions (int64 [n]) for distinct environments env_ids at observations [n, D], at
+        `steps` [n] of the episodes seeded `episode_seeds` [n] (default: seed 0, step 0)."""
         policy = self._refresh()
         n = len(env_ids)
         p = policy.probs(np.asarray(observations, dtype=np.float64).reshape(n, -1))
-        return choose_actions(p, self._uniforms(env_ids), greedy=self.greedy)
+        seeds = np.zeros(n, dtype=np.uint64) if episode_seeds is None else np.asarray(episode_seeds, dtype=np.uint64)
+        at = np.zeros(n, dtype=np.int64) if steps is None else np.asarray(steps, dtype=np.int64)
+        return choose_actions(p, self._uniforms(env_ids, seeds, at), greedy=self.greedy)
 
-    def _uniforms(self, env_ids) -> np.ndarray:
-        """The next draw of each environment's copy (drawn UNIFORM_BLOCK at a time: draw i is a
-        pure function of (seed, i), so drawing ahead changes no number)."""
+    def _uniforms(self, env_ids, seeds: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Uniform number steps[i] of the episode stream of seeds[i], from each row's block."""
         rows = self._rows.rows(env_ids)
-        if len(self._rows) > len(self._ids):
-            self._add_rows(np.asarray(env_ids, dtype=np.int64))
-        fresh = ~self._has_copy[rows]
-        if fresh.any():   # a new copy starts at the agent's draw counter
-            self._counter[rows[fresh]] = int(self.agents.rng_counter[0])
-            self._has_copy[rows[fresh]] = True
-        counter = self._counter[rows]
-        offset = counter - self._first[rows]
+        if len(self._rows) > len(self._seed):
+            self._grow(len(self._rows))
+        other = ~self._has_stream[rows] | (self._seed[rows] != seeds)
+        if other.any():   # a new episode in these rows: its stream, nothing drawn yet
+            changed = rows[other]
+            self._seed[changed], self._has_stream[changed] = seeds[other], True
+            self._key[changed] = episode_stream(self.agent_seed, seeds[other])
+            self._first[changed] = -UNIFORM_BLOCK
+        offset = steps - self._first[rows]
         outside = (offset < 0) | (offset >= UNIFORM_BLOCK)
         if outside.any():
             refill = rows[outside]
-            self._block[refill] = uniform_block(self._mixed[refill], counter[outside], UNIFORM_BLOCK)
-            self._first[refill] = counter[outside]
+            self._block[refill] = uniform_block(self._key[refill], steps[outside], UNIFORM_BLOCK)
+            self._first[refill] = steps[outside]
             offset[outside] = 0
-        self._counter[rows] = counter + 1
         return self._block[rows, offset]
 
-    def _add_rows(self, env_ids: np.ndarray) -> None:
-        new = [i for i in dict.fromkeys(env_ids.tolist()) if self._rows.row_of[i] >= len(self._ids)]
-        ids = np.array(new, dtype=np.int64)
-        self._ids = np.concatenate([self._ids, ids])
-        self._has_copy = np.concatenate([self._has_copy, np.zeros(len(ids), dtype=bool)])
-        self._counter = np.concatenate([self._counter, np.zeros(len(ids), dtype=np.int64)])
-        # environment i samples from its own counter-based stream (seed + i), weights unchanged
-        self._mixed = np.concatenate([self._mixed, mixed_seeds(int(self.agents.seed[0]) + ids)])
-        self._first = np.concatenate([self._first, np.full(len(ids), -UNIFORM_BLOCK, dtype=np.int64)])
-        self._block = np.concatenate([self._block, np.zeros((len(ids), UNIFORM_BLOCK))])
+    def _grow(self, size: int) -> None:
+        extra = size - len(self._seed)
+        self._seed = np.concatenate([self._seed, np.zeros(extra, dtype=np.uint64)])
+        self._has_stream = np.concatenate([self._has_stream, np.zeros(extra, dtype=bool)])
+        self._key = np.concatenate([self._key, np.zeros(extra, dtype=np.uint64)])
+        self._first = np.concatenate([self._first, np.full(extra, -UNIFORM_BLOCK, dtype=np.int64)])
+        self._block = np.concatenate([self._block, np.zeros((extra, UNIFORM_BLOCK))])
 
 
 class OnlineAgent:
@@ -251,7 +281,8 @@ class OnlineAgent:
         actions, records = self._answer_eval(StepArrays(
             np.array([entry.env_id]), np.array([entry.episode]), np.array([entry.step]),
             np.asarray(entry.observation, dtype=np.float64)[None], np.array([entry.reward]),
-            np.array([entry.terminated]), np.array([entry.truncated]), np.array([entry.pole_length])))
+            np.array([entry.terminated]), np.array([entry.truncated]), np.array([entry.pole_length]),
+            np.array([entry.episode_seed], dtype=np.uint64)))
         return int(actions[0]), (records[0] if records else None)
 
     def answer_step(self, step: StepArrays) -> Tuple[np.ndarray, List[EpisodeRecord]]:
@@ -298,7 +329,7 @@ class OnlineAgent:
         # unexpected: never learn from the partial episode; keep the loop going frozen
         assert reason is not None   # classify() names the reason of every unexpected entry
         self.abandon(reason)
-        action = 0 if x.done else self.frozen.act(x.env_id, x.observation)
+        action = 0 if x.done else self.frozen.act(x.env_id, x.observation, x.episode_seed, x.step)
         sync.answered(x.episode, x.step, action, done=x.done, synced=False)
         return action, None
 
@@ -324,12 +355,15 @@ class OnlineAgent:
         done = (x.terminated | x.truncated) & ~duplicate
         acting = ~duplicate & ~done
         if acting.all():   # the usual message: every environment acts
-            actions = self.frozen.act_many(x.env_id, x.observation)
+            actions = self.frozen.act_many(x.env_id, x.observation, x.episode_seed, x.step)
             self.steps += len(actions)
         else:
             actions = np.where(duplicate, table.last_action[rows], 0)
             if acting.any():
-                actions[acting] = self.frozen.act_many(x.env_id[acting], x.observation[acting])
+                seeds = x.episode_seed
+                assert seeds is not None
+                actions[acting] = self.frozen.act_many(x.env_id[acting], x.observation[acting],
+                                                       seeds[acting], x.step[acting])
                 self.steps += int(acting.sum())
         records = self._eval_records(x, np.flatnonzero(done & synced), rows)   # episodes seen from step 0
         if reason is None:   # no duplicates among them: every entry is answered
@@ -358,7 +392,7 @@ class OnlineAgent:
         if x.terminated[0] or x.truncated[0]:
             sync.answered(e, t, 0, done=True, synced=synced)
             return np.zeros(1, dtype=np.int64), (self._eval_records(x, [0], [row]) if synced else [])
-        actions = self.frozen.act_many(x.env_id, x.observation)
+        actions = self.frozen.act_many(x.env_id, x.observation, x.episode_seed, x.step)
         self.steps += 1
         sync.answered(e, t, int(actions[0]), done=False, synced=synced)
         return actions, []

@@ -10,6 +10,7 @@ ACTION = "agent/action"            # rsrl_msgs/msg/Action, agent -> env, evaluat
 EPISODE_SUMMARY = "agent/episode"  # rsrl_msgs/msg/EpisodeSummary, agent -> evaluator
 RISK_REPORT = "eval/risk_report"   # rsrl_msgs/msg/RiskReport, evaluator -> anyone
 RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
+JOINT_STATES = "joint_states"      # sensor_msgs/msg/JointState, env -> anyone (the ROS convention)
 
 # What subscribers use: reliable, keep-last 1000. A KEEP_LAST reader acknowledges a sample when
 # DDS delivers it to its queue, so a reader that falls behind (a live view, a test's listener)

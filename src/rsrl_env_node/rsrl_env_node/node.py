@@ -1,7 +1,10 @@
 """env_node: CartPole or Acrobot over topics (a thin rclpy adapter around vector_env).
 
-Publishes `env/step` (rsrl_msgs/EnvStep) after every reset and step, subscribes to
-`agent/action` (rsrl_msgs/Action), serves `env/reset` (rsrl_msgs/Reset). Steps and actions are
+Publishes `env/step` (rsrl_msgs/EnvStep) after every reset and step, and the state as
+sensor_msgs/JointState on `joint_states` (joint_states.py; `publish_joint_states:=false` turns it
+off), subscribes to `agent/action` (rsrl_msgs/Action), serves `env/reset` (rsrl_msgs/Reset).
+Every episode is seeded from the environment's seed stream and carries its seed
+(EnvStep.episode_seed; vector_env's seed_every_episode, docs/reproducibility.md). Steps and actions are
 published and taken as their CDR bytes (rsrl_common.cdr), which is faster than rclpy's message
 objects; on the wire they are the same messages.
 
@@ -27,14 +30,15 @@ from collections import Counter
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
 from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.run_id import new_run_id, run_id_text
-from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
-from rsrl_env_node import lockstep
+from rsrl_common.topics import ACTION, ENV_STEP, JOINT_STATES, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
+from rsrl_env_node import joint_states, lockstep
 from rsrl_env_node.vector_env import (
     DEFAULT_MAX_EPISODE_STEPS,
     LENGTH_CONVENTIONS,
@@ -57,7 +61,8 @@ class EnvNode(Node):
             self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps,
             pole_length=self.get_parameter("pole_length").value,
             length_convention=self.get_parameter("length_convention").value,
-            seed=self.seed, length_range=self._length_range(self.get_parameter("pole_length_range").value))
+            seed=self.seed, length_range=self._length_range(self.get_parameter("pole_length_range").value),
+            seed_every_episode=True)
         n = self.num_envs
         # Episode counters restart at 0 with every start of the node: the run id tells runs apart.
         self.run_id = new_run_id()
@@ -83,9 +88,14 @@ class EnvNode(Node):
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_PUBLISH_QOS)
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS, raw=True)
         self.create_service(Reset, RESET_SERVICE, self.on_reset_request)
+        self.joint_publisher = None
+        if self.get_parameter("publish_joint_states").value:   # also as CDR bytes (cdr.py)
+            self.joint_codec = MessageCodec(JointState)
+            self.joint_fields = {"header.frame_id": self.kind, "name": joint_states.joint_names(self.kind, n)}
+            self.joint_publisher = self.create_publisher(JointState, JOINT_STATES, STREAM_PUBLISH_QOS)
 
         self.observation[:] = self.env.reset()
-        self.publish_step()
+        self.publish_step(new_state=True)
         self.timer = None
         self._start_timer()
         self.get_logger().info(
@@ -118,7 +128,8 @@ class EnvNode(Node):
             constraints=f"low <= high within [{low}, {high}] m, or [0, 0]; integers are taken as metres"),
             check=self._check_length_range)
         self.seed = declare(self, "seed", 0, describe(
-            "Seed of the environments' reset streams (environment i uses seed + i, as gymnasium).",
+            "Seed of the environments' episode seed streams (environment i's stream is seed + i; "
+            "each episode's initial state is gymnasium's reset(seed=EnvStep.episode_seed)).",
             read_only=True, int_range=(0, 2**31 - 1)))
         self.max_episode_steps = declare(self, "max_episode_steps", DEFAULT_MAX_EPISODE_STEPS, describe(
             "Steps after which an episode is truncated (gymnasium's default 500; 200 for the paper's "
@@ -132,6 +143,10 @@ class EnvNode(Node):
         declare(self, "rate_hz", spec.physical_rate_hz, describe(
             "realtime mode: steps per second (default: the physics' own rate, CartPole 50, Acrobot 5).",
             float_range=(0.1, 10_000.0)))
+        declare(self, "publish_joint_states", True, describe(
+            "Publish the state as sensor_msgs/JointState on 'joint_states' after every reset and "
+            "step (joint names, units: rsrl_env_node/joint_states.py); false: EnvStep only.",
+            read_only=True))
         declare(self, "resend_period", 1.0, describe(
             "lockstep mode: seconds without an answer after which the current step message is "
             "published again.", float_range=(0.05, 60.0)))
@@ -206,17 +221,28 @@ class EnvNode(Node):
             self.terminated[ending] = self.truncated[ending] = False
         self.steps_taken += 1
         self.answered[:] = False
-        self.publish_step()
+        self.publish_step(new_state=True)
 
-    def publish_step(self):
+    def publish_step(self, new_state: bool = False):
+        """Publish the current step (again, for a resend); with new_state also its JointState."""
         fields = self.step_fields
-        fields["header.stamp.sec"], fields["header.stamp.nanosec"] = time_fields(self.get_clock())
+        fields["header.stamp.sec"], fields["header.stamp.nanosec"] = stamp = time_fields(self.get_clock())
         fields["episode"], fields["step"] = self.episode, self.env.episode_steps
         fields["observation"], fields["reward"] = self.observation.reshape(-1), self.reward
         fields["terminated"], fields["truncated"] = self.terminated, self.truncated
+        fields["episode_seed"] = self.env.episode_seed
         fields["pole_length"] = self.env.pole_length
         self.step_publisher.publish(self.step_codec.encode(fields))
         self.last_publish = time.monotonic()
+        if new_state and self.joint_publisher is not None:
+            self.publish_joint_states(stamp)
+
+    def publish_joint_states(self, stamp):
+        fields = self.joint_fields
+        fields["header.stamp.sec"], fields["header.stamp.nanosec"] = stamp
+        fields["position"], fields["velocity"], fields["effort"] = joint_states.joint_arrays(
+            self.kind, self.env.state, self.action, self.env.episode_steps == 0)
+        self.joint_publisher.publish(self.joint_codec.encode(fields))
 
     def resend(self):
         """lockstep: publish the current step again if it has gone unanswered for resend_period."""
@@ -270,9 +296,11 @@ class EnvNode(Node):
         self.reward[:] = 0.0
         self.terminated[:] = self.truncated[:] = False
         self.answered[:] = False
-        self.publish_step()
+        self.publish_step(new_state=True)
         response.success = True
         response.episode = int(self.episode[0])
+        response.episodes = self.episode.astype(np.uint32).tolist()
+        response.run_id = self.run_id
         response.message = f"reset {self.num_envs} environment(s)" + (
             f" with seed {request.seed}" if request.use_seed else "")
         self.get_logger().info(response.message)

@@ -9,6 +9,14 @@ TimeLimit wrapper):
   ``truncated = episode_steps >= max_episode_steps`` (TimeLimit; both can be True together).
 There is no autoreset: reset the finished environments with ``reset(mask=done)``.
 
+Per-episode seeds (``seed_every_episode=True``, what the env node runs): instead of one stream
+per environment that every reset continues, environment i draws a seed for each episode from a
+seed stream (:func:`episode_seed`, stream seed ``seed + i``) and its initial state is
+gymnasium's ``reset(seed=episode_seed)``. ``episode_seed`` [N] holds each current episode's seed.
+So an episode is a function of its seed and its pole length alone, however many episodes ran
+before it in another environment or were abandoned; ``reset(seed=s)`` restarts the streams (the
+episode it starts is episode 0 of stream ``s + i``). docs/reproducibility.md states the rule.
+
 Pole length: ``set_pole_length`` only records a pending value; it takes effect at that
 environment's next reset, never mid-episode. Optional per-episode randomisation draws the length
 uniformly from a range at each reset from a separate per-environment RNG, so the
@@ -68,6 +76,18 @@ def _checked_length(kind, value):
     return float(value)
 
 
+EPISODE_SEED_BITS = 63   # episode seeds fit an int64 (and EnvStep's uint64)
+
+
+def episode_seed(stream_seed: int, index: int) -> int:
+    """Seed of episode ``index`` (0, 1, ...) of the seed stream ``stream_seed``: numpy's way of
+    deriving independent child streams (SeedSequence spawn keys), 63 bits."""
+    if not (isinstance(stream_seed, numbers.Integral) and stream_seed >= 0):
+        raise ValueError(f"seed must be a non-negative integer, got {stream_seed!r}")
+    state = np.random.SeedSequence(int(stream_seed), spawn_key=(int(index),)).generate_state(1, np.uint64)
+    return int(state[0]) >> (64 - EPISODE_SEED_BITS)
+
+
 def _np_random(seed):
     """gymnasium.utils.seeding.np_random without importing gymnasium: (Generator, entropy)."""
     if seed is not None and not (isinstance(seed, numbers.Integral) and seed >= 0):
@@ -88,6 +108,7 @@ class VectorEnv:
         length_convention="consistent",
         seed=None,
         length_range=None,
+        seed_every_episode=False,
     ):
         self.kind = kind
         self._m = _model(kind)
@@ -120,8 +141,16 @@ class VectorEnv:
         self._was_reset = np.zeros(n, dtype=bool)
         self._rngs = [None] * n  # gymnasium-equivalent reset streams, created lazily if unseeded
         self._length_rngs = [None] * n
+        self.seed_every_episode = bool(seed_every_episode)
+        # seed_every_episode: each environment's seed stream and the index of its next episode
+        self._stream_seed = np.full(n, -1, dtype=np.int64)
+        self._stream_index = np.zeros(n, dtype=np.int64)
+        self._episode_seed = np.zeros(n, dtype=np.uint64)
         if seed is not None:
-            self._seed(seed, range(n))
+            if self.seed_every_episode:
+                self._stream_seed[:] = int(seed) + np.arange(n)
+            else:
+                self._seed(seed, range(n))
 
     # --- pole length --------------------------------------------------------------------------
     @property
@@ -156,9 +185,30 @@ class VectorEnv:
         self._length_range = (low, high)
 
     # --- episodes -----------------------------------------------------------------------------
+    @property
+    def episode_seed(self):
+        """seed_every_episode: the seed of each environment's current episode [N] (uint64, a copy)."""
+        return self._episode_seed.copy()
+
     def _seed(self, seed, ids):
         for i in ids:
             self._rngs[i], entropy = _np_random(seed + i)
+            self._length_rngs[i] = np.random.default_rng([_LENGTH_RNG_TAG, entropy])
+
+    def _seed_episodes(self, seed, ids):
+        """seed_every_episode: the next episode's seed from each environment's stream, and its
+        reset stream (and length draw) seeded with it, as gymnasium's reset(seed=episode_seed)."""
+        if seed is not None:
+            self._stream_seed[ids] = int(seed) + ids
+            self._stream_index[ids] = 0
+        for i in ids:
+            if self._stream_seed[i] < 0:   # never seeded: a stream from fresh OS entropy
+                self._stream_seed[i] = int(np.random.SeedSequence().generate_state(1, np.uint64)[0] >> 2)
+                self._stream_index[i] = 0
+            value = episode_seed(int(self._stream_seed[i]), int(self._stream_index[i]))
+            self._stream_index[i] += 1
+            self._episode_seed[i] = value
+            self._rngs[i], entropy = _np_random(value)
             self._length_rngs[i] = np.random.default_rng([_LENGTH_RNG_TAG, entropy])
 
     def reset(self, seed=None, mask=None):
@@ -166,9 +216,12 @@ class VectorEnv:
 
         With ``seed``, environment i is reseeded with ``seed + i`` first (gymnasium's vector
         convention); without, its stream continues. Rows not reset keep their last observation.
+        With seed_every_episode, ``seed`` restarts the seed streams instead (module docstring).
         """
         ids = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
-        if seed is not None:
+        if self.seed_every_episode:
+            self._seed_episodes(seed, ids)
+        elif seed is not None:
             self._seed(seed, ids)
         for i in ids:
             if self._rngs[i] is None:  # never seeded: fresh OS entropy, as gymnasium
@@ -241,6 +294,7 @@ def make_vector_env(
     length_convention="consistent",
     seed=None,
     length_range=None,
+    seed_every_episode=False,
 ):
     """``num_envs`` numpy-vectorised ``kind`` ("CartPole" | "Acrobot") environments.
 
@@ -248,5 +302,8 @@ def make_vector_env(
     length_convention: "consistent" (physics follows the length) or "paper" (the authors' code).
     seed: environment i's reset stream is gymnasium's for ``seed + i``.
     length_range: (low, high) to draw each episode's length uniformly, or None.
+    seed_every_episode: each episode seeded from the environment's seed stream, as the env node
+    does (module docstring); then ``seed`` is the streams' seed.
     """
-    return VectorEnv(kind, num_envs, max_episode_steps, pole_length, length_convention, seed, length_range)
+    return VectorEnv(kind, num_envs, max_episode_steps, pole_length, length_convention, seed, length_range,
+                     seed_every_episode)
