@@ -276,8 +276,7 @@ def test_bag_holds_exactly_the_reported_episodes_under_a_namespace(tmp_path):
     assert {("/t1/env/step", "rsrl_msgs/msg/EnvStep"), ("/t1/agent/action", "rsrl_msgs/msg/Action"),
             ("/t1/agent/episode", "rsrl_msgs/msg/EpisodeSummary"),
             ("/t1/eval/risk_report", "rsrl_msgs/msg/RiskReport"),
-            ("/t1/env_state/env_0", "sensor_msgs/msg/JointState"),
-            ("/t1/env_state/env_1", "sensor_msgs/msg/JointState")} <= topics
+            ("/t1/joint_states", "sensor_msgs/msg/JointState")} <= topics   # the env node's own
 
     episodes = episodes_from(messages, "/t1/env/step")
     check_episodes_match_summaries(episodes, summaries)
@@ -401,9 +400,16 @@ def test_sweep_reports_one_row_per_length_from_episodes_that_ran_with_it(tmp_pat
             assert ev.popen.returncode == 0, ev.output[-3000:]
             wait_for(lambda: listener.covers(12), 10, "the final report")
             reports_seen = list(listener.reports)
+            # restore_pole_length: the env is back at the length it had before the sweep
+            from rcl_interfaces.srv import GetParameters
+            client = node.create_client(GetParameters, "/rsrl_env/get_parameters")
+            future = client.call_async(GetParameters.Request(names=["pole_length"]))
+            wait_for(future.done, 10, "the env's pole_length")
+            assert future.result().values[0].double_value == 0.45
     finally:
         ev.interrupt()
         env.interrupt()
+    assert "pole_length set back to 0.45 m" in ev.output
 
     final = reports_seen[-1]
     assert [r.pole_length for r in final.rows] == lengths

@@ -18,6 +18,8 @@ COMMANDS = {
              "train over ROS topics, evaluate at pole lengths 0.2..0.8, print the risk table"),
     "sweep": ("rsrl_research.sweep",
               "reproduce the paper in-process: seeds x betas x learning rates x pole lengths"),
+    "evaluate": ("rsrl_bringup.evaluate",
+                 "the evaluator's pole-length sweep of a checkpoint, in-process: the ROS sweep's episodes"),
     "replay": ("rsrl_bringup.replay", "replay an MCAP bag in Rerun"),
     "watch": ("rsrl_bringup.watch", "watch a running graph live in Rerun (drops frames, never blocks it)"),
 }

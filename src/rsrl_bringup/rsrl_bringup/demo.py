@@ -38,7 +38,7 @@ def demo_graph(args) -> list[NodeSpec]:
             "log_every": max(1, args.train_episodes // 12)}),
         NodeSpec("eval", "rsrl_eval_node", "eval_node", "rsrl_eval", {
             "bag_dir": str(Path(args.bag_dir).resolve()), "sweep_pole_lengths": lengths,
-            "sweep_episodes": args.eval_episodes, "exit_when_done": True}),
+            "sweep_episodes": args.eval_episodes, "sweep_seed": args.seed, "exit_when_done": True}),
     ]
 
 

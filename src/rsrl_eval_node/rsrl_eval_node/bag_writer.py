@@ -28,13 +28,17 @@ non-seeking reader), which stops at the last complete record and reports the tru
 ``fsync_interval`` > 0 rate-limits the fsync (the flush to the OS, which is all a process kill
 needs, still happens at every episode end).
 
-mcap 1.6.0 has no public "close the chunk now" call; ``end_episode`` uses the writer's private
-``_Writer__finalize_chunk`` and checks at construction that it exists.
+``end_episode`` is mcap's public ``Writer.flush()`` (it finishes the chunk in progress and
+flushes the stream) plus the fsync.
 
-Memory: the MCAP writer keeps the index of every chunk until ``finish()`` writes the summary, and
-two chunks per episode made that ~1.2 KB of ChunkIndex objects per episode. The writer's list is
-replaced by :class:`CompactChunkIndexes` (flat int64 arrays, ~0.1 KB per chunk, the same records
-written at the end); a split recording (:class:`SplitBagWriter`) bounds what is left.
+What crossed the wire: the evaluator node records the CDR bytes it received with
+:meth:`BagWriter.write_cdr` (a channel per topic, the schema named by the message type), so the
+bag holds exactly what the publishers sent; the ``write_*`` methods that take message objects or
+dicts encode them (for tests, tools and the RiskReport the evaluator publishes itself).
+
+Memory: the MCAP writer keeps the index of every chunk until ``finish()`` writes the summary
+(~1.2 KB of ChunkIndex objects per episode with two chunks per episode); a split recording
+(:class:`SplitBagWriter`, the evaluator's ``max_bag_episodes``) bounds it.
 """
 from __future__ import annotations
 
@@ -67,6 +71,7 @@ BAG_FORMAT_VERSION = "1"
 LIBRARY = "rsrl_eval_node.bag_writer"
 RSRL_METADATA_NAME = "rsrl"
 RUN_METADATA_NAME = "rsrl_run"  # one metadata record per run of the env node in the bag
+INCOMPLETE_METADATA_NAME = "rsrl_incomplete_episode"  # one per episode the bag does not hold whole
 
 DEFAULT_TOPICS: Dict[str, str] = {
     "env_step": "/env_step",
@@ -364,6 +369,7 @@ class BagWriter:
         self.fsync_interval = float(fsync_interval)
         self._qos = dict(qos_profiles or {})
         self._schema_texts = schemas.all_schemas(search_path)  # fail before creating the file
+        self._search_path = search_path
         try:
             comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                     "none": CompressionType.NONE, "": CompressionType.NONE}[compression]
@@ -382,16 +388,6 @@ class BagWriter:
         try:
             self._mcap = McapWriter(self._file, chunk_size=chunk_size, compression=comp,
                                     enable_crcs=True)
-            finalize_chunk = getattr(self._mcap, "_Writer__finalize_chunk", None)
-            if not callable(finalize_chunk) or \
-                    not isinstance(getattr(self._mcap, "_Writer__chunk_indices", None), list):
-                raise RuntimeError(
-                    "this mcap version has no Writer._Writer__finalize_chunk / __chunk_indices; "
-                    "BagWriter needs them to close a chunk at each episode end and to keep the "
-                    "chunk index compact (tested with mcap 1.6.0)"
-                )
-            self._finalize_chunk: Callable[[], None] = finalize_chunk
-            self._mcap._Writer__chunk_indices = CompactChunkIndexes()  # type: ignore[attr-defined]
             import mcap_ros2  # noqa: F401  (version for the library string)
 
             self._mcap.start(
@@ -452,6 +448,32 @@ class BagWriter:
         with self._lock:
             self._check_open()
             self._mcap.add_metadata(RUN_METADATA_NAME, record)
+
+    def write_incomplete_episode(self, run_id: int, env_id: int, episode: int, missing: str,
+                                 **info: Any) -> None:
+        """List an episode the bag does not hold whole in a ``rsrl_incomplete_episode`` metadata
+        record: its key, what is missing (e.g. "steps 12-200, actions 11-199, summary"), and
+        ``info`` (the summary's fields when there is one: it is not written as a message)."""
+        record = {"run_id": str(int(run_id)), "env_id": str(int(env_id)), "episode": str(int(episode)),
+                  "missing": str(missing)}
+        record.update({str(k): str(v) for k, v in info.items()})
+        with self._lock:
+            self._check_open()
+            self._mcap.add_metadata(INCOMPLETE_METADATA_NAME, record)
+
+    def write_cdr(self, topic: str, schema_name: str, data: bytes, log_time_ns: Optional[int] = None,
+                  publish_time_ns: Optional[int] = None) -> None:
+        """Record a message as the CDR bytes that arrived (a raw subscription), on channel
+        ``topic`` with schema ``schema_name`` (pkg/msg/Type; any type whose .msg is on the
+        search path). publish_time_ns: the message's header stamp if known, else the log time."""
+        with self._lock:
+            self._check_open()
+            t = self._now(log_time_ns)
+            cid = self._channel_of(schema_name, topic, self._qos.get(topic, DEFAULT_QOS))
+            self._sequence[cid] += 1
+            self._mcap.add_message(channel_id=cid, log_time=t, data=bytes(data),
+                                   publish_time=publish_time_ns or t, sequence=self._sequence[cid])
+            self.message_count += 1
 
     def write_env_step(self, msg: Any, log_time_ns: Optional[int] = None,
                        topic: Optional[str] = None) -> List[Tuple[int, int]]:
@@ -526,8 +548,7 @@ class BagWriter:
         """
         with self._lock:
             self._check_open()
-            self._finalize_chunk()
-            self._file.flush()
+            self._mcap.flush()   # finishes the open chunk, writes it and flushes the file
             now = time.monotonic()
             if fsync is None:
                 fsync = now - self._last_fsync >= self.fsync_interval
@@ -568,7 +589,7 @@ class BagWriter:
     def _schema(self, name: str) -> Schema:
         s = self._schemas.get(name)
         if s is None:
-            text = self._schema_texts[name]
+            text = self._schema_texts.get(name) or schemas.build_schema_text(name, self._search_path)
             data = text.encode()
             sid = self._mcap.register_schema(name, SchemaEncoding.ROS2, data)
             s = Schema(id=sid, name=name, encoding=SchemaEncoding.ROS2, data=data)
@@ -580,15 +601,17 @@ class BagWriter:
         return s
 
     def _channel(self, kind: str, topic: str) -> int:
+        return self._channel_of(_KIND_SCHEMA[kind], topic, self._qos.get(kind, DEFAULT_QOS))
+
+    def _channel_of(self, schema_name: str, topic: str, qos: str) -> int:
         entry = self._channels.get(topic)
-        schema_name = _KIND_SCHEMA[kind]
         if entry is None:
             schema = self._schema(schema_name)
             cid = self._mcap.register_channel(
                 topic=topic,
                 message_encoding=MessageEncoding.CDR,
                 schema_id=schema.id,
-                metadata={"offered_qos_profiles": self._qos.get(kind, DEFAULT_QOS)},
+                metadata={"offered_qos_profiles": qos},
             )
             self._channels[topic] = (cid, schema_name)
             self._sequence[cid] = 0
@@ -607,47 +630,6 @@ class BagWriter:
         self._mcap.add_message(channel_id=cid, log_time=log_time, data=data,
                                publish_time=publish, sequence=self._sequence[cid])
         self.message_count += 1
-
-
-class CompactChunkIndexes:
-    """Stands in for the MCAP writer's ``List[ChunkIndex]``: it only appends, and iterates once in
-    ``finish()``. Each ChunkIndex is kept as int64s (7 fields, then the number of channels and a
-    (channel id, offset) pair per channel) instead of a dataclass with its own dict."""
-
-    _FIELDS = ("message_start_time", "message_end_time", "chunk_start_offset", "chunk_length",
-               "message_index_length", "compressed_size", "uncompressed_size")
-
-    def __init__(self) -> None:
-        self._numbers = array.array("q")
-        self._compression = array.array("B")
-        self._compression_names: List[str] = []
-        self._count = 0
-
-    def append(self, index: Any) -> None:
-        self._numbers.extend(int(getattr(index, name)) for name in self._FIELDS)
-        offsets = index.message_index_offsets
-        self._numbers.append(len(offsets))
-        for channel_id, offset in offsets.items():
-            self._numbers.extend((int(channel_id), int(offset)))
-        if index.compression not in self._compression_names:
-            self._compression_names.append(index.compression)
-        self._compression.append(self._compression_names.index(index.compression))
-        self._count += 1
-
-    def __len__(self) -> int:
-        return self._count
-
-    def __iter__(self):
-        from mcap.records import ChunkIndex
-
-        numbers, i = self._numbers, 0
-        for c in range(self._count):
-            fixed = dict(zip(self._FIELDS, numbers[i:i + 7]))
-            n = numbers[i + 7]
-            pairs = numbers[i + 8:i + 8 + 2 * n]
-            i += 8 + 2 * n
-            yield ChunkIndex(compression=self._compression_names[self._compression[c]],
-                             message_index_offsets=dict(zip(pairs[0::2], pairs[1::2])), **fixed)
 
 
 # ----------------------------------------------------------------------------- split recordings
@@ -672,7 +654,7 @@ class SplitBagWriter:
     """A recording split into several MCAP files, as rosbag2's --max-bag-size does.
 
     An MCAP writer keeps the index of every chunk it wrote (for the summary at the end), so its
-    memory grows with the recording (~0.25 KB per episode in CompactChunkIndexes). After
+    memory grows with the recording (~1.2 KB per episode). After
     ``max_episodes`` episode summaries or ``max_bytes`` bytes (0: no limit) the current file is
     finished (summary, footer) and the next part is started, so memory stays bounded. Parts are
     named ``<first stem>.part-<n>.mcap`` and carry metadata ``part``/``first_part``; each part
@@ -723,6 +705,22 @@ class SplitBagWriter:
 
     def write_risk_report(self, msg: Any, **kwargs: Any) -> None:
         self.current.write_risk_report(msg, **kwargs)
+
+    def write_cdr(self, topic: str, schema_name: str, data: bytes, **kwargs: Any) -> None:
+        self.current.write_cdr(topic, schema_name, data, **kwargs)
+
+    def write_incomplete_episode(self, run_id: int, env_id: int, episode: int, missing: str, **info: Any) -> None:
+        self.current.write_incomplete_episode(run_id, env_id, episode, missing, **info)
+
+    def end_episode(self, fsync: Optional[bool] = None) -> None:
+        self.current.end_episode(fsync)
+
+    def end_summary(self) -> None:
+        """After an EpisodeSummary was recorded with write_cdr: flush, count it, split if due."""
+        self.current.end_episode()
+        self._summaries_in_part += 1
+        if self._split_due():
+            self._next_part()
 
     def write_episode_summary(self, msg: Any, **kwargs: Any) -> None:
         self.current.write_episode_summary(msg, **kwargs)

@@ -107,7 +107,24 @@ class HeldSummaries(Generic[Summary]):
         return [self._held.pop(k)[1] for k in ready]
 
     def release_all(self) -> List[Summary]:
-        """Everything still held (at shutdown: the steps never came; record the summaries anyway)."""
+        """Everything still held (at shutdown: the steps or actions never came)."""
         out = [summary for _, summary in self._held.values()]
         self._held.clear()
         return out
+
+
+def missing_parts(key: EpisodeKey, length: int, steps: KeyTracker, actions: KeyTracker) -> str:
+    """What the bag lacks of an episode of `length` steps whose summary is held, e.g.
+    "steps 1-195, actions 0-195" (an episode has steps 0..length, and an action answers each)."""
+    parts = []
+    for name, tracker in (("steps", steps), ("actions", actions)):
+        last = tracker.last_step(key.run_id, key.env_id)
+        if last is None or last.episode < key.episode:
+            first = 0
+        elif last.episode == key.episode:
+            first = last.step + 1
+        else:
+            continue
+        if first <= length:
+            parts.append(f"{name} {first}-{length}" if first < length else f"{name} {length}")
+    return ", ".join(parts) or "nothing the recorder can tell"

@@ -3,22 +3,29 @@
 :class:`ReturnTally` groups finished episodes' returns by the pole length they ran with.
 :class:`SweepPlan` walks a list of pole lengths::
 
-    plan = SweepPlan([0.3, 0.5], episodes_per_length=100)
-    plan.current_length            # 0.3: the node asks the env to use it ...
-    plan.length_requested()        # ... and from now on counts episodes that ran with it
-    plan.count(0.5, 200.0, (0, 7)) # NOT_COUNTED: an episode with another length
-    plan.count(0.3, 187.0, (0, 8)) # COUNTED ... LEVEL_DONE after the 100th; then the next length
+    plan = SweepPlan([0.3, 0.5], episodes_per_length=100, seed=1)
+    plan.current_length            # 0.3: the node sets the env's pole_length to it, then
+    plan.reset_seed                # resets the env (env/reset) with this seed ...
+    plan.level_started(run_id, {0: 41})   # ... whose answer names the episodes it started
+    plan.count(0.3, 187.0, (run_id, 0, 41)) # COUNTED ... LEVEL_DONE after the 100th; then the next length
     plan.finished, plan.failed, plan.tally
 
-Only episodes whose EpisodeSummary.pole_length is the current level's length count, so the
-episode that was in progress when the length changed (it still has the old length) is left out.
-Counting starts when the node has sent the length to the environment, not before: episodes that
-finished earlier belong to no level.
+Reproducible levels: the reset at each level restarts the env's episode seed streams from
+level_seed(seed, level), and only the episodes that start at that reset or after it in the same
+run (key >= the reset's episode, per environment) and ran with the level's length are counted.
+So the counted episodes of a level are the first `episodes_per_length` episodes of those
+streams: a function of (seeds, level, index within the level) only, not of how many episodes
+ran before or how long the switch took (docs/reproducibility.md). Summaries that arrive before
+the reset's answer are held and offered once it is known.
+Without a reset (``length_requested()``, the older protocol): counting starts when the length
+was sent, and only the episode's pole length decides.
 """
 from __future__ import annotations
 
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
 
 EpisodeKey = Tuple[int, ...]  # (run_id, env_id, episode), as stream_keys.EpisodeKey
 
@@ -30,6 +37,13 @@ NOT_COUNTED = "not_counted"
 COUNTED = "counted"
 LEVEL_DONE = "level_done"
 SWEEP_DONE = "sweep_done"
+
+
+def level_seed(sweep_seed: int, level: int) -> int:
+    """The env/reset seed of sweep level `level` (0-based): numpy SeedSequence(sweep_seed,
+    spawn_key=(level,)), 30 bits (the env node takes seeds below 2^31 and adds the env index)."""
+    state = np.random.SeedSequence(int(sweep_seed), spawn_key=(int(level),)).generate_state(1, np.uint32)
+    return int(state[0]) >> 2
 
 
 def length_key(pole_length: float) -> float:
@@ -84,7 +98,7 @@ class ReturnTally:
 class SweepPlan:
     """A sweep over pole lengths, ``episodes_per_length`` counted evaluation episodes each."""
 
-    def __init__(self, lengths: Sequence[float], episodes_per_length: int):
+    def __init__(self, lengths: Sequence[float], episodes_per_length: int, seed: int = 0):
         lengths = [float(v) for v in lengths]
         if not lengths:
             raise ValueError("a sweep needs at least one pole length")
@@ -97,7 +111,11 @@ class SweepPlan:
         self.episodes_per_length = int(episodes_per_length)
         self.level = 0            # index into lengths of the level being collected
         self.counted = 0          # episodes counted at the current level
-        self.requested = False    # the current length has been sent to the environment
+        self.requested = False    # counting has started at the current level
+        self.seed = int(seed)
+        self.start: Optional[Tuple[int, Dict[int, int]]] = None   # (run_id, {env_id: first episode})
+        self.early: List[Tuple[float, float, EpisodeKey]] = []   # summaries before the reset's answer
+        self.awaiting = False     # the current level's reset is on its way
         self.error: Optional[str] = None
         self.tally = ReturnTally()
 
@@ -122,11 +140,48 @@ class SweepPlan:
     def status(self) -> str:
         return "failed" if self.failed else "done" if self.finished else "running"
 
+    @property
+    def reset_seed(self) -> int:
+        """The seed the current level resets the env with (level_seed)."""
+        return level_seed(self.seed, self.level)
+
     # --- transitions ------------------------------------------------------------------------
     def length_requested(self) -> None:
-        """The current length was sent to the environment: count its episodes from now on."""
+        """The current length was sent to the environment: count its episodes from now on
+        (without a reset: the older protocol, not reproducible across runs)."""
         if self.running:
             self.requested = True
+            self.start = None
+
+    def awaiting_reset(self) -> None:
+        """The current level's reset was sent: hold its summaries until level_started()."""
+        if self.running:
+            self.early = []
+            self.awaiting = True
+
+    def level_started(self, run_id: int, first_episodes: Dict[int, int]) -> List[str]:
+        """The env was reset for the current level: count the episodes of run `run_id` from
+        first_episodes[env_id] on. Returns the outcomes of the summaries held meanwhile."""
+        if not self.running:
+            return []
+        self.start = (int(run_id), {int(k): int(v) for k, v in first_episodes.items()})
+        self.requested = True
+        held, self.early = self.early, []
+        self.awaiting = False
+        outcomes = []
+        for pole_length, episode_return, episode in held:
+            outcome = self.count(pole_length, episode_return, episode)
+            outcomes.append(outcome)
+            if outcome in (LEVEL_DONE, SWEEP_DONE):
+                break   # the rest ran with this level's length: no later level counts them
+        return outcomes
+
+    def _after_start(self, episode: EpisodeKey) -> bool:
+        if self.start is None:
+            return True
+        run_id, first = self.start
+        return len(episode) == 3 and episode[0] == run_id and episode[1] in first and \
+            episode[2] >= first[episode[1]]
 
     def count(self, pole_length: float, episode_return: float,
               episode: EpisodeKey = (0, 0)) -> str:
@@ -134,9 +189,13 @@ class SweepPlan:
 
         After LEVEL_DONE the plan is at the next length (``requested`` is False again).
         """
+        if self.running and not self.requested and self.awaiting:
+            if length_key(pole_length) == length_key(self.lengths[self.level]):
+                self.early.append((float(pole_length), float(episode_return), tuple(int(v) for v in episode)))
+            return NOT_COUNTED
         if not (self.running and self.requested):
             return NOT_COUNTED
-        if length_key(pole_length) != length_key(self.lengths[self.level]):
+        if length_key(pole_length) != length_key(self.lengths[self.level]) or not self._after_start(episode):
             return NOT_COUNTED
         self.tally.add(self.lengths[self.level], episode_return, episode)
         self.counted += 1
@@ -145,6 +204,7 @@ class SweepPlan:
         self.level += 1
         self.counted = 0
         self.requested = False
+        self.start = None
         return SWEEP_DONE if self.finished else LEVEL_DONE
 
     def fail(self, reason: str) -> None:
@@ -164,4 +224,5 @@ class SweepPlan:
     def as_dict(self) -> Dict[str, object]:
         """For the JSON report."""
         return {"lengths": list(self.lengths), "episodes_per_length": self.episodes_per_length,
+                "seed": self.seed, "reset_seeds": [level_seed(self.seed, n) for n in range(len(self.lengths))],
                 "status": self.status, "level": self.level, "error": self.error}
