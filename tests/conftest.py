@@ -25,6 +25,12 @@ from rsrl_common.dds_domain import claim_for_session  # noqa: E402
 
 DOMAIN_CLAIM = claim_for_session("RSRL_TEST_DOMAIN_ID")
 
+# A node started without a bag_dir records to $RSRL_ROOT/bags (eval_node's default): in tests that
+# is a session directory outside the repository, so that no test leaves a bag in the repo's bags/.
+import tempfile  # noqa: E402
+
+os.environ["RSRL_ROOT"] = tempfile.mkdtemp(prefix="rsrl-test-root-")
+
 
 def pytest_report_header(config):
     how = "claimed free" if DOMAIN_CLAIM is not None else "from RSRL_TEST_DOMAIN_ID"
@@ -32,6 +38,36 @@ def pytest_report_header(config):
 
 
 import pytest  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+
+
+def _repo_state():
+    """(git status --porcelain lines, files in bags/): what the tests must leave as they found it."""
+    try:
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=REPO,
+                                capture_output=True, text=True, timeout=60).stdout.splitlines()
+    except (OSError, subprocess.SubprocessError):
+        status = []
+    bags = sorted(p.name for p in (REPO / "bags").iterdir()) if (REPO / "bags").is_dir() else []
+    return set(status), set(bags)
+
+
+_STATE_AT_START = _repo_state()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The tests leave the repository clean: nothing new in `git status --porcelain` and in bags/
+    (which holds only its README) at the end of the session than at its start; else the session
+    fails, naming what was left."""
+    status, bags = _repo_state()
+    new_status, new_bags = sorted(status - _STATE_AT_START[0]), sorted(bags - _STATE_AT_START[1])
+    shutil.rmtree(os.environ["RSRL_ROOT"], ignore_errors=True)
+    if new_status or new_bags:
+        sys.stderr.write("\n[conftest] the tests left the repository unclean:\n"
+                         + "".join(f"  git status: {line}\n" for line in new_status)
+                         + "".join(f"  bags/{name}\n" for name in new_bags))
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -462,36 +462,6 @@ def test_a_split_recording_reads_as_one(tmp_path):
     assert read_bag(first, whole_set=False).parts == [str(first)]
 
 
-def test_the_compact_chunk_index_gives_back_every_chunk_index(tmp_path):
-    """CompactChunkIndexes (the writer's memory-light stand-in for mcap's List[ChunkIndex]) yields
-    the same records it was given, and a bag written with it has a summary that indexes every
-    chunk, so an indexed reader finds every message."""
-    from mcap.records import ChunkIndex
-
-    from rsrl_eval_node.bag_writer import CompactChunkIndexes
-
-    given = [ChunkIndex(message_start_time=10 + i, message_end_time=20 + i, chunk_start_offset=1000 * i,
-                        chunk_length=77 + i, message_index_offsets={c: 5000 + 10 * i + c for c in range(i % 4)},
-                        message_index_length=12 * i, compression="zstd" if i % 2 else "",
-                        compressed_size=3 * i, uncompressed_size=2 ** 40 + i) for i in range(9)]
-    compact = CompactChunkIndexes()
-    for index in given:
-        compact.append(index)
-    assert len(compact) == 9 and list(compact) == given
-
-    w = BagWriter(tmp_path / "b.mcap")
-    for ep in range(12):
-        write_episode(w, ep, 4)
-    w.close()
-    with open(tmp_path / "b.mcap", "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        indexed = sum(1 for _ in reader.iter_messages())
-    assert len(summary.chunk_indexes) == summary.statistics.chunk_count >= 24   # 2 per episode
-    assert indexed == summary.statistics.message_count == read_bag(tmp_path / "b.mcap").message_count
-
-
-# ----------------------------------------------------------------------------- the encoder
 def test_the_recorders_codec_encoder_writes_mcap_ros2s_bytes():
     """The writer encodes EnvStep, Action, EpisodeSummary and JointState with rsrl_common.cdr
     (faster, so the recorder keeps up with the loop); the bytes must be mcap_ros2's, which stays

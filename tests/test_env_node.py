@@ -60,10 +60,10 @@ def _action_script(episode, step):
 def test_seeded_episodes_over_dds_equal_the_core(tmp_path):
     """Observations, rewards and flags over topics equal the core's for the same seed and actions,
     across an episode boundary (next-step autoreset) and a truncation."""
-    from rsrl_env_node.vector_env import make_vector_env
+    from sensor_msgs.msg import JointState
 
     from rsrl_common.topics import JOINT_STATES, STREAM_QOS
-    from sensor_msgs.msg import JointState
+    from rsrl_env_node.vector_env import make_vector_env
 
     env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
         "-p", "seed:=123", "-p", "max_episode_steps:=40"])

@@ -79,7 +79,7 @@ def test_in_process_evaluation_gives_the_ros_sweeps_episodes(tmp_path):
     # every counted episode carries the seed the rule gives it (env i's stream: level seed + i)
     from rsrl_env_node.vector_env import episode_seed
     from rsrl_eval_node.sweep_plan import level_seed
-    for n, (length, eps) in enumerate(in_process.items()):
+    for n, eps in enumerate(in_process.values()):
         for e in eps:
             assert e.episode_seed == episode_seed(level_seed(SWEEP_SEED, n) + e.env_id, e.index)
 

@@ -1,5 +1,5 @@
 """The evaluator's duplicate / gap / held-summary logic (stream_keys), without ROS."""
-from rsrl_eval_node.stream_keys import EpisodeKey, HeldSummaries, KeyTracker, StepKey, missed_between
+from rsrl_eval_node.stream_keys import EpisodeKey, HeldSummaries, KeyTracker, StepKey, missed_between, missing_parts
 
 RUN_A, RUN_B = 0x1234_5678_9ABC_DEF0, 0xFEDC_BA98_7654_3210
 
@@ -59,9 +59,11 @@ def test_a_summary_is_held_until_its_episodes_last_step_is_recorded():
     assert held.release(keys) == [] and len(held) == 3
     keys.fresh(RUN_A, [0], [0], [3])                      # the last step of episode 0
     assert held.release(keys) == ["summary 0"]
-    keys.fresh(RUN_A, [0], [2], [0])                      # a later episode: episode 1 is over
-    assert held.release(keys) == ["summary 1"]
-    assert held.release_all() == ["other run"] and len(held) == 0
+    keys.fresh(RUN_A, [0], [2], [0])                      # a later episode: episode 1 is over,
+    assert held.release(keys) == []                       # but none of its steps is in the bag
+    assert missing_parts(second, 1, keys, KeyTracker()) == "steps 0-1, actions 0-1"
+    assert missing_parts(first, 3, keys, keys) == "nothing the recorder can tell"
+    assert held.release_all() == ["summary 1", "other run"] and len(held) == 0
 
 
 def test_a_summary_also_waits_for_the_answer_to_the_last_step():

@@ -967,7 +967,10 @@ def _notes(contents, bag: Path, tracks, drawn, args) -> List[str]:
         else:
             notes.append("note: Rerun cannot open this bag itself (no MCAP summary); use --recover "
                          f"for a finished copy, or `rerun mcap convert --recover {bag} -o x.rrd`.")
-    unfinished = [t for t in tracks if not t.finished and not contents.truncated]
+    for (_, env_id, episode), record in contents.incomplete.items():   # the recorder's own list
+        notes.append(f"incomplete episode: env {env_id} episode {episode}: {record.get('missing', '?')} "
+                     "missing in the bag; drawn as far as recorded, not counted as a whole episode.")
+    unfinished = [t for t in tracks if not t.finished and not contents.truncated and t.key not in contents.incomplete]
     stopped = [t for t in unfinished if ending.get(t.key) == "cut off"]
     if stopped:
         notes.append(f"note: {len(stopped)} episode(s) have no last step in the bag "

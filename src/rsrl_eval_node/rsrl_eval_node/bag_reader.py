@@ -40,7 +40,14 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
 from . import ros2_schemas as schemas
-from .bag_writer import LIBRARY, RSRL_METADATA_NAME, RUN_METADATA_NAME, split_set_files, to_plain
+from .bag_writer import (
+    INCOMPLETE_METADATA_NAME,
+    LIBRARY,
+    RSRL_METADATA_NAME,
+    RUN_METADATA_NAME,
+    split_set_files,
+    to_plain,
+)
 
 _ZSTD_ERRORS: Tuple[type[Exception], ...] = ()
 try:  # the tail of a cut-off zstd chunk
@@ -139,6 +146,9 @@ class BagContents:
     parts: List[str] = field(default_factory=list)  # the files of a split recording, in order
     still_being_written: bool = False  # the file grew while it was read (a recorder is on it)
     problems: List[str] = field(default_factory=list)  # undecodable messages, reused keys, ...
+    # episodes the recorder listed as not whole (rsrl_incomplete_episode records): key -> record,
+    # whose "missing" says what the bag lacks; the summary's fields are in the record, not a message
+    incomplete: Dict[Tuple[int, int, int], Dict[str, str]] = field(default_factory=dict)
 
     @property
     def message_count(self) -> int:
@@ -153,12 +163,16 @@ class BagContents:
         """Episodes without a recorded last step, each with why: ``"abandoned"`` when a later
         episode of the same (run, env) follows in the bag (an /env/reset, or the agent's
         restart, ended it early), else ``"cut off"`` (the recording ended during it: a
-        truncated bag, a stop mid-episode, or a bag still being written)."""
+        truncated bag, a stop mid-episode, or a bag still being written). Episodes the
+        recorder listed as incomplete are ``"incomplete: <what is missing>"``."""
         latest: Dict[Tuple[int, int], int] = {}
         for run_id, env_id, episode in self.episodes:
             latest[(run_id, env_id)] = max(episode, latest.get((run_id, env_id), episode))
-        return {key: ("abandoned" if key[2] < latest[key[:2]] else "cut off")
-                for key, ep in self.episodes.items() if not ep.finished}
+        out = {key: ("abandoned" if key[2] < latest[key[:2]] else "cut off")
+               for key, ep in self.episodes.items() if not ep.finished}
+        for key, record in self.incomplete.items():
+            out[key] = f"incomplete: {record.get('missing', '?')}"
+        return out
 
     def episodes_of(self, env_id: int, episode: int) -> List[RecordedEpisode]:
         """Every recorded (env_id, episode), one per run that has it, in bag order."""
@@ -293,6 +307,10 @@ def _read_file(path: PathLike, topics: Optional[Collection[str]],
                 contents.readable_bytes = f.tell()
                 if isinstance(record, Header):
                     contents.profile, contents.library = record.profile, record.library
+                elif isinstance(record, Metadata) and record.name == INCOMPLETE_METADATA_NAME:
+                    m = record.metadata
+                    key = (int(m.get("run_id", 0)), int(m.get("env_id", 0)), int(m.get("episode", 0)))
+                    contents.incomplete[key] = dict(m)
                 elif isinstance(record, Metadata) and record.name == RUN_METADATA_NAME:
                     if record.metadata.get("run_id") not in {r.get("run_id") for r in contents.runs}:
                         contents.runs.append(dict(record.metadata))  # each part repeats them

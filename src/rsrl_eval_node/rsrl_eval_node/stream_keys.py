@@ -31,6 +31,9 @@ class EpisodeKey(NamedTuple):
     episode: int
 
 
+RECENT_EPISODES = 256   # how far back KeyTracker remembers each episode's last step
+
+
 class StepKey(NamedTuple):
     episode: int
     step: int
@@ -44,6 +47,8 @@ class KeyTracker:
     dropped: int = 0   # entries equal to the last recorded one of their (run, env)
     missed: int = 0    # steps that never arrived (gaps inside a run)
     runs: List[int] = field(default_factory=list)  # run ids in order of first appearance
+    # the last step recorded of each recent episode (the newest RECENT_EPISODES per (run, env))
+    episode_last: Dict[Tuple[int, int, int], int] = field(default_factory=dict)
 
     def fresh(self, run_id: int, env_ids: Iterable[int], episodes: Iterable[int],
               steps: Iterable[int]) -> List[int]:
@@ -62,6 +67,10 @@ class KeyTracker:
             if last is not None:
                 self.missed += missed_between(last, key)
             self.last[where] = key
+            episode_key = (run_id, int(env_id), key.episode)
+            if episode_key not in self.episode_last:
+                self.episode_last.pop((run_id, int(env_id), key.episode - RECENT_EPISODES), None)
+            self.episode_last[episode_key] = max(key.step, self.episode_last.get(episode_key, -1))
             keep.append(i)
         return keep
 
@@ -69,10 +78,9 @@ class KeyTracker:
         return self.last.get((int(run_id), int(env_id)))
 
     def episode_recorded(self, key: EpisodeKey, length: int) -> bool:
-        """The episode's last step (step == length) or a later episode of its (run, env) is recorded."""
-        last = self.last_step(key.run_id, key.env_id)
-        return last is not None and (last.episode > key.episode or
-                                     (last.episode == key.episode and last.step >= length))
+        """The episode's last step (step == length) is recorded. (A later episode is not enough:
+        the last steps of this one may have been lost on the way.)"""
+        return self.episode_last.get((key.run_id, key.env_id, key.episode), -1) >= length
 
 
 def missed_between(last: StepKey, key: StepKey) -> int:
@@ -118,13 +126,7 @@ def missing_parts(key: EpisodeKey, length: int, steps: KeyTracker, actions: KeyT
     "steps 1-195, actions 0-195" (an episode has steps 0..length, and an action answers each)."""
     parts = []
     for name, tracker in (("steps", steps), ("actions", actions)):
-        last = tracker.last_step(key.run_id, key.env_id)
-        if last is None or last.episode < key.episode:
-            first = 0
-        elif last.episode == key.episode:
-            first = last.step + 1
-        else:
-            continue
+        first = tracker.episode_last.get((key.run_id, key.env_id, key.episode), -1) + 1
         if first <= length:
             parts.append(f"{name} {first}-{length}" if first < length else f"{name} {length}")
     return ", ".join(parts) or "nothing the recorder can tell"
