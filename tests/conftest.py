@@ -37,9 +37,10 @@ def pytest_report_header(config):
     return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
 
 
-import pytest  # noqa: E402
 import shutil  # noqa: E402
 import subprocess  # noqa: E402
+
+import pytest  # noqa: E402
 
 
 def _repo_state():
