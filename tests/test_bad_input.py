@@ -101,7 +101,7 @@ def test_env_node_survives_an_action_flood_and_applies_only_valid_actions(tmp_pa
             assert env_proc.alive()
     finally:
         env_proc.interrupt()
-    core = make_vector_env("CartPole", seed=11)
+    core = make_vector_env("CartPole", seed=11, seed_every_episode=True)   # as the env node
     core.reset()
     obs, *_ = core.step(np.array([1]))
     np.testing.assert_array_equal(np.asarray(steps[(0, 1)].observation), obs[0].astype(np.float64))

@@ -133,15 +133,19 @@ def _eval_rules(name, value, current):
         if not isinstance(value, str) or not ROS_NAME.fullmatch(value):
             return None
         return value if len("/" + value.strip("/") + "/set_parameters") <= MAX_SERVICE_NAME else None
-    if name == "exit_when_done":
+    if name in ("exit_when_done", "restore_pole_length"):
         return value if isinstance(value, bool) else None
+    if name == "sweep_seed":
+        return _int_in(value, 0, 2**31 - 1)
+    if name == "drain_timeout":
+        return finite_in(value, 0.0, 600.0)
     raise AssertionError(name)
 
 
 def test_eval_node_parameter_fuzz(tmp_path):
     names = ["bag_dir", "alphas", "report_period", "sweep_pole_lengths", "sweep_episodes",
              "env_node", "env_timeout", "sweep_autostart", "exit_when_done", "max_bag_episodes",
-             "max_bag_size_mb", "executor"]
+             "max_bag_size_mb", "executor", "sweep_seed", "restore_pole_length", "drain_timeout"]
     ev = start_node("rsrl_eval_node", "eval_node", tmp_path,
                     ros_args=["-p", f"bag_dir:={tmp_path / 'bags'}"])
     try:

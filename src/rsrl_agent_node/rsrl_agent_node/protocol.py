@@ -99,6 +99,8 @@ def read_step(env_id, episode, step, observation_size, observation, reward, term
         raise MalformedStep("no environments in the message")
     lengths = {"episode": len(episode), "step": len(step), "reward": len(reward),
                "terminated": len(terminated), "truncated": len(truncated), "pole_length": len(pole_length)}
+    if episode_seed is not None and len(episode_seed) == 0:
+        episode_seed = None   # a message written without the field (by hand): every episode seed 0
     if episode_seed is not None:
         lengths["episode_seed"] = len(episode_seed)
     bad = {k: v for k, v in lengths.items() if v != n}

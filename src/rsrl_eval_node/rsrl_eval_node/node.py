@@ -276,6 +276,7 @@ class EvalNode(Node):
             "sweep_pole_lengths": check_sweep_lengths,
             "env_node": self._check_env_node,
             "env_timeout": lambda v: check_finite_in_range(v, 0.1, 3600.0, "s"),
+            "drain_timeout": lambda v: check_finite_in_range(v, 0.0, 600.0, "s"),
         }, frozen={})
         self.add_post_set_parameters_callback(self.on_parameters_set)
         for name, check in (("alphas", check_alphas), ("sweep_pole_lengths", check_sweep_lengths),
@@ -349,6 +350,8 @@ class EvalNode(Node):
             self._malformed("EnvStep", error)
             return
         n = len(msg["env_id"])
+        if len(msg["episode_seed"]) == 0:   # written without the field (by hand): seeds 0
+            msg["episode_seed"] = np.zeros(n, dtype=np.uint64)
         if any(len(msg[f]) != n for f in ENV_STEP_ARRAYS[1:]) or \
                 len(msg["observation"]) != n * msg["observation_size"]:
             self._malformed("EnvStep", "per-environment arrays of different lengths")
