@@ -415,7 +415,7 @@ def in_process(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
     critic_hidden = int(DEFAULTS[algorithm]["critic_hidden"]) or None
     agents = make_agents(algorithm, 4, 2, 16, seed=seed, critic_hidden=critic_hidden,
                          **{k: float(v) for k, v in params.items()})
-    env = make_vector_env("CartPole", num_envs=1, max_episode_steps=200, seed=seed)
+    env = make_vector_env("CartPole", num_envs=1, max_episode_steps=200, seed=seed, seed_every_episode=True)
     t0 = time.perf_counter()
     records = run_episodes(agents, env, episodes)[0]
     seconds = time.perf_counter() - t0

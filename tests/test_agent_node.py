@@ -115,12 +115,12 @@ def train_in_process(algorithm, episodes, seed, **hyper):
     hyper.setdefault("critic_hidden", int(DEFAULTS[algorithm]["critic_hidden"]) or None)  # the node's default
     agents = make_agents(algorithm, 4, 2, 16, seed=seed, **hyper)
     env = make_vector_env("CartPole", num_envs=1, max_episode_steps=200, pole_length=0.5,
-                          length_convention="consistent", seed=seed)
+                          length_convention="consistent", seed=seed, seed_every_episode=True)   # as the env node
     return run_episodes(agents, env, episodes)[0], agents
 
 
-# Alg. 1's weight (the default weight_form "alg1"); in-process the 20-episode average first passes
-# 100 at episode 166 for seed 5 (seeds 0-5: never, 220, never, 212, 224, 166 within 250).
+# Alg. 1's weight (the default weight_form "alg1"); in-process, with the env node's per-episode
+# seeds, the 20-episode average first passes 100 at episode 109 for seed 5.
 REINFORCE = dict(algorithm="r_reinforce", beta=-0.1, gamma=0.99, lr_actor=0.01, seed=5)
 REINFORCE_EPISODES = 220
 

@@ -5,7 +5,7 @@ It makes the calls the agent node makes over topics, in the same order, per agen
     [reset] act(s'_0), ...
 (the node answers a final entry without calling act(); so does this loop, which resets instead).
 The environment is driven like the env node drives it: one reset() of all environments at the
-start (make the VectorEnv with the env node's seed), then step(), and reset(mask=done) for the
+start (make the VectorEnv with the env node's seed and seed_every_episode=True), then step(), and reset(mask=done) for the
 environments whose episode just ended. So with the same seeds a run over ROS topics (K = 1) and
 this loop end with the same network parameters (tests/test_agent_node.py checks it).
 
