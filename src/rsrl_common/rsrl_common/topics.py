@@ -11,6 +11,7 @@ EPISODE_SUMMARY = "agent/episode"  # rsrl_msgs/msg/EpisodeSummary, agent -> eval
 AGENT_METRICS = "agent/metrics"    # rsrl_msgs/msg/AgentMetrics, agent -> evaluator (every metrics_every updates)
 RISK_REPORT = "eval/risk_report"   # rsrl_msgs/msg/RiskReport, evaluator -> anyone
 RESET_SERVICE = "env/reset"        # rsrl_msgs/srv/Reset, served by the env node
+JOINT_STATES = "joint_states"      # sensor_msgs/msg/JointState, env -> anyone (the ROS convention)
 
 # What subscribers use: reliable, keep-last 1000. A KEEP_LAST reader acknowledges a sample when
 # DDS delivers it to its queue, so a reader that falls behind (a live view, a test's listener)
