@@ -1,0 +1,113 @@
+"""`RosEnv`: one environment of an rsrl env node as a `gymnasium.Env` (registered as rsrl/<Kind>-v1).
+
+    import gymnasium as gym, rsrl_gym
+    env = gym.make("rsrl/CartPole-v1", start_node=True)              # an env node in this process
+    env = gym.make("rsrl/CartPole-v1", namespace="/run1")            # a running `env_node` under /run1
+    obs, info = env.reset(seed=0)    # through env/reset: the observations of gym.make("CartPole-v1")
+    obs, reward, terminated, truncated, info = env.step(1)           # one lockstep round trip
+    env.close()                      # stops the env node it started
+
+`info` holds the env node's `run_id`, the `step`, and `pole_length` (m), the physical
+parameter in force for this episode (it changes at the next reset after a
+`ros2 param set /rsrl_env pole_length ...`); reset()'s info also the `episode` id
+(not step()'s: gymnasium's checker wants the same seed and actions to give the same step info). A reset without a seed right after an episode ended
+answers the final step (the env node's own autoreset: one round trip); any other reset goes
+through the `env/reset` service. The episode's step limit is the env node's `max_episode_steps`
+(for a node you start: `node_parameters={"max_episode_steps": 200}`); `gym.make(...,
+max_episode_steps=N)` adds gymnasium's TimeLimit on top, as for any environment.
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, Optional
+
+import gymnasium as gym
+import numpy as np
+
+from rsrl_common.env_spec import env_spec
+
+from .link import EnvLink
+
+
+def gymnasium_spaces(kind: str):
+    """(observation space, action space) of gymnasium's own environment of this kind."""
+    from gymnasium.envs.classic_control import AcrobotEnv, CartPoleEnv
+    reference = {"CartPole": CartPoleEnv, "Acrobot": AcrobotEnv}[env_spec(kind).kind]()
+    try:
+        return reference.observation_space, reference.action_space
+    finally:
+        reference.close()
+
+
+def step_info(msg: Dict, i: int = 0) -> Dict[str, Any]:
+    return {"run_id": msg["run_id"], "step": int(msg["step"][i]), "pole_length": float(msg["pole_length"][i])}
+
+
+def reset_info(msg: Dict, i: int = 0) -> Dict[str, Any]:
+    """step_info and the episode id: (run_id, 0, episode) is the episode's key in the evaluator's bags."""
+    return {**step_info(msg, i), "episode": int(msg["episode"][i])}
+
+
+class RosEnv(gym.Env):
+    """An env node's environment over ROS topics, lockstep (the env node needs num_envs = 1).
+
+    env: "CartPole" or "Acrobot"; namespace: the env node's namespace ("/run1");
+    start_node: False (use a running node), True (start one in this process, spun with this
+    environment's client under one executor) or "process" (start `env_node` as a child process);
+    node_parameters: the started node's parameters (seed, max_episode_steps, pole_length,
+    length_convention, pole_length_range, ...); timeout: seconds a step or reset may wait for the
+    env node before EnvNodeError; startup_timeout: seconds to wait for the env node to appear;
+    executor: 'events' or 'single' (rclpy's executors).
+    """
+
+    metadata: Dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, env: str = "CartPole", namespace: str = "", start_node=False,
+                 node_parameters: Optional[Dict] = None, timeout: float = 5.0, startup_timeout: float = 30.0,
+                 executor: str = "events",
+                 render_mode: Optional[str] = None):
+        if render_mode is not None:
+            raise ValueError(f"rsrl environments do not render (render_mode {render_mode!r}); "
+                             "watch them with `rsrl watch` or replay their bags with `rsrl replay`")
+        self.kind = env_spec(env).kind
+        self.observation_space, self.action_space = gymnasium_spaces(self.kind)
+        self._link: Optional[EnvLink] = None
+        self._link = EnvLink(self.kind, 1, namespace, start_node, node_parameters, timeout, startup_timeout, executor)
+        self._current: Optional[Dict] = None   # the env node's newest message we act on
+
+    @property
+    def link(self) -> EnvLink:
+        if self._link is None or self._link._closed:
+            raise gym.error.ClosedEnvironmentError("the environment is closed")
+        return self._link
+
+    def _observation(self, msg: Dict) -> np.ndarray:
+        # float32 on the node, float64 on the wire: converting back gives the node's numbers exactly
+        return np.asarray(msg["observation"], dtype=np.float32).reshape(self.observation_space.shape)
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[Dict] = None):
+        super().reset(seed=seed)
+        current = self._current
+        if seed is None and current is not None and (current["terminated"][0] or current["truncated"][0]):
+            msg = self.link.step(current, np.zeros(1, dtype=np.int64), what="the answer to an episode's end")
+        else:
+            msg = self.link.reset(seed)
+        self._current = msg
+        return self._observation(msg), reset_info(msg)
+
+    def step(self, action):
+        current = self._current
+        if current is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        if current["terminated"][0] or current["truncated"][0]:
+            raise gym.error.ResetNeeded("the episode has ended: call reset() before step()")
+        if not self.action_space.contains(action):
+            raise gym.error.InvalidAction(f"action {action!r} is not in {self.action_space}")
+        msg = self.link.step(current, np.array([int(action)], dtype=np.int64))
+        self._current = msg
+        return (self._observation(msg), float(msg["reward"][0]), bool(msg["terminated"][0]),
+                bool(msg["truncated"][0]), step_info(msg))
+
+    def close(self):
+        if self._link is not None:
+            self._link.close()
+        super().close()
