@@ -9,13 +9,11 @@ import time
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from ros_support import start_node, wait_for
 
-pytestmark = pytest.mark.ros
+from rsrl_gym import EnvNodeError  # importing rsrl_gym registers rsrl/CartPole-v1 and rsrl/Acrobot-v1
 
-import rsrl_gym  # noqa: E402  (registers rsrl/CartPole-v1 and rsrl/Acrobot-v1)
-from rsrl_gym import EnvNodeError  # noqa: E402
+pytestmark = pytest.mark.ros
 
 
 def _random_walk(env, reference, seed: int, steps: int):

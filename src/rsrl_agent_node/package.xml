@@ -13,6 +13,8 @@
   <exec_depend>rsrl_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-torch</exec_depend>
+  <!-- policy_node: Stable-Baselines3 models (optional for the other policy kinds) -->
+  <exec_depend>python3-stable-baselines3</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "agent_node = rsrl_agent_node.node:main",
+            "policy_node = rsrl_agent_node.policy_node:main",
         ],
     },
 )

@@ -39,7 +39,7 @@ def _ros_value(value) -> str:
     """A parameter value as `-p name:=VALUE` text (ROS reads it as YAML)."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
+    if isinstance(value, list | tuple):
         return json.dumps([float(v) if isinstance(v, float) else v for v in value])
     return str(value)
 

@@ -60,7 +60,7 @@ class RosVectorEnv(VectorEnv):
         return infos
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[Dict] = None):
-        if isinstance(seed, (list, tuple)):   # gymnasium allows one seed per environment
+        if isinstance(seed, list | tuple):   # gymnasium allows one seed per environment
             if list(seed) != list(range(seed[0], seed[0] + self.num_envs)):
                 raise ValueError("the env node seeds environment i with seed + i: pass one int "
                                  f"(or [s, s + 1, ..., s + {self.num_envs - 1}]), got {seed}")
