@@ -17,13 +17,19 @@ Measures, on this machine and at this moment (2 shared cores: compare the ratios
      same agents in-process (rsrl_agent_node.local_loop), measured right before each run over
      topics, and to the ping-pong of one entry;
      targets: R-REINFORCE >= 0.8 x ping-pong (one round trip per step), R-AC >= 0.5 x in-process;
-  4. probes (informative, no target): the num_envs 64 loop timed by a listener of every
+  4. rsrl_gym (--gym runs only this part): a Gymnasium step over ROS (gymnasium.make("rsrl/CartPole-v1"),
+     random actions) with the env node in this process under one executor (start_node=True) and as a
+     second process (start_node="process"), next to the two-process SingleThreadedExecutor ping-pong;
+     and SB3 PPO's training steps/s through rsrl_gym (one process) next to PPO on
+     gymnasium.make("CartPole-v1"), same seed and settings, measured one after the other;
+     targets: one process >= 0.8 x ping-pong, PPO through rsrl_gym >= 0.5 x PPO on gymnasium;
+  5. probes (informative, no target): the num_envs 64 loop timed by a listener of every
      EpisodeSummary (what observing costs it); the agent's eval answer to one message
      back to back and after a 0.3 / 1 ms pause (what waiting does to the code that runs next),
      and the ping-pong and the num_envs 1 loop with every CPU kept awake by a nice-19 busy loop
      (how much of a round trip is the waking of idle virtual CPUs).
 Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 100] [--executors single events]
-       [--layouts processes one_process] [--no-probes] [--json bench/out/ros_loop.json]
+       [--layouts processes one_process] [--no-probes] [--gym] [--json bench/out/ros_loop.json]
 DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
@@ -424,6 +430,84 @@ def in_process(algorithm: str, episodes: int, params: dict, seed: int) -> dict:
             "lengths": [r.length for r in records]}
 
 
+def gym_steps(start_node, steps: int, executor: str = "events") -> float:
+    """Steps/s of rsrl_gym's step() (random actions, unseeded resets at episode ends)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import rsrl_gym  # noqa: F401  (registers rsrl/CartPole-v1)
+    env = gym.make("rsrl/CartPole-v1", start_node=start_node, executor=executor, namespace="/bench_gym")
+    try:
+        actions = np.random.default_rng(0).integers(2, size=steps + 200).tolist()
+        env.reset(seed=0)
+        for i in range(200 + steps):
+            if i == 200:                      # warm-up done
+                t0 = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(actions[i])
+            if terminated or truncated:
+                env.reset()
+        return steps / (time.perf_counter() - t0)
+    finally:
+        env.close()
+
+
+PPO_SETTINGS = dict(n_steps=256, batch_size=64, n_epochs=10, learning_rate=1e-3, gae_lambda=0.95, gamma=0.98)
+
+
+def ppo_steps(env_id: str, steps: int, **make_kwargs) -> float:
+    """Training steps/s of SB3 PPO (learn(steps), seed 0) on gymnasium.make(env_id)."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+
+    import rsrl_gym  # noqa: F401
+    torch.set_num_threads(1)
+    env = gym.make(env_id, **make_kwargs)
+    try:
+        model = PPO("MlpPolicy", env, seed=0, device="cpu", verbose=0, **PPO_SETTINGS)
+        t0 = time.perf_counter()
+        model.learn(steps)
+        return steps / (time.perf_counter() - t0)
+    finally:
+        env.close()
+
+
+KEY_ONE, KEY_PPO = "one_process_ratio", "ppo_ratio"
+
+
+def _listed(values) -> str:
+    return ", ".join(f"{v:.2f}" for v in values)
+
+
+def gym_section(args, result) -> None:
+    """Part 4: rsrl_gym next to the ping-pong, and SB3 PPO through rsrl_gym next to PPO on gymnasium."""
+    repeats = []
+    for _ in range(args.repeats):
+        reference = ping_pong(1, args.round_trips, "single", "processes")
+        one = gym_steps(True, args.round_trips)
+        two = gym_steps("process", args.round_trips)
+        ppo_gym = ppo_steps("CartPole-v1", args.ppo_steps)
+        ppo_ros = ppo_steps("rsrl/CartPole-v1", args.ppo_steps, start_node=True, namespace="/bench_ppo")
+        repeats.append({"ping_pong_round_trips_per_s": reference, "one_process_steps_per_s": one,
+                        "two_processes_steps_per_s": two, "ppo_gymnasium_steps_per_s": ppo_gym,
+                        "ppo_rsrl_gym_steps_per_s": ppo_ros, "one_process_ratio": one / reference,
+                        "two_processes_ratio": two / reference, "ppo_ratio": ppo_ros / ppo_gym})
+    summary = {key: median(r[key] for r in repeats) for key in repeats[0]}
+    result["gym"] = {"repeats": repeats, **summary, "ppo_steps": args.ppo_steps}
+    result["targets"].append(target("ros_loop: rsrl_gym step, one process vs two-process ping-pong",
+                                    summary["one_process_ratio"], 0.8))
+    result["targets"].append(target("ros_loop: SB3 PPO through rsrl_gym vs on gymnasium.make('CartPole-v1')",
+                                    summary["ppo_ratio"], 0.5))
+    print(f"rsrl_gym step (medians of {args.repeats}): one process {summary['one_process_steps_per_s']:.0f} steps/s = "
+          f"{summary['one_process_ratio']:.2f} x the two-process ping-pong ({summary['ping_pong_round_trips_per_s']:.0f} "
+          f"round trips/s; target 0.8; each repeat: {_listed(r[KEY_ONE] for r in repeats)}); "
+          f"two processes {summary['two_processes_steps_per_s']:.0f} steps/s = {summary['two_processes_ratio']:.2f} x",
+          flush=True)
+    print(f"SB3 PPO ({args.ppo_steps} steps): {summary['ppo_rsrl_gym_steps_per_s']:.0f} steps/s through rsrl_gym, "
+          f"{summary['ppo_gymnasium_steps_per_s']:.0f} on gymnasium.make('CartPole-v1') = {summary['ppo_ratio']:.2f} x "
+          f"(target 0.5; each repeat: {_listed(r[KEY_PPO] for r in repeats)})", flush=True)
+
+
 def target(name, ratio, goal):
     return {"name": name, "ratio": ratio, "target": goal, "met": bool(ratio >= goal)}
 
@@ -444,6 +528,8 @@ def main() -> int:
     parser.add_argument("--no-training", action="store_true")
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
     parser.add_argument("--no-probes", action="store_true", help="skip the cold-start and awake-CPU probes")
+    parser.add_argument("--gym", action="store_true", help="measure only part 4 (rsrl_gym and SB3 PPO over it)")
+    parser.add_argument("--ppo-steps", type=int, default=4096, help="PPO training steps per measurement (--gym)")
     parser.add_argument("--pong", choices=EXECUTORS, help=argparse.SUPPRESS)
     parser.add_argument("--raw", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -452,6 +538,9 @@ def main() -> int:
         return 0
     result = {"machine_note": "2 shared cores; figures vary with load, ratios are the point",
               "ping_pong": {}, "inference": {}, "targets": []}
+    if args.gym:
+        gym_section(args, result)
+        args.sizes, args.no_training, args.no_probes = [], True, True
     goals = {1: 1.0, 8: 6.0, 64: 40.0}
     # The speed of these virtual CPUs drifts by tens of percent within minutes, so a figure and its
     # reference are measured close together, --repeats times, and the median of the ratios counts.
