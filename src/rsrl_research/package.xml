@@ -11,6 +11,7 @@
   <exec_depend>rsrl_agent_node</exec_depend>
   <exec_depend>rsrl_eval_node</exec_depend>
   <exec_depend>rsrl_common</exec_depend>
+  <exec_depend>rsrl_gym</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

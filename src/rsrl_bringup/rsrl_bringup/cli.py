@@ -18,6 +18,8 @@ COMMANDS = {
              "train over ROS topics, evaluate at pole lengths 0.2..0.8, print the risk table"),
     "sweep": ("rsrl_research.sweep",
               "reproduce the paper in-process: seeds x betas x learning rates x pole lengths"),
+    "compare": ("rsrl_research.agent_compare",
+                "rsrl agents vs Stable-Baselines3 agents: same env steps and seeds, one evaluator sweep, one report"),
     "replay": ("rsrl_bringup.replay", "replay an MCAP bag in Rerun"),
     "watch": ("rsrl_bringup.watch", "watch a running graph live in Rerun (drops frames, never blocks it)"),
 }

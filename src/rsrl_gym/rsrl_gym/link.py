@@ -22,7 +22,7 @@ import signal
 import subprocess
 import tempfile
 import time
-from typing import Dict, Optional
+from typing import IO, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -75,7 +75,7 @@ class EnvLink:
         self._Reset = Reset
         self.env_node = None          # the in-process EnvNode we started
         self.process: Optional[subprocess.Popen] = None
-        self._log = None
+        self._log: Optional[IO[str]] = None
         self._closed = False
         self.context = rclpy.Context()
         # NO signal handlers: a Ctrl-C in the user's training loop stays a KeyboardInterrupt
@@ -93,8 +93,8 @@ class EnvLink:
             self.executor.add_node(self.node)
             self.latest: Optional[Dict] = None     # the newest EnvStep (decoded, copied)
             self.matched: Optional[Dict] = None    # the message the current wait expects, once in
-            self._expect = None                    # (episode [n], step [n]) the wait expects
-            self._answered = None                  # (episode [n], step [n], bytes, time) of our last answer
+            self._expect: Optional[Tuple[np.ndarray, np.ndarray]] = None   # (episode [n], step [n]) awaited
+            self._answered: Optional[Tuple[np.ndarray, np.ndarray, bytes, float]] = None   # our last answer
             self.received = 0
             params = dict(node_parameters or {})
             if start_node:
