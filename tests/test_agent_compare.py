@@ -47,7 +47,7 @@ def test_summary_and_report_files(tmp_path):
     assert all(r["cvar_0.1"] < r["cvar_0.9"] < r["mean"] and r["mean_low"] <= r["mean"] <= r["mean_high"] for r in a)
     args = argparse.Namespace(seeds=3, episodes=10, budget=100, max_episode_steps=200, lengths=[0.4, 0.5],
                               deterministic=False)
-    timing = {"train": {"a": 1.0, "b": 2.0}, "eval": {"a": 3.0, "b": 4.0}}
+    timing = {"train": {"a": 1.0, "b": 2.0}, "eval": {"a": 3.0, "b": 4.0}, "reused": {"a": [0, 0], "b": [3, 3]}}
     ac.write_report(tmp_path, rows, episodes, ["a", "b"], args, "rsrl compare ...", timing)
     table = list(csv.DictReader(open(tmp_path / "table.csv")))
     assert len(table) == 4 and float(table[2]["mean"]) == 200.0

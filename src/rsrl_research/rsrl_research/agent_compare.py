@@ -295,9 +295,12 @@ def write_report(out: Path, rows: List[Dict], episodes: List[Dict], agents: List
             mine = {r["pole_length"]: r for r in rows if r["agent"] == agent}
             lines.append(f"| {agent} | " + " | ".join(_cell(mine[x], metric) for x in args.lengths) + " |")
         lines.append("")
-    lines += ["## Time", "", "| agent | training s (all seeds) | evaluation s (all seeds) |", "|---|---|---|"]
+    lines += ["## Time", "", "Wall seconds of this invocation; models and evaluations found in --work were reused "
+              "(their seeds are counted under `reused`).", "",
+              "| agent | training s | evaluation s | reused (train / eval) |", "|---|---|---|---|"]
     for agent in agents:
-        lines.append(f"| {agent} | {timing['train'][agent]:.0f} | {timing['eval'][agent]:.0f} |")
+        lines.append(f"| {agent} | {timing['train'][agent]:.0f} | {timing['eval'][agent]:.0f} | "
+                     f"{timing['reused'][agent][0]} / {timing['reused'][agent][1]} |")
     lines.append("")
     (out / "report.md").write_text("\n".join(lines))
     (out / "timing.json").write_text(json.dumps({"command": command, **timing}, indent=2) + "\n")
@@ -310,14 +313,17 @@ def main(args) -> int:
     (work / "models").mkdir(parents=True, exist_ok=True)
     command = "rsrl compare " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    timing: Dict = {"train": {}, "eval": {}, "train_episodes": {}}
+    timing: Dict = {"train": {}, "eval": {}, "reused": {}, "train_episodes": {}}
     episodes: List[Dict] = []
     started = time.monotonic()
     for spec in specs:
         timing["train"][spec.label] = timing["eval"][spec.label] = 0.0
+        timing["reused"][spec.label] = [0, 0]
         for seed in range(args.seeds):
             model = work / "models" / (f"{spec.slug}_seed{seed}" + (".zip" if spec.kind == "sb3" else ".pt"))
-            if not model.exists():
+            if model.exists():
+                timing["reused"][spec.label][0] += 1
+            else:
                 t0 = time.monotonic()
                 info = (train_sb3 if spec.kind == "sb3" else train_rsrl)(spec, seed, args.budget,
                                                                          args.max_episode_steps, model)
@@ -327,6 +333,7 @@ def main(args) -> int:
             done = work / "evaluations" / f"{spec.slug}_seed{seed}.json"
             if done.exists():
                 found = json.loads(done.read_text())
+                timing["reused"][spec.label][1] += 1
             else:
                 t0 = time.monotonic()
                 found = evaluate(spec, seed, model.resolve(), args, work)
