@@ -20,6 +20,8 @@ COMMANDS = {
               "reproduce the paper in-process: seeds x betas x learning rates x pole lengths"),
     "evaluate": ("rsrl_bringup.evaluate",
                  "the evaluator's pole-length sweep of a checkpoint, in-process: the ROS sweep's episodes"),
+    "compare": ("rsrl_research.agent_compare",
+                "rsrl agents vs Stable-Baselines3 agents: same env steps and seeds, one evaluator sweep, one report"),
     "replay": ("rsrl_bringup.replay", "replay an MCAP bag in Rerun"),
     "watch": ("rsrl_bringup.watch", "watch a running graph live in Rerun (drops frames, never blocks it)"),
 }
