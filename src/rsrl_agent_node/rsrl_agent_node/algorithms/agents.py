@@ -25,9 +25,7 @@ docs/adding_an_algorithm.md).
 """
 from __future__ import annotations
 
-import functools
 import math
-import operator
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
@@ -364,10 +362,13 @@ class BatchedAgents:
         """
         if list(losses) != list(self._columns):
             raise ValueError(f"an update moves every network ({', '.join(self._columns)}), got losses for {list(losses)}")
-        total = functools.reduce(operator.add, [loss.sum() for loss in losses.values()])
         layers = [p for net in losses for p in getattr(self, net).layers]
+        # one scalar, the sum over networks and agents (explicit grad_outputs would cost more:
+        # autograd checks their shapes in Python)
+        total = torch.cat(list(losses.values())).sum()
+        layer_grads = torch.autograd.grad(total, layers)
         # one [K, P] gradient laid out like self.parameters: the layers' gradients side by side
-        grad = torch.cat([g.reshape(self.K, -1) for g in torch.autograd.grad(total, layers)], dim=1)
+        grad = torch.cat([g.reshape(self.K, -1) for g in layer_grads], dim=1)
         self.opt.step([grad], mask)
         grads = {net: grad[:, columns] for net, columns in self._columns.items()}
         self._last_grads = grads

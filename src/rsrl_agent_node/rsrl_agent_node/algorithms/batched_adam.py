@@ -17,6 +17,7 @@ alike), the same update with one tensor op fewer.
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
@@ -34,7 +35,7 @@ class BatchedAdam:
         # per-agent scalars live in numpy: a few [K] operations per step, cheaper there than as
         # tensor ops (each torch call costs microseconds on vectors this short)
         self._steps = np.zeros(K, dtype=np.int64)
-        self._everyone = np.ones(K, dtype=bool)
+        self._common_steps: Optional[int] = 0     # the step count when every agent has the same one
         self.lr = lr
 
     @property
@@ -64,33 +65,36 @@ class BatchedAdam:
     @step_count.setter
     def step_count(self, value) -> None:
         self._steps = np.array(value.tolist() if torch.is_tensor(value) else value, dtype=np.int64).reshape(-1)
+        self._common_steps = int(self._steps[0]) if (self._steps == self._steps[0]).all() else None
 
     @torch.no_grad()
     def step(self, grads: Sequence[torch.Tensor], mask: Optional[torch.Tensor] = None) -> None:
         """One Adam step along the loss gradients `grads` ([K, ...] each) for the agents in mask [K]
         (None: every agent). An agent outside the mask keeps m, v, its parameters and step count:
         its coefficients are 1 - beta = 0, beta = 1 and step size 0, so they add 0 and multiply by 1."""
-        if mask is None:
-            chosen = self._everyone
+        if mask is None and self._common_steps is not None:
+            # every agent steps and all are at the same step (R-AC; a batch whose episodes all end
+            # together): scalar coefficients, in Python floats
+            self._steps += 1
+            self._common_steps = n = self._common_steps + 1
+            bias_correction1 = 1 - self.beta1 ** n
+            bias_correction2_sqrt = math.sqrt(1 - self.beta2 ** n)
+            c1, b2, c2 = 1 - self.beta1, self.beta2, 1 - self.beta2
+            eps, neg_step_size = self.eps * bias_correction2_sqrt, -bias_correction2_sqrt / bias_correction1
         else:
-            chosen = np.array(mask.tolist() if torch.is_tensor(mask) else mask, dtype=bool).reshape(-1)
+            chosen = np.ones(self._steps.shape[0], dtype=bool) if mask is None else \
+                np.array(mask.tolist() if torch.is_tensor(mask) else mask, dtype=bool).reshape(-1)
             if not chosen.any():
                 return
-        self._steps += chosen
-        n = np.maximum(self._steps, 1).astype(np.float64)
-        bias_correction1 = 1 - self.beta1 ** n
-        bias_correction2_sqrt = np.sqrt(1 - self.beta2 ** n)
-        step_size = bias_correction2_sqrt / bias_correction1          # times lr, below
-        if mask is None and (n == n[0]).all():
-            # every agent at the same step (R-AC, or a batch whose episodes all end together):
-            # scalar coefficients
-            c1, b2, c2 = 1 - self.beta1, self.beta2, 1 - self.beta2
-            eps, neg_step_size = self.eps * float(bias_correction2_sqrt[0]), -float(step_size[0])
-        else:
+            self.step_count = self._steps + chosen
+            steps = np.maximum(self._steps, 1).astype(np.float64)
+            bias_correction1 = 1 - self.beta1 ** steps
+            bias_correction2_sqrt = np.sqrt(1 - self.beta2 ** steps)
             coefficients = torch.from_numpy(np.stack([
                 np.where(chosen, 1 - self.beta1, 0.0),                                 # m: 1 - beta1
                 np.where(chosen, self.beta2, 1.0), np.where(chosen, 1 - self.beta2, 0.0),   # v: beta2, 1 - beta2
-                self.eps * bias_correction2_sqrt, np.where(chosen, -step_size, 0.0),
+                self.eps * bias_correction2_sqrt,
+                np.where(chosen, -bias_correction2_sqrt / bias_correction1, 0.0),       # times lr, below
             ])[:, :, None])
             c1, b2, c2, eps, neg_step_size = coefficients
         for p, m, v, g in zip(self.params, self.m, self.v, grads):

@@ -110,9 +110,9 @@ class BatchedMLP:
 
     __call__ = forward
 
-    @torch.no_grad()
     def forward_acting(self, x: torch.Tensor) -> torch.Tensor:
-        """forward(x) for x [K, 1, D] without autograd (the acting path)."""
+        """forward(x) for x [K, 1, D] without autograd (the acting path: the views of flat it uses
+        are no autograd leaves, so nothing is recorded, without a no_grad context's cost)."""
         w1, b1, w2, b2 = self._acting_params
         h = torch.relu(torch.baddbmm(b1, x, w1))
         return torch.baddbmm(b2, h, w2)
