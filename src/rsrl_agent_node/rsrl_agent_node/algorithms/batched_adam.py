@@ -32,6 +32,9 @@ class BatchedAdam:
         self.eps = float(eps)
         self.m = [torch.zeros_like(p, dtype=torch.float64) for p in self.params]   # first moments
         self.v = [torch.zeros_like(p, dtype=torch.float64) for p in self.params]   # second moments
+        # scratch for each step's denominator and numerator (no allocation per step)
+        self._denom = [torch.empty_like(p, dtype=torch.float64) for p in self.params]
+        self._numer = [torch.empty_like(p, dtype=torch.float64) for p in self.params]
         # per-agent scalars live in numpy: a few [K] operations per step, cheaper there than as
         # tensor ops (each torch call costs microseconds on vectors this short)
         self._steps = np.zeros(K, dtype=np.int64)
@@ -97,18 +100,18 @@ class BatchedAdam:
                 np.where(chosen, -bias_correction2_sqrt / bias_correction1, 0.0),       # times lr, below
             ])[:, :, None])
             c1, b2, c2, eps, neg_step_size = coefficients
-        for p, m, v, g in zip(self.params, self.m, self.v, grads):
+        for p, m, v, g, denom, numer in zip(self.params, self.m, self.v, grads, self._denom, self._numer):
             m.lerp_(g, c1)                                            # m <- beta1 m + (1 - beta1) g
             if isinstance(c2, float):
                 v.mul_(b2).addcmul_(g, g, value=c2)                   # v <- beta2 v + (1 - beta2) g^2
             else:
                 v.mul_(b2).addcmul_(g * c2, g)
-            denom = v.sqrt().add_(eps)                                # sqrt(v) + eps sqrt(1 - beta2^n)
+            torch.sqrt(v, out=denom).add_(eps)                        # sqrt(v) + eps sqrt(1 - beta2^n)
             # p <- p - lr sqrt(1 - beta2^n) / (1 - beta1^n) m / denom
             if isinstance(neg_step_size, float):
-                p.addcdiv_(m * self._lr_t, denom, value=neg_step_size)
+                p.addcdiv_(torch.mul(m, self._lr_t, out=numer), denom, value=neg_step_size)
             else:
-                p.addcdiv_(m * (self._lr_t * neg_step_size), denom)
+                p.addcdiv_(torch.mul(m, self._lr_t * neg_step_size, out=numer), denom)
 
     def state_dict(self) -> Dict[str, Any]:
         return {"lr": self.lr, "m": [t.clone() for t in self.m], "v": [t.clone() for t in self.v],
