@@ -89,15 +89,16 @@ class BatchedAdam:
                 np.array(mask.tolist() if torch.is_tensor(mask) else mask, dtype=bool).reshape(-1)
             if not chosen.any():
                 return
-            self.step_count = self._steps + chosen
+            self._steps += chosen
+            self._common_steps = int(self._steps[0]) if (self._steps == self._steps[0]).all() else None
             steps = np.maximum(self._steps, 1).astype(np.float64)
-            bias_correction1 = 1 - self.beta1 ** steps
-            bias_correction2_sqrt = np.sqrt(1 - self.beta2 ** steps)
+            bias_corrections1 = 1 - self.beta1 ** steps
+            bias_corrections2_sqrt = np.sqrt(1 - self.beta2 ** steps)
             coefficients = torch.from_numpy(np.stack([
                 np.where(chosen, 1 - self.beta1, 0.0),                                 # m: 1 - beta1
                 np.where(chosen, self.beta2, 1.0), np.where(chosen, 1 - self.beta2, 0.0),   # v: beta2, 1 - beta2
-                self.eps * bias_correction2_sqrt,
-                np.where(chosen, -bias_correction2_sqrt / bias_correction1, 0.0),       # times lr, below
+                self.eps * bias_corrections2_sqrt,
+                np.where(chosen, -bias_corrections2_sqrt / bias_corrections1, 0.0),     # times lr, below
             ])[:, :, None])
             c1, b2, c2, eps, neg_step_size = coefficients
         for p, m, v, g, denom, numer in zip(self.params, self.m, self.v, grads, self._denom, self._numer):
