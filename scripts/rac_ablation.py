@@ -60,7 +60,7 @@ ag = make_agents("r_ac", 4, 2, hidden, beta=[r["beta"] for r in rows], gamma=0.9
                  lr_actor=[r["lr"] for r in rows], lr_critic=[r["lr"] * r["ratio"] for r in rows],
                  seed=[r["seed"] for r in rows], critic_hidden=ch, variant=rows[0].get("variant", "paper"))
 env = make_vector_env("CartPole", K, 200, 0.5, "paper")
-lr0a, lr0c = ag.step_sizes["actor"].numpy(), ag.step_sizes["critic"].numpy()
+lr0a, lr0c = ag.actor_opt.lr.numpy().copy(), ag.critic_opt.lr.numpy().copy()
 tau = np.array([r.get("decay", 0) for r in rows], float)
 eps = rows[0].get("eps")
 if "terminal_value" in rows[0]:
@@ -69,7 +69,7 @@ if rows[0].get("no_gamma_t"):
     assert all(r.get("no_gamma_t") for r in rows), "one gamma^t setting per batch"
     ag.discount_updates = False
 if eps:
-    ag.opt.eps = eps
+    ag.actor_opt.eps = ag.critic_opt.eps = eps
 obs = env.reset(seed=1000)
 ret = np.full((K, N), np.nan)
 count = np.zeros(K, int)
@@ -87,7 +87,8 @@ while (count < N).any():
         count[ids] += 1
         if tau.any():
             f = np.where(tau > 0, 1.0 / (1.0 + count / np.maximum(tau, 1)), 1.0)
-            ag.step_sizes = {"actor": lr0a * f, "critic": lr0c * f}
+            ag.actor_opt.lr = lr0a * f
+            ag.critic_opt.lr = lr0c * f
         obs = env.reset(mask=done)
     if steps % 20000 == 0:
         print(f"{steps} steps, mean count {count.mean():.0f}, {time.time()-t0:.0f}s", flush=True)

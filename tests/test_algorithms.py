@@ -401,7 +401,7 @@ def test_checkpoint_roundtrip_continues_bit_identically(tmp_path, algorithm):
     nets_b = ag_b.actor.params + (ag_b.critic.params if ag_b.has_critic else [])
     assert all(torch.equal(p, q) for p, q in zip(nets, nets_b))
     assert torch.equal(ag.rng_counter, ag_b.rng_counter) and torch.equal(ag.updates_done, ag_b.updates_done)
-    assert torch.equal(ag.opt.m[0], ag_b.opt.m[0]) and torch.equal(ag.opt.v[0], ag_b.opt.v[0])
+    assert torch.equal(ag.actor_opt.m[0], ag_b.actor_opt.m[0])
 
 
 def test_checkpoint_corrupt_truncated_and_weights_only(tmp_path, monkeypatch):

@@ -198,6 +198,6 @@ def test_step_sizes_decay_with_episodes_and_stay_zero_when_frozen():
         if episode == 4:
             agents.stop_learning(np.array([False, True]))
         expected = 0.01 / (1 + episode / 4)
-        assert agents.step_sizes["actor"][0].item() == pytest.approx(expected)
-        assert agents.step_sizes["critic"][0].item() == pytest.approx(4 * expected)
-        assert agents.step_sizes["actor"][1].item() == (0.0 if episode >= 4 else pytest.approx(expected))
+        assert agents.actor_opt.lr[0].item() == pytest.approx(expected)
+        assert agents.critic_opt.lr[0].item() == pytest.approx(4 * expected)
+        assert agents.actor_opt.lr[1].item() == (0.0 if episode >= 4 else pytest.approx(expected))

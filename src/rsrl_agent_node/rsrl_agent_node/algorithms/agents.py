@@ -25,7 +25,9 @@ docs/adding_an_algorithm.md).
 """
 from __future__ import annotations
 
+import functools
 import math
+import operator
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
@@ -227,22 +229,10 @@ class BatchedAgents:
         # exactly as a K = 1 agent with seed_k would.
         gens = [torch.Generator().manual_seed(int(s)) for s in self.seed.tolist()]
         self.actor = BatchedMLP(obs_size, hidden, num_actions, gens)
-        networks = [self.actor]
+        self.actor_opt = BatchedAdam([self.actor.flat], self.lr_actor)
         if self.has_critic:
             self.critic = BatchedMLP(obs_size, self.critic_hidden, 1, gens)
-            networks.append(self.critic)
-        # actor and critic live side by side in one [K, P_actor + P_critic] tensor (actor.flat and
-        # critic.flat are its column blocks), so one Adam step of a few tensor ops moves both
-        self.parameters = torch.cat([net.flat for net in networks], dim=1)
-        self._columns: Dict[str, slice] = {}
-        start = 0
-        for name, net in zip(("actor", "critic"), networks):
-            self._columns[name] = slice(start, start + net.num_params)
-            net.use_storage(self.parameters[:, self._columns[name]])
-            start += net.num_params
-        self.opt = BatchedAdam([self.parameters], self.lr_actor)
-        self._set_step_sizes({"actor": self.lr_actor.numpy().copy(),
-                              **({"critic": self.lr_critic.numpy().copy()} if self.has_critic else {})})
+            self.critic_opt = BatchedAdam([self.critic.flat], self.lr_critic)
         # sampling: counter-based, so agent k's draws do not depend on K
         self._mixed_seed = mixed_seeds(self.seed)
         self._rng_counter = np.zeros(K, dtype=np.int64)
@@ -307,33 +297,12 @@ class BatchedAgents:
     def _apply_step_sizes(self) -> None:
         """The optimisers' step sizes from alpha, alpha_bar, the decay schedule and the frozen mask.
         New tensors, not in-place writes: a recorded metric keeps the lr of its own update."""
-        factor = np.where(self._frozen, 0.0, 1.0)
+        factor = torch.from_numpy(np.where(self._frozen, 0.0, 1.0))
         if self.lr_decay_episodes > 0:
-            factor = factor / (1.0 + self._episodes_completed / self.lr_decay_episodes)
-        step_sizes = {"actor": self.lr_actor.numpy() * factor}
+            factor = factor / (1.0 + torch.from_numpy(self._episodes_completed) / self.lr_decay_episodes)
+        self.actor_opt.lr = self.lr_actor * factor
         if self.has_critic:
-            step_sizes["critic"] = self.lr_critic.numpy() * factor
-        self._set_step_sizes(step_sizes)
-
-    @property
-    def step_sizes(self) -> Dict[str, torch.Tensor]:
-        """The current step size per agent of each network, {"actor": [K], "critic": [K]} (copies;
-        alpha and alpha_bar after the decay schedule and the frozen mask). Assigning sets them
-        until the next schedule change."""
-        return {net: torch.from_numpy(lr.copy()) for net, lr in self._lr_now.items()}
-
-    @step_sizes.setter
-    def step_sizes(self, value: Dict[str, ArrayLike]) -> None:
-        self._set_step_sizes({net: np.array(_np(value[net]), dtype=np.float64).reshape(self.K)
-                              for net in self._columns})
-
-    def _set_step_sizes(self, step_sizes: Dict[str, np.ndarray]) -> None:
-        """Each network's current step size per agent, numpy [K] (new arrays: a recorded metric
-        keeps the lr of its own update) -> the optimiser's rate per agent and parameter column:
-        alpha on the actor's columns, alpha_bar on the critic's."""
-        self._lr_now = step_sizes
-        self.opt.lr = torch.cat([torch.from_numpy(step_sizes[net]).reshape(-1, 1).expand(-1, cols.stop - cols.start)
-                                 for net, cols in self._columns.items()], dim=1)
+            self.critic_opt.lr = self.lr_critic * factor
 
     # ------------------------------------------------------------------ diagnostics
     @property
@@ -360,17 +329,12 @@ class BatchedAgents:
         losses: {"actor": [n], "critic": [n]}; mask [K] bool: the agents that update (None: all).
         Returns the gradients {net: [K, P]}.
         """
-        if list(losses) != list(self._columns):
-            raise ValueError(f"an update moves every network ({', '.join(self._columns)}), got losses for {list(losses)}")
-        layers = [p for net in losses for p in getattr(self, net).layers]
-        # one scalar, the sum over networks and agents (explicit grad_outputs would cost more:
-        # autograd checks their shapes in Python)
-        total = torch.cat(list(losses.values())).sum()
-        layer_grads = torch.autograd.grad(total, layers)
-        # one [K, P] gradient laid out like self.parameters: the layers' gradients side by side
-        grad = torch.cat([g.reshape(self.K, -1) for g in layer_grads], dim=1)
-        self.opt.step([grad], mask)
-        grads = {net: grad[:, columns] for net, columns in self._columns.items()}
+        networks = {net: getattr(self, net) for net in losses}
+        total = functools.reduce(operator.add, [loss.sum() for loss in losses.values()])
+        layer_grads = iter(torch.autograd.grad(total, [p for mlp in networks.values() for p in mlp.layers]))
+        grads = {net: mlp.flat_grad([next(layer_grads) for _ in mlp.layers]) for net, mlp in networks.items()}
+        for net in networks:
+            getattr(self, net + "_opt").step([grads[net]], mask)
         self._last_grads = grads
         return grads
 
@@ -467,22 +431,15 @@ class BatchedAgents:
         sd: Dict[str, Any] = {
             "format": FORMAT, "hyper": self.hyperparameters(),
             "actor": self.actor.flat.detach().clone(),
-            "actor_opt": self._optimizer_state("actor"),
+            "actor_opt": self.actor_opt.state_dict(),
             "train": self._train, "greedy": bool(self.greedy),
         }
         for name in _STATE:
             sd[name] = getattr(self, name)     # snapshots
         if self.has_critic:
             sd["critic"] = self.critic.flat.detach().clone()
-            sd["critic_opt"] = self._optimizer_state("critic")
+            sd["critic_opt"] = self.critic_opt.state_dict()
         return sd
-
-    def _optimizer_state(self, net: str) -> Dict[str, Any]:
-        """One network's part of the shared optimiser, in the per-network checkpoint format."""
-        sd = self.opt.state_dict()
-        columns = self._columns[net]
-        return {**sd, "lr": torch.from_numpy(self._lr_now[net].copy()),
-                "m": [sd["m"][0][:, columns].clone()], "v": [sd["v"][0][:, columns].clone()]}
 
     def load_state_dict(self, sd: Dict[str, Any]) -> None:
         self._metrics = _Metrics(self.K)      # the diagnostics of updates made before the save are gone
@@ -490,16 +447,9 @@ class BatchedAgents:
             self.actor.flat.copy_(sd["actor"])
             if self.has_critic:
                 self.critic.flat.copy_(sd["critic"])
-        for net in self._columns:   # each network's moments into its columns of the shared optimiser
-            part = BatchedAdam([getattr(self, net).flat.detach().clone()], torch.zeros(self.K))
-            part.load_state_dict(sd[net + "_opt"])
-            columns = self._columns[net]
-            self.opt.m[0][:, columns] = part.m[0]
-            self.opt.v[0][:, columns] = part.v[0]
-            self.opt.step_count = part.step_count
-            self.opt.beta1, self.opt.beta2, self.opt.eps = part.beta1, part.beta2, part.eps
-        self._set_step_sizes({net: np.array(_np(sd[net + "_opt"]["lr"]), dtype=np.float64).reshape(self.K)
-                              for net in self._columns})
+        self.actor_opt.load_state_dict(sd["actor_opt"])
+        if self.has_critic:
+            self.critic_opt.load_state_dict(sd["critic_opt"])
         for name in _STATE:
             if name not in sd:        # a checkpoint from before the field existed
                 continue
@@ -642,8 +592,8 @@ class RReinforce(BatchedAgents):
 
     def _record_episode_metrics(self, ep: EpisodeBatch, losses: Dict[str, torch.Tensor],
                                 grads: Dict[str, torch.Tensor], extra: Optional[Callable] = None) -> None:
-        lr_actor = self._lr_now["actor"]
-        lr_critic = self._lr_now.get("critic")
+        lr_actor = self.actor_opt.lr_array
+        lr_critic = self.critic_opt.lr_array if self.has_critic else None
         exponential = self.exponential_weights
 
         def compute() -> Dict[str, Any]:
@@ -747,7 +697,7 @@ class RActorCritic(BatchedAgents):
         critic_loss = -weights[1] * v_s
         grads = self._descend({"actor": actor_loss, "critic": critic_loss})
         self._last_delta = delta
-        lr_actor, lr_critic = self._lr_now["actor"], self._lr_now["critic"]
+        lr_actor, lr_critic = self.actor_opt.lr_array, self.critic_opt.lr_array
 
         def compute() -> Dict[str, Any]:
             return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),
@@ -801,7 +751,7 @@ class AuthorsActorCritic(RActorCritic):
         critic_loss = discount * advantage ** 2
         grads = self._descend({"actor": actor_loss, "critic": critic_loss})
         self._last_delta = advantage.detach().numpy().copy()
-        lr_actor, lr_critic = self._lr_now["actor"], self._lr_now["critic"]
+        lr_actor, lr_critic = self.actor_opt.lr_array, self.critic_opt.lr_array
 
         def compute() -> Dict[str, Any]:
             return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),

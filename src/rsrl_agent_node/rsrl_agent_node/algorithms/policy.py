@@ -55,26 +55,17 @@ class BatchedMLP:
         self.shapes = [tuple(t.shape[1:]) for t in layers]
         self.flat = torch.cat([t.reshape(t.shape[0], -1) for t in layers], dim=1)
         self.num_params = self.flat.shape[1]
-        self.use_storage(self.flat)
-
-    def use_storage(self, flat: torch.Tensor) -> None:
-        """Hold the parameters in `flat` ([K, P], e.g. columns of a buffer shared with another
-        network, so one optimiser step moves both): the current values are copied in."""
-        if flat is not self.flat:
-            flat.copy_(self.flat)
-        self.flat = flat
         # views of flat (biases as [K, 1, n], to broadcast over T): leaves for the losses, plain
         # tensors for acting. flat is only ever updated in place, so they always see its values.
         self.layers = [view.detach().requires_grad_(True) for view in self._layers(self.flat)]
         self._acting_params = self._layers(self.flat)
-        assert all(view.data_ptr() >= flat.data_ptr() for view in self._acting_params)
 
     def unflatten(self, flat: torch.Tensor) -> List[torch.Tensor]:
         """Views [W1, b1, W2, b2] ([n, in, h], [n, h], [n, h, out], [n, out]) of a [n, P] tensor."""
         out, i = [], 0
         for shp in self.shapes:
             n = math.prod(shp)
-            out.append(flat[:, i:i + n].view((flat.shape[0],) + shp))   # a view, also of a column slice
+            out.append(flat[:, i:i + n].reshape((flat.shape[0],) + shp))
             i += n
         return out
 
@@ -110,9 +101,9 @@ class BatchedMLP:
 
     __call__ = forward
 
+    @torch.no_grad()
     def forward_acting(self, x: torch.Tensor) -> torch.Tensor:
-        """forward(x) for x [K, 1, D] without autograd (the acting path: the views of flat it uses
-        are no autograd leaves, so nothing is recorded, without a no_grad context's cost)."""
+        """forward(x) for x [K, 1, D] without autograd (the acting path)."""
         w1, b1, w2, b2 = self._acting_params
         h = torch.relu(torch.baddbmm(b1, x, w1))
         return torch.baddbmm(b2, h, w2)
