@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rsrl_agent_node import external_policy as ext
-from rsrl_agent_node.protocol import StepArrays
+from rsrl_agent_node.protocol import episode_stream, episode_uniforms
 
 
 def lean_probs(obs):
@@ -17,12 +17,6 @@ def lean_probs(obs):
 
 def lean_actions(obs):
     return (obs[:, 2] + 0.5 * obs[:, 3] > 0).astype(np.int64)
-
-
-def _step(env_ids, episodes, steps):
-    n = len(env_ids)
-    return StepArrays(np.asarray(env_ids), np.asarray(episodes), np.asarray(steps), np.zeros((n, 4)), np.zeros(n),
-                      np.zeros(n, bool), np.zeros(n, bool), np.full(n, 0.5))
 
 
 def test_parse_names_the_three_kinds_and_refuses_anything_else():
@@ -38,32 +32,26 @@ def test_parse_names_the_three_kinds_and_refuses_anything_else():
         ext.load("python:no_such_module_here:act", 4, 2)
 
 
-def test_sampled_draws_depend_on_seed_and_episode_key_only():
+def test_sampled_draws_follow_the_frozen_policys_per_episode_rule():
+    """The rsrl agent's rule (docs/reproducibility.md): step t of the episode with seed e draws
+    uniform number t of episode_stream(policy seed, e), whatever else is in the message."""
     policy = ext.Policy("lean", lean_probs, lean_actions, 2)
     obs = np.tile([0.0, 0.0, 0.05, 0.0], (3, 1))   # leaning right: p(right) = 0.9
+    seeds, steps = np.array([11, 11, 2**63 + 7], dtype=np.uint64), np.array([3, 4, 0])
     together = ext.FrozenExternalPolicy(policy, seed=5, deterministic=False)
-    together.begin(_step([0, 1, 2], [4, 4, 7], [3, 3, 0]), run_id=99)
-    both = together.act_many([0, 1, 2], obs)
-    alone = ext.FrozenExternalPolicy(policy, seed=5, deterministic=False)
-    singles = []
-    for env_id, episode, step in [(0, 4, 3), (1, 4, 3), (2, 7, 0)]:
-        alone.begin(_step([env_id], [episode], [step]), run_id=99)
-        singles.append(int(alone.act_many([env_id], obs[:1])[0]))
+    both = together.act_many([0, 1, 2], obs, seeds, steps)
+    singles = [int(together.act_many([i], obs[:1], seeds[i:i + 1], steps[i:i + 1])[0]) for i in range(3)]
     assert both.tolist() == singles   # a message of 3 environments draws what 3 messages of one do
-    # the draw of step t is draw t of episode_stream_seed(seed, episode seed)
-    seeds = ext.episode_stream_seed(5, ext.episode_seed_from_key(99, [0, 1, 2], [4, 4, 7]))
-    u = ext.episode_uniforms(seeds, [3, 3, 0])
+    u = episode_uniforms(episode_stream(5, seeds), steps)
     assert both.tolist() == (u >= 0.1).astype(int).tolist()
-    # sampling follows the probabilities; another seed gives other draws
-    many = ext.FrozenExternalPolicy(policy, seed=5, deterministic=False)
+    # sampling follows the probabilities; another policy seed gives another stream
     n = 4000
-    many.begin(_step(np.arange(n), np.zeros(n, int), np.zeros(n, int)), run_id=1)
-    assert abs(many.act_many(np.arange(n), np.tile(obs[0], (n, 1))).mean() - 0.9) < 0.02
-    assert not np.array_equal(ext.episode_stream_seed(5, seeds), ext.episode_stream_seed(6, seeds))
+    many = together.act_many(np.arange(n), np.tile(obs[0], (n, 1)), np.arange(n, dtype=np.uint64), np.zeros(n, int))
+    assert abs(many.mean() - 0.9) < 0.02
+    assert not np.array_equal(episode_stream(5, seeds), episode_stream(6, seeds))
     # deterministic: the most probable action, whatever the stream
     greedy = ext.FrozenExternalPolicy(policy, seed=5, deterministic=True)
-    greedy.begin(_step([0, 1, 2], [4, 4, 7], [3, 3, 0]), run_id=99)
-    assert greedy.act_many([0, 1, 2], obs).tolist() == [1, 1, 1]
+    assert greedy.act_many([0, 1, 2], obs, seeds, steps).tolist() == [1, 1, 1]
 
 
 def test_torchscript_logits_and_a_policy_with_bad_output(tmp_path):

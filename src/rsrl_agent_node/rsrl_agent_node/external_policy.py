@@ -8,9 +8,10 @@ A policy is named by one string, the policy node's `policy` parameter:
 - `python:module:function`: function(observations float64 [n, D]) returning action
   probabilities [n, A] (rows summing to 1) or integer actions [n].
 Deterministic mode takes the most probable action (SB3: predict(deterministic=True)); sampled
-mode draws from the policy's action probabilities with one random stream per episode,
-`episode_stream_seed(policy seed, episode seed)`, and the t-th draw of the episode for its step t
-(rng.py's counter-based draws, the same inverse-CDF rule as the rsrl agent's choose_actions).
+mode draws from the policy's action probabilities by the rule of the rsrl agent's frozen policy
+(docs/reproducibility.md): the action at step t of the episode whose seed is EnvStep.episode_seed
+uses uniform number t of protocol.episode_stream(policy seed, episode seed), with the same
+inverse-CDF rule as the rsrl agent's choose_actions.
 A policy that gives only actions (DQN, a python function returning actions) acts the same in both modes.
 """
 from __future__ import annotations
@@ -21,36 +22,14 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .algorithms.rng import choose_actions, splitmix64, uniform_block
+from .algorithms.rng import choose_actions
+from .protocol import episode_stream, episode_uniforms
 
 KINDS = ("sb3", "torchscript", "python")
 
 
 class PolicyError(ValueError):
     """A policy string that cannot be parsed or loaded, or a policy whose output is unusable."""
-
-
-# --- the per-episode random stream ------------------------------------------------------------
-def episode_stream_seed(policy_seed, episode_seed) -> np.ndarray:
-    """The seed (uint64 [n]) of a frozen policy's random stream in one episode, from the policy's
-    seed and the episode's seed: the one place the sampled mode's randomness comes from."""
-    policy = np.asarray(policy_seed, dtype=np.int64).view(np.uint64)
-    episode = np.atleast_1d(np.asarray(episode_seed, dtype=np.uint64))
-    return splitmix64(splitmix64(policy) ^ episode)
-
-
-def episode_seed_from_key(run_id: int, env_id, episode) -> np.ndarray:
-    """An episode seed (uint64 [n]) from the episode's key (run_id, env_id, episode), for env
-    nodes whose EnvStep carries no per-environment episode seed."""
-    env = np.atleast_1d(np.asarray(env_id, dtype=np.int64)).view(np.uint64)
-    ep = np.atleast_1d(np.asarray(episode, dtype=np.int64)).view(np.uint64)
-    run = np.uint64(int(run_id) & 0xFFFFFFFFFFFFFFFF)
-    return splitmix64(splitmix64(splitmix64(np.full(len(env), run)) ^ env) ^ ep)
-
-
-def episode_uniforms(stream_seeds: np.ndarray, steps) -> np.ndarray:
-    """Draw number `step` (float64 [n] in [0, 1)) of each episode's stream."""
-    return uniform_block(np.asarray(stream_seeds, dtype=np.uint64), np.asarray(steps, dtype=np.int64), 1)[:, 0]
 
 
 # --- loading --------------------------------------------------------------------------------
@@ -209,27 +188,21 @@ def _load_python(module_name: str, function_name: str, num_actions: int) -> Poli
 class FrozenExternalPolicy:
     """protocol.FrozenPolicy's part for OnlineAgent's eval mode, for a policy of external_policy.
 
-    act_many() is called for the environments of the message given to begin(); environment i's
-    draw at step t of its episode is draw t of episode_stream_seed(seed, episode seed)."""
+    Environment i's draw at step t of the episode with seed e is uniform number t of
+    protocol.episode_stream(seed, e): the rsrl agent's frozen policy's rule, so an episode's actions
+    depend on (policy seed, episode seed) and its observations only."""
 
     def __init__(self, policy, seed: int, deterministic: bool):
         self.policy, self.seed, self.deterministic = policy, int(seed), bool(deterministic)
-        self.run_id = 0
-        self.where: dict = {}   # env_id -> (episode, step) of the message being answered
-
-    def begin(self, step, run_id: int) -> None:
-        self.run_id = int(run_id)
-        self.where = dict(zip(step.env_id.tolist(), zip(step.episode.tolist(), step.step.tolist())))
 
     def set_greedy(self, greedy: bool) -> None:
         self.deterministic = bool(greedy)
 
-    def act_many(self, env_ids, observations: np.ndarray) -> np.ndarray:
-        env_ids = np.asarray(env_ids, dtype=np.int64)
-        uniforms = np.zeros(len(env_ids))
+    def act_many(self, env_ids, observations: np.ndarray, episode_seeds=None, steps=None) -> np.ndarray:
+        n = len(env_ids)
+        uniforms = np.zeros(n)
         if not self.deterministic and self.policy.samples:
-            episodes = np.array([self.where[i][0] for i in env_ids.tolist()], dtype=np.int64)
-            steps = np.array([self.where[i][1] for i in env_ids.tolist()], dtype=np.int64)
-            episode_seeds = episode_seed_from_key(self.run_id, env_ids, episodes)
-            uniforms = episode_uniforms(episode_stream_seed(self.seed, episode_seeds), steps)
+            seeds = np.zeros(n, dtype=np.uint64) if episode_seeds is None else episode_seeds
+            at = np.zeros(n, dtype=np.int64) if steps is None else steps
+            uniforms = episode_uniforms(episode_stream(self.seed, seeds), at)
         return self.policy.act(np.asarray(observations, dtype=np.float64), uniforms, self.deterministic)

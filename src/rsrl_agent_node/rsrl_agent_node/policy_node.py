@@ -129,11 +129,10 @@ class PolicyNode(Node):
             step = protocol.read_step(
                 msg["env_id"], msg["episode"], msg["step"], msg["observation_size"], msg["observation"],
                 msg["reward"], msg["terminated"], msg["truncated"], msg["pole_length"],
-                ENV_SPECS[self.env_kind].observation_size)
+                ENV_SPECS[self.env_kind].observation_size, episode_seed=msg["episode_seed"])
         except protocol.MalformedStep as e:
             self._malformed(f"is malformed ({e})")
             return
-        self.frozen.begin(step, msg["run_id"])
         try:
             actions, records = self.answerer.answer_step(step)
         except external_policy.PolicyError as e:
