@@ -200,3 +200,11 @@ def test_decode_accepts_the_slack_fast_dds_leaves_after_empty_sequences():
     theirs = serialize_message(msg)
     assert len(theirs) > len(codec.encode(codec.decode(theirs)))        # the slack is there
     assert codec.decode(theirs)["pole_length"].tolist() == [0.5]
+
+
+def test_encode_takes_a_list_of_python_ints_beyond_int64():
+    """numpy makes [2**64 - 1, 3] a float64 array; the codec checks such a list as ints."""
+    codec, fields = _fields_of(EnvStep, episode_seed=[2**64 - 1, 3])
+    assert list(deserialize_message(codec.encode(fields), EnvStep).episode_seed) == [2**64 - 1, 3]
+    with pytest.raises(CdrError, match="episode_seed: 18446744073709551616 is outside"):
+        codec.encode(_fields_of(EnvStep, episode_seed=[2**64, 3])[1])

@@ -73,6 +73,15 @@ def _checked_array(name: str, value, dtype: np.dtype) -> np.ndarray:
     given = value if isinstance(value, np.ndarray) else np.asarray(value)
     if given.dtype == dtype or not given.size or np.can_cast(given.dtype, dtype, "safe"):
         return np.ascontiguousarray(given, dtype=dtype)
+    if dtype.kind in "iu" and given.dtype.kind in "fO" and not isinstance(value, np.ndarray) \
+            and all(isinstance(v, int | np.integer) for v in value):
+        # Python ints beyond int64 (a uint64 seed) make numpy pick float64 or object: check them as ints
+        items = [int(v) for v in value]
+        lowest, highest = _INT_RANGE[dtype]
+        for v in items:
+            if not lowest <= v <= highest:
+                raise CdrError(f"{name}: {v} is outside the field's range [{lowest}, {highest}]")
+        return np.array(items, dtype=dtype)
     if dtype.kind in "iu":
         if given.dtype.kind not in "iub":
             raise CdrError(f"{name}: {given.dtype} values given for an integer field ({dtype})")
