@@ -139,9 +139,6 @@ KNOWN_MERGE_FAILURES = {
         "policy node after the per-episode seeding merge: not yet rerun",
     "test_policy_node.py::test_policy_node_episodes_equal_the_same_policy_on_gymnasium":
         "policy node after the per-episode seeding merge: not yet rerun",
-    "test_ros2_cli.py::test_bad_start_up_values_give_one_line_and_exit_2[rsrl_agent_node-agent_node-parameters4-"
-    "error: parameter algorithm must be one of ['r_reinforce', 'reinforce_baseline', 'r_ac'], got 'foo']":
-        "the registry adds r_reinforce_entropy to the list the message names",
     "test_sweep_estimate.py::test_measured_step_seconds_predict_the_engines_own_loop":
         "failed under a load average of 10-30; not yet rerun on a quiet machine",
 }

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from rsrl_agent_node.algorithm_names import algorithm_names
+
 pytestmark = pytest.mark.ros
 
 ROS2 = shutil.which("ros2")
@@ -339,7 +341,7 @@ def test_env_and_agent_in_one_process(tmp_path):
     ("rsrl_env_node", "env_node", ["mode:=fast"],
      "error: parameter mode must be one of ['lockstep', 'realtime'], got 'fast'"),
     ("rsrl_agent_node", "agent_node", ["algorithm:=foo"],
-     "error: parameter algorithm must be one of ['r_reinforce', 'reinforce_baseline', 'r_ac'], got 'foo'"),
+     f"error: parameter algorithm must be one of {list(algorithm_names())}, got 'foo'"),   # the registry's
     ("rsrl_agent_node", "agent_node", ["hidden:=0"], "error: parameter hidden must be within [1, 4096], got 0"),
     ("rsrl_eval_node", "eval_node", ["report_period:=0.0"],
      "error: parameter report_period must be within [0.05, 3600], got 0.0"),
