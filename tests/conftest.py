@@ -117,8 +117,6 @@ def no_process_outlives_its_module():
 KNOWN_MERGE_FAILURES = {
     "test_agent_compare.py::test_compare_trains_and_evaluates_through_the_evaluator":
         "agent_compare passes lr_critic to r_reinforce, which make_agents now refuses",
-    "test_bad_input_nodes.py::test_agent_node_parameter_fuzz":
-        "the fuzz's parameter list lacks metrics_every and tensorboard_dir",
     "test_entry_points.py::test_a_second_env_node_in_the_namespace_is_reported_by_every_node":
         "the evaluator's second-publisher report vs the raw-CDR recorder: not yet looked at",
     "test_entry_points.py::test_episode_cap_per_entry_point_is_what_the_docs_say":

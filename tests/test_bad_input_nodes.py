@@ -51,9 +51,9 @@ RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}
 
 # --- agent_node: rules from its descriptors --------------------------------------------------
 AGENT_FIXED = ["algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "critic_hidden", "seed", "env",
-               "checkpoint", "checkpoint_dir", "max_episodes", "executor"]   # "Fixed while the node runs (read-only)."
+               "checkpoint", "checkpoint_dir", "max_episodes", "executor", "tensorboard_dir"]   # "Fixed while the node runs (read-only)."
 AGENT_INTS = {"checkpoint_every": (0, 1_000_000), "keep_checkpoints": (1, 1_000_000),
-              "log_every": (1, 1_000_000)}
+              "log_every": (1, 1_000_000), "metrics_every": (0, 1_000_000)}
 AGENT_CHOICES = {"mode": ("train", "eval"), "after_training": ("exit", "eval")}
 
 
