@@ -186,16 +186,25 @@ def test_a_second_env_node_in_the_namespace_is_reported_by_every_node(tmp_path):
 
 
 # ----------------------------------------------------------------------------- item 7
+def _ros2_once_discovered(*args: str, timeout: float = 30.0) -> str:
+    """stdout of `ros2 ARGS`, retried while the CLI's daemon has not discovered the node yet
+    ("Node not found": discovery, not the node, is what the first calls may wait for)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        done = subprocess.run([ROS2, *args], capture_output=True, text=True, timeout=60)
+        if done.returncode == 0 or time.monotonic() > deadline:
+            return done.stdout + done.stderr
+        time.sleep(0.5)
+
+
 @needs_ros2
 @pytest.mark.ros
 def test_episode_cap_per_entry_point_is_what_the_docs_say(tmp_path):
     env = typed([ROS2, "run", "rsrl_env_node", "env_node"], tmp_path / "env.log")
     try:
         wait_for(lambda: "publishing" in env.output, 60, "env node", process=env)
-        value = subprocess.run([ROS2, "param", "get", "/rsrl_env", "max_episode_steps"],
-                               capture_output=True, text=True, timeout=60).stdout
-        described = subprocess.run([ROS2, "param", "describe", "/rsrl_env", "max_episode_steps"],
-                                   capture_output=True, text=True, timeout=60).stdout
+        value = _ros2_once_discovered("param", "get", "/rsrl_env", "max_episode_steps")
+        described = _ros2_once_discovered("param", "describe", "/rsrl_env", "max_episode_steps")
     finally:
         env.interrupt()
     assert "Integer value is: 500" in value, value

@@ -387,8 +387,11 @@ def test_every_episode_is_gymnasium_reset_with_its_episode_seed(kind):
             for i in np.flatnonzero(done):
                 index[i] += 1
     assert checked > 20
-    vec.reset(seed=7, mask=np.array([False, True, False]))
-    assert int(vec.episode_seed[1]) == episode_seed(8, 0)
+    obs = vec.reset(seed=7, mask=np.array([False, True, False]))
+    # a seeded reset is gymnasium's seeded reset: the first episode's seed is the stream seed itself
+    assert int(vec.episode_seed[1]) == episode_seed(8, 0) == 8
+    np.testing.assert_array_equal(obs[1], gym.make(GYM_IDS[kind]).reset(seed=8)[0])
+    assert len({episode_seed(8, k) for k in range(100)}) == 100
     # one environment alone with the same stream seed plays the same episodes
     alone = make_vector_env(kind, 1, 30, seed=41, seed_every_episode=True)
     alone.reset()

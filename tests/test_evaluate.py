@@ -30,8 +30,7 @@ def make_checkpoint(path):
 
     d = DEFAULTS["r_reinforce"]   # the agent node's defaults: its checkpoint check compares them
     agents = make_agents("r_reinforce", 4, 2, 16, beta=-0.1, gamma=0.99, lr_actor=d["lr_actor"],
-                         lr_critic=d["lr_critic"], seed=AGENT_SEED,
-                         critic_hidden=int(d["critic_hidden"]) or None, weight_form="alg1")
+                         seed=AGENT_SEED, weight_form="alg1")
     with torch.no_grad():
         agents.actor.flat.mul_(4)   # a policy that leans: returns that differ episode to episode
     save(agents, path)

@@ -17,11 +17,16 @@ pytestmark = pytest.mark.ros
 
 
 def _random_walk(env, reference, seed: int, steps: int):
-    """Step both with the same random actions, resetting both (unseeded) when an episode ends;
-    every observation, reward and flag must be equal."""
+    """Step both with the same random actions; each rsrl episode (reset unseeded after the first)
+    must be gymnasium's episode after reset(seed=info["episode_seed"]), observation for
+    observation, reward for reward, flag for flag."""
     obs, info = env.reset(seed=seed)
-    expected, _ = reference.reset(seed=seed)
+    again, again_info = env.reset(seed=seed)   # a seeded reset is reproducible
+    np.testing.assert_array_equal(obs, again)
+    assert again_info["episode_seed"] == info["episode_seed"] == seed   # gymnasium's reset(seed=seed)
+    expected, _ = reference.reset(seed=info["episode_seed"])
     np.testing.assert_array_equal(obs, expected)
+    seeds = {info["episode_seed"]}
     actions = np.random.default_rng(seed).integers(env.action_space.n, size=steps)
     episodes = 0
     for action in actions:
@@ -32,7 +37,9 @@ def _random_walk(env, reference, seed: int, steps: int):
         if got[2] or got[3]:
             episodes += 1
             obs, info = env.reset()
-            np.testing.assert_array_equal(obs, reference.reset()[0])
+            assert info["episode_seed"] not in seeds   # every episode has a seed of its own
+            seeds.add(info["episode_seed"])
+            np.testing.assert_array_equal(obs, reference.reset(seed=info["episode_seed"])[0])
     return episodes, info
 
 
@@ -84,25 +91,59 @@ def test_info_carries_run_episode_and_the_physical_parameters_of_the_episode():
         env.close()
 
 
+class _SeededNextStepVectorEnv:
+    """gymnasium CartPole-v1 x N with gymnasium's NEXT_STEP autoreset, each environment reset with
+    the seed the env node reports for its new episode: the reference for the env node's rule."""
+
+    def __init__(self, num_envs, max_episode_steps):
+        self.envs = [gym.make("CartPole-v1", max_episode_steps=max_episode_steps) for _ in range(num_envs)]
+        self.ended = np.zeros(num_envs, dtype=bool)
+
+    def reset(self, seeds):
+        self.ended[:] = False
+        return np.stack([env.reset(seed=int(s))[0] for env, s in zip(self.envs, seeds)])
+
+    def step(self, actions, seeds):
+        out = []
+        for i, (env, action) in enumerate(zip(self.envs, actions)):
+            if self.ended[i]:   # NEXT_STEP: this step ignores the action and starts the next episode
+                out.append((env.reset(seed=int(seeds[i]))[0], 0.0, False, False))
+                self.ended[i] = False
+            else:
+                obs, reward, terminated, truncated, _ = env.step(int(action))
+                out.append((obs, reward, terminated, truncated))
+                self.ended[i] = terminated or truncated
+        obs, rewards, terminated, truncated = zip(*out)
+        return np.stack(obs), np.array(rewards), np.array(terminated), np.array(truncated)
+
+    def close(self):
+        for env in self.envs:
+            env.close()
+
+
 def test_vector_env_is_one_env_node_and_matches_gymnasiums_vector_env():
     envs = gym.make_vec("rsrl/CartPole-v1", num_envs=4, start_node=True, max_episode_steps=60)
-    reference = gym.make_vec("CartPole-v1", num_envs=4, vectorization_mode="sync", max_episode_steps=60)
+    reference_vector = gym.make_vec("CartPole-v1", num_envs=4, vectorization_mode="sync")
+    reference = _SeededNextStepVectorEnv(4, max_episode_steps=60)
     try:
-        assert envs.metadata["autoreset_mode"] == reference.metadata["autoreset_mode"]
+        assert envs.metadata["autoreset_mode"] == reference_vector.metadata["autoreset_mode"]
         obs, infos = envs.reset(seed=11)
-        np.testing.assert_array_equal(obs, reference.reset(seed=11)[0])
+        assert list(infos["episode_seed"]) == [11, 12, 13, 14]   # gymnasium's reset(seed=11): 11 + i
+        np.testing.assert_array_equal(obs, reference.reset(infos["episode_seed"]))
         assert list(infos["episode"]) == [infos["episode"][0]] * 4
         rng = np.random.default_rng(0)
         ended = 0
         for _ in range(300):
             actions = rng.integers(2, size=4)
-            got, want = envs.step(actions), reference.step(actions)
-            for a, b in zip(got[:4], want[:4]):
+            got = envs.step(actions)
+            want = reference.step(actions, got[4]["episode_seed"])
+            for a, b in zip(got[:4], want):
                 np.testing.assert_array_equal(a, b)
             ended += int(got[2].sum() + got[3].sum())
         assert ended >= 8   # next-step autoresets of single environments happened and matched
     finally:
         envs.close()
+        reference_vector.close()
         reference.close()
 
 

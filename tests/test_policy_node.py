@@ -79,8 +79,10 @@ def test_torchscript_logits_and_a_policy_with_bad_output(tmp_path):
 @pytest.mark.ros
 def test_policy_node_episodes_equal_the_same_policy_on_gymnasium(tmp_path):
     """python:module:function in the node: its first episodes (returns, lengths) are those of the
-    same function acting on gymnasium.make("CartPole-v1") reset with the env node's seed."""
+    same function acting on gymnasium.make("CartPole-v1") reset with each episode's seed."""
     import gymnasium as gym
+
+    from rsrl_env_node.vector_env import episode_seed
     from ros_support import spinning_node, start_node, wait_for
 
     from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
@@ -89,14 +91,13 @@ def test_policy_node_episodes_equal_the_same_policy_on_gymnasium(tmp_path):
     (tmp_path / "lean_policy.py").write_text(
         "import numpy as np\n\ndef act(obs):\n    return (obs[:, 2] + 0.5 * obs[:, 3] > 0).astype(np.int64)\n")
     reference = gym.make("CartPole-v1", max_episode_steps=120)
-    expected, obs = [], reference.reset(seed=3)[0]
-    for _ in range(3):
-        total, done = 0.0, False
+    expected = []
+    for k in range(3):   # episode k of the env node's stream (seed 3) has seed episode_seed(3, k)
+        obs, total, done = reference.reset(seed=episode_seed(3, k))[0], 0.0, False
         while not done:
             obs, reward, terminated, truncated, _ = reference.step(int(lean_actions(obs[None])[0]))
             total, done = total + reward, terminated or truncated
         expected.append(total)
-        obs = reference.reset()[0]
 
     with spinning_node("summary_listener", namespace="/policy_test") as node:
         summaries = []

@@ -45,7 +45,8 @@ bool[] truncated
 # from this number, its pole length and its actions (docs/reproducibility.md). Environment i
 # draws its episode seeds from a stream of stream seed `seed + i` (the env node's `seed`
 # parameter, or after an `env/reset` with `use_seed`, that request's `seed`): episode k after the
-# stream was seeded (k = 0 for the episode the seeding starts) gets
+# stream was seeded (k = 0 for the episode the seeding starts) gets the stream seed itself for
+# k = 0 (so reset with seed s is gymnasium's reset(seed=s)) and, for k >= 1,
 # numpy SeedSequence(seed + i, spawn_key=(k,)).generate_state(1, uint64)[0] >> 1.
 # A policy that samples (the agent's frozen policy) seeds its sampler per episode from its own
 # seed and this one, so the episode's actions depend on those two numbers only.

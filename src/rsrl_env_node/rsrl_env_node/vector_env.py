@@ -11,7 +11,8 @@ There is no autoreset: reset the finished environments with ``reset(mask=done)``
 
 Per-episode seeds (``seed_every_episode=True``, what the env node runs): instead of one stream
 per environment that every reset continues, environment i draws a seed for each episode from a
-seed stream (:func:`episode_seed`, stream seed ``seed + i``) and its initial state is
+seed stream (:func:`episode_seed`, stream seed ``seed + i``, whose first episode has the seed
+``seed + i`` itself) and its initial state is
 gymnasium's ``reset(seed=episode_seed)``. ``episode_seed`` [N] holds each current episode's seed.
 So an episode is a function of its seed and its pole length alone, however many episodes ran
 before it in another environment or were abandoned; ``reset(seed=s)`` restarts the streams (the
@@ -80,10 +81,15 @@ EPISODE_SEED_BITS = 63   # episode seeds fit an int64 (and EnvStep's uint64)
 
 
 def episode_seed(stream_seed: int, index: int) -> int:
-    """Seed of episode ``index`` (0, 1, ...) of the seed stream ``stream_seed``: numpy's way of
-    deriving independent child streams (SeedSequence spawn keys), 63 bits."""
+    """Seed of episode ``index`` (0, 1, ...) of the seed stream ``stream_seed``.
+
+    The first episode's seed is the stream seed itself, so a reset with seed s starts the episode
+    of gymnasium's ``reset(seed=s)``; each later one is numpy's way of deriving independent child
+    streams (SeedSequence spawn keys), 63 bits."""
     if not (isinstance(stream_seed, numbers.Integral) and stream_seed >= 0):
         raise ValueError(f"seed must be a non-negative integer, got {stream_seed!r}")
+    if index == 0:
+        return int(stream_seed)
     state = np.random.SeedSequence(int(stream_seed), spawn_key=(int(index),)).generate_state(1, np.uint64)
     return int(state[0]) >> (64 - EPISODE_SEED_BITS)
 

@@ -58,6 +58,7 @@ from std_srvs.srv import Trigger
 
 from rsrl_common.cdr import CdrError, MessageCodec
 from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import (
     accept_integers_for_doubles,
@@ -198,6 +199,7 @@ class EvalNode(Node):
             sub = self.create_subscription(entry.msg_type, entry.topic, reader, RECORD_QOS, raw=True)
             self.subscriptions_made.append(sub)
             self.channels[entry.topic] = (sub.topic_name, schema_name(entry.msg_type))
+        expect_one_publisher(self, ENV_STEP, reader="the evaluator")  # two env nodes: say so
         self.report_pub = self.create_publisher(RiskReport, RISK_REPORT, 10)
         self.create_service(Trigger, START_SWEEP_SERVICE, self.on_start_sweep)
         self.create_service(Trigger, CANCEL_SWEEP_SERVICE, self.on_cancel_sweep)

@@ -3,14 +3,20 @@
     import gymnasium as gym, rsrl_gym
     env = gym.make("rsrl/CartPole-v1", start_node=True)              # an env node in this process
     env = gym.make("rsrl/CartPole-v1", namespace="/run1")            # a running `env_node` under /run1
-    obs, info = env.reset(seed=0)    # through env/reset: the observations of gym.make("CartPole-v1")
+    obs, info = env.reset(seed=0)    # through env/reset; info["episode_seed"] is the episode's seed
     obs, reward, terminated, truncated, info = env.step(1)           # one lockstep round trip
     env.close()                      # stops the env node it started
 
+Seeding is the env node's, the rule every rsrl evaluation uses (docs/reproducibility.md): each
+episode has its own seed, drawn from the stream that `reset(seed=s)` restarts, and reported as
+reset()'s `info["episode_seed"]`; the episode is gymnasium's CartPole-v1 (Acrobot-v1) after
+`reset(seed=info["episode_seed"])` with the same actions, number for number. So an episode is
+reproduced from its seed alone, however many episodes came before it.
+
 `info` holds the env node's `run_id`, the `step`, and `pole_length` (m), the physical
 parameter in force for this episode (it changes at the next reset after a
-`ros2 param set /rsrl_env pole_length ...`); reset()'s info also the `episode` id
-(not step()'s: gymnasium's checker wants the same seed and actions to give the same step info). A reset without a seed right after an episode ended
+`ros2 param set /rsrl_env pole_length ...`); reset()'s info also the `episode` id and the
+`episode_seed` (not step()'s: gymnasium's checker wants the same seed and actions to give the same step info). A reset without a seed right after an episode ended
 answers the final step (the env node's own autoreset: one round trip); any other reset goes
 through the `env/reset` service. The episode's step limit is the env node's `max_episode_steps`
 (for a node you start: `node_parameters={"max_episode_steps": 200}`); `gym.make(...,
@@ -43,8 +49,9 @@ def step_info(msg: Dict, i: int = 0) -> Dict[str, Any]:
 
 
 def reset_info(msg: Dict, i: int = 0) -> Dict[str, Any]:
-    """step_info and the episode id: (run_id, 0, episode) is the episode's key in the evaluator's bags."""
-    return {**step_info(msg, i), "episode": int(msg["episode"][i])}
+    """step_info, the episode id ((run_id, 0, episode) is the episode's key in the evaluator's bags)
+    and the episode's seed (its initial state is gymnasium's reset(seed=episode_seed))."""
+    return {**step_info(msg, i), "episode": int(msg["episode"][i]), "episode_seed": int(msg["episode_seed"][i])}
 
 
 class RosEnv(gym.Env):

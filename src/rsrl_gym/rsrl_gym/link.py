@@ -194,6 +194,7 @@ class EnvLink:
                "observation": fields["observation"], "reward": fields["reward"].copy(),
                "terminated": fields["terminated"].copy(), "truncated": fields["truncated"].copy(),
                "pole_length": fields["pole_length"].copy(), "run_id": int(fields["run_id"]),
+               "episode_seed": fields["episode_seed"].astype(np.uint64),
                "kind": fields["header.frame_id"], "observation_size": int(fields["observation_size"])}
         self.latest = msg
         self.received += 1

@@ -5,8 +5,9 @@
 One step() is one lockstep round trip of one EnvStep message with every environment in it.
 Autoreset is gymnasium's NEXT_STEP mode, which is what the env node does: the step after an
 environment's episode ended ignores its action and returns its first observation of the next
-episode (reward 0, terminated and truncated False). reset(seed=s) reseeds environment i with
-s + i, as gymnasium's own vector environments do.
+episode (reward 0, terminated and truncated False). reset(seed=s) restarts environment i's
+episode seed stream s + i; every episode of environment i is gymnasium's reset(seed=
+infos["episode_seed"][i]) with the same actions (the env node's rule, docs/reproducibility.md).
 """
 from __future__ import annotations
 
@@ -54,7 +55,8 @@ class RosVectorEnv(VectorEnv):
         present = np.ones(self.num_envs, dtype=bool)
         infos: Dict[str, Any] = {"run_id": np.full(self.num_envs, msg["run_id"], dtype=np.uint64),
                                  "episode": msg["episode"].copy(), "step": msg["step"].copy(),
-                                 "pole_length": msg["pole_length"].copy()}
+                                 "pole_length": msg["pole_length"].copy(),
+                                 "episode_seed": msg["episode_seed"].copy()}
         for key in list(infos):
             infos[f"_{key}"] = present
         return infos

@@ -107,13 +107,16 @@ def rsrl_hyperparameters(spec: AgentSpec, seed: int) -> Dict:
 def train_rsrl(spec: AgentSpec, seed: int, budget: int, cap: int, path: Path) -> Dict:
     import torch
 
-    from rsrl_agent_node.algorithms import make_agents, save
+    from rsrl_agent_node.algorithms import make_agents, parameters_of, save
     from rsrl_agent_node.local_loop import step
     from rsrl_env_node.vector_env import make_vector_env
     torch.set_num_threads(1)
     h = rsrl_hyperparameters(spec, seed)
+    # only the settings this algorithm has: make_agents refuses one it would ignore
+    critic = ({"lr_critic": h["lr_critic"], "critic_hidden": h["critic_hidden"] or None}
+              if "lr_critic" in parameters_of(spec.algorithm) else {})
     agents = make_agents(spec.algorithm, 4, 2, 16, beta=spec.beta, gamma=0.99, lr_actor=h["lr_actor"],
-                         lr_critic=h["lr_critic"], seed=seed, critic_hidden=h["critic_hidden"] or None)
+                         seed=seed, **critic)
     env = make_vector_env("CartPole", num_envs=1, max_episode_steps=cap, seed=seed)
     obs = env.reset()
     for _ in range(budget):
