@@ -4,7 +4,7 @@
 #   - the colcon workspace overlay ros_ws/install (rsrl_msgs and the node packages)
 #   - the `rsrl` command on PATH; `ros2` (in the venv, or from a sourced full ROS 2 Jazzy)
 #   - DDS kept on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID
-#     (both only if you have not set them yourself; see README "Running across machines").
+#     (both only if you have not set them yourself; see docs/distributed.md).
 # Run `make setup` first (the test and demo commands do it for you).
 
 if [ -n "${BASH_SOURCE[0]:-}" ]; then

@@ -1,4 +1,4 @@
-"""R-AC ablation grid on CartPole (200-step cap): the rows of README "R-AC: why it collapsed".
+"""R-AC ablation grid on CartPole (200-step cap): the rows of docs/r_ac.md.
 
     python scripts/rac_ablation.py BETAS CONFIGS SEEDS EPISODES OUT.npz
     python scripts/rac_ablation.py 0,-0.001 '[{"lr":0.00025,"ratio":10}]' 10 2000 out.npz

@@ -1,6 +1,6 @@
 """ROS 2 launch file of the training graph (`make setup` installs `ros2 launch`; see the README):
 
-    ros2 launch rsrl_bringup train.launch.py env:=CartPole algorithm:=r_ac beta:=-0.001 episodes:=1000   # R-AC reaches the cap after ~550 episodes (README "R-AC")
+    ros2 launch rsrl_bringup train.launch.py env:=CartPole algorithm:=r_ac beta:=-0.001 episodes:=1000   # R-AC reaches the cap after ~550 episodes (docs/r_ac.md)
     ros2 launch rsrl_bringup train.launch.py one_process:=true   # env and agent nodes in one process
 
 The nodes and their parameters come from rsrl_bringup.launch_graph.train_graph(), the same

@@ -14,7 +14,7 @@ tests/test_confinement.py):
 
 `quiet_viewer_environment()` makes a private config and data directory with all three off, for
 viewers the project starts on its own behalf; a user's own viewer keeps the user's settings
-(the README says how to turn them off).
+(docs/rerun.md says how to turn them off).
 """
 from __future__ import annotations
 

@@ -55,7 +55,7 @@ _COMMON: Dict[str, Any] = {
 
 # R-AC as derived here (Alg. 2, variant "paper") learns only with a critic faster than the actor,
 # and holds the cap only with a critic wider than CartPole's 16-unit actor: see the diagnosis in
-# README "R-AC: why it collapsed". The authors use one lr and one width for both networks.
+# docs/r_ac.md "why it collapsed". The authors use one lr and one width for both networks.
 AC_CRITIC_LR_RATIO = 10.0
 AC_CRITIC_HIDDEN = 64
 

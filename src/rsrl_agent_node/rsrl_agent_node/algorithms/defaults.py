@@ -1,13 +1,13 @@
 """Default hyperparameters per algorithm: the agent node's defaults, `rsrl launch`/`rsrl demo`'s,
 and the README's examples. Each learns CartPole with the 200-step cap over 10 seeds; the figures
-are measured by bench/bench_defaults.py (README "Defaults that learn").
+are measured by bench/bench_defaults.py (docs/testing.md "Defaults that learn").
 
 R-AC's critic learns ten times faster than its actor and is four times wider (64 hidden units
 against the actor's 16). With one lr for both (the authors' choice) Alg. 2 as derived here learns
 slowly or not at all; with the actor faster than the critic (0.01 / 0.002, the old defaults) the
 policy collapses to one action within a few hundred episodes; with a 16-unit critic 2-4 of 10
 seeds that reached the 200 cap later fall back (a critic too small to fit v(s) near the cap).
-README "R-AC: why it collapsed" has the measurements.
+docs/r_ac.md has the measurements.
 """
 from __future__ import annotations
 
