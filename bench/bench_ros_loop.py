@@ -92,7 +92,7 @@ def _add_pong(node, raw: bool = False) -> None:
     publisher = node.create_publisher(Action, "bench/" + ACTION, STREAM_QOS)
     steps, actions = MessageCodec(EnvStep), MessageCodec(Action)
     fields = {name: 0 for name in actions.fields}
-    fields["header.frame_id"] = ""
+    fields["header.frame_id"], fields["action_values"] = "", []   # discrete kinds: no continuous actions
 
     def answer(msg):
         out = Action()

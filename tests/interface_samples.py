@@ -25,6 +25,8 @@ def env_step() -> EnvStep:
     m.terminated = [False, True, False]
     m.truncated = [False, False, True]
     m.pole_length = [0.5, 0.7, 0.2]
+    m.parameter_names = ["pole_length", "masspole"]
+    m.parameter_values = [0.5, 0.1, 0.7, 0.1, 0.2, 0.25]
     return m
 
 
@@ -35,6 +37,7 @@ def action() -> Action:
     m.episode = [7, 7, 4294967295]
     m.step = [0, 199, 12]
     m.action = [1, 0, -2147483648]
+    m.action_values = [0.25, -3.0, 1e-30]
     return m
 
 
@@ -49,6 +52,8 @@ def episode_summary() -> EpisodeSummary:
     m.length = 187
     m.terminated = True
     m.pole_length = 0.65
+    m.parameter_names = ["pole_mass", "gravity"]
+    m.parameter_values = [7.5, 9.81]
     m.algorithm = "r_ac"
     m.beta = -0.001
     m.training_episodes = 500

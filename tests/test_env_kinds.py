@@ -331,3 +331,41 @@ def test_unknown_kind_is_refused():
         make_env("Walker2d")
     with pytest.raises(ValueError, match="unknown environment kind"):
         check_parameter("Walker2d", "gravity", 9.81)
+
+
+@pytest.mark.parametrize("kind", ["Pendulum", "InvertedPendulum", "Hopper"])
+def test_seed_every_episode_gives_each_episode_gymnasiums_reset_with_its_seed(kind):
+    """The env node's rule (docs/reproducibility.md): episode k of environment i starts from
+    gymnasium's reset(seed=episode_seed(seed + i, k)) and continues as gymnasium with the same
+    actions; reset(seed=s) restarts the streams at s + i."""
+    from rsrl_env_node.vector_env import episode_seed
+
+    spec = ALL_ENV_SPECS[kind]
+    env = make_env(kind, 2, max_episode_steps=12, seed=3, seed_every_episode=True)
+    gyms = [gym.make(spec.gym_id) for _ in range(2)]
+    streams, index = [3, 4], [0, 0]
+    obs = env.reset()
+    for i in range(2):
+        assert int(env.episode_seed[i]) == episode_seed(streams[i], 0) == 3 + i
+        np.testing.assert_array_equal(obs[i], gyms[i].reset(seed=int(env.episode_seed[i]))[0])
+    rng = np.random.default_rng(1)
+    for t in range(70):
+        if t == 30:   # a seeded reset of every environment restarts the streams
+            obs = env.reset(seed=40)
+            streams, index = [40, 41], [0, 0]
+            for i in range(2):
+                np.testing.assert_array_equal(obs[i], gyms[i].reset(seed=40 + i)[0])
+        actions = _random_actions(spec, 2, rng)
+        obs, reward, terminated, truncated = env.step(actions)
+        for i in range(2):
+            g_obs, g_reward, g_terminated, _, _ = gyms[i].step(actions[i])
+            np.testing.assert_array_equal(obs[i], g_obs)
+            assert (reward[i], terminated[i]) == (g_reward, g_terminated)
+        done = terminated | truncated
+        if done.any():
+            obs = env.reset(mask=done)
+            for i in np.flatnonzero(done):
+                index[i] += 1
+                assert int(env.episode_seed[i]) == episode_seed(streams[i], index[i])
+                np.testing.assert_array_equal(obs[i], gyms[i].reset(seed=int(env.episode_seed[i]))[0])
+    assert min(index) >= 2   # several episodes of each environment were compared

@@ -1,6 +1,7 @@
 """env_node over real DDS, in its own process, driven by a test node acting as the agent."""
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -292,8 +293,109 @@ def test_ctrl_c_shuts_down_cleanly(tmp_path):
     assert "Traceback" not in env_proc.output
 
 
-def test_bad_startup_parameter_exits_with_a_reason(tmp_path):
-    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "env:=Pendulum"])
+@pytest.mark.parametrize("args, message", [
+    (["-p", "env:=MountainCar"], "parameter env must be one of"),
+    (["-p", "env:=InvertedPendulum", "-p", "pole_mass:=-1.0"], "parameter pole_mass must be within [0.5, 50]"),
+])
+def test_bad_startup_parameter_exits_with_a_reason(tmp_path, args, message):
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=args)
     wait_for(lambda: not env_proc.alive(), 30, "exit")
     assert env_proc.popen.returncode == 2
-    assert "parameter env must be one of" in env_proc.output
+    assert message in env_proc.output
+
+
+class ContinuousAgent(ScriptedAgent):
+    """ScriptedAgent for a continuous kind: answers in Action.action_values (a list per entry)."""
+
+    def send(self, episode, step, action, env_id=0):
+        from rsrl_msgs.msg import Action
+
+        msg = Action()
+        msg.env_id, msg.episode, msg.step = [env_id], [episode], [step]
+        msg.action_values = [float(a) for a in np.atleast_1d(action)]
+        self.publisher.publish(msg)
+
+
+def _push(episode, step):
+    """A deterministic float32 push for InvertedPendulum (within its [-3, 3] bounds)."""
+    return np.float32(0.8 * math.sin(1.7 * episode + 0.9 * step))
+
+
+def test_inverted_pendulum_node_equals_gymnasium_and_takes_pole_mass_live(tmp_path):
+    """-p env:=InvertedPendulum: continuous actions in action_values, each episode gymnasium's
+    reset(seed=episode_seed) with the same actions; pole_mass declared with its descriptor, a bad
+    value refused with the reason, a good one (an INTEGER, as `ros2 param set` sends) applied at
+    the next episode and stamped in parameter_values; a wrong-sized action dropped."""
+    import gymnasium as gym
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+    from rsrl_env_node.vector_env import episode_seed
+
+    spec = ALL_ENV_SPECS["InvertedPendulum"]
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
+        "-p", "env:=InvertedPendulum", "-p", "seed:=5", "-p", "max_episode_steps:=25"])
+    try:
+        with spinning_node("continuous_agent") as node:
+            agent = ContinuousAgent(node, choose=_push)
+            wait_for(lambda: agent.unique_steps().get((1, 0)), 30, "episode 1", process=env_proc)
+            agent.paused.set()   # hold the env mid-episode while the parameter changes
+            client = AsyncParameterClient(node, "/rsrl_env")
+            assert client.wait_for_services(timeout_sec=20)
+            future = client.describe_parameters(["pole_mass"])
+            wait_for(future.done, 10, "describe pole_mass")
+            descriptor = future.result().descriptors[0]
+            assert "kg" in descriptor.description and "next reset" in descriptor.description
+            assert (descriptor.floating_point_range[0].from_value,
+                    descriptor.floating_point_range[0].to_value) == spec.parameter("pole_mass").valid_range
+            for bad in (-1.0, 60.0, float("nan"), "heavy"):
+                result = _set(node, "/rsrl_env", "pole_mass", bad)
+                assert not result.successful and result.reason, bad
+                assert _get(node, "/rsrl_env", "pole_mass") == spec.parameter("pole_mass").nominal
+            result = _set(node, "/rsrl_env", "pole_mass", 60.0)
+            assert "pole_mass" in result.reason and "50" in result.reason, result.reason
+            result = _set(node, "/rsrl_env", "pole_mass", 7)
+            assert result.successful, result.reason
+            assert _get(node, "/rsrl_env", "pole_mass") == 7.0
+            held = max(agent.unique_steps())
+            agent.send(*held, [0.1, 0.2])   # two numbers for a one-dimensional action: dropped
+            threading.Event().wait(0.5)
+            assert max(agent.unique_steps()) == held   # not applied: the env did not advance
+            agent.paused.clear()
+            agent.send(*held, _push(*held))
+            wait_for(lambda: agent.unique_steps().get((held[0] + 2, 1)), 30, "two more episodes",
+                     process=env_proc)
+    finally:
+        env_proc.interrupt()
+    assert "malformed" in env_proc.output, env_proc.output
+    steps = agent.unique_steps()
+    names = list(steps[(0, 0)].parameter_names)
+    assert names == list(spec.parameter_names)
+    mass_column = names.index("pole_mass")
+    nominal = [p.nominal for p in spec.parameters]
+    for (episode, step), msg in steps.items():
+        assert msg.header.frame_id == "InvertedPendulum" and msg.observation_size == 4
+        expected = nominal.copy()
+        if episode > held[0]:   # the change took force at the next reset, never mid-episode
+            expected[mass_column] = 7.0
+        assert list(msg.parameter_values) == expected, (episode, step)
+        assert math.isnan(msg.pole_length[0])
+        assert list(msg.episode_seed) == [episode_seed(5, episode)]
+    # the episodes at nominal parameters are gymnasium's, number for number
+    reference = gym.make("InvertedPendulum-v5", max_episode_steps=25)
+    compared = 0
+    for episode in range(held[0] + 1):
+        obs, _ = reference.reset(seed=episode_seed(5, episode))
+        step = 0
+        while True:
+            msg = steps[(episode, step)]
+            np.testing.assert_array_equal(np.asarray(msg.observation), obs)
+            obs, reward, terminated, truncated, _ = reference.step(np.array([_push(episode, step)]))
+            step += 1
+            nxt = steps[(episode, step)]
+            assert (nxt.reward[0], nxt.terminated[0], nxt.truncated[0]) == (reward, terminated, truncated)
+            compared += 1
+            if terminated or truncated:
+                np.testing.assert_array_equal(np.asarray(nxt.observation), obs)
+                break
+    assert compared >= 5

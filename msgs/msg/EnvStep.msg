@@ -6,7 +6,8 @@
 # first observation of a new episode, which the agent answers with an action for step 0.
 
 # stamp: wall-clock time at which this step was computed.
-# frame_id: the environment kind, "CartPole" or "Acrobot".
+# frame_id: the environment kind: "CartPole", "Acrobot" (discrete actions), "Pendulum",
+# "InvertedPendulum", "InvertedDoublePendulum" or "Hopper" (continuous actions).
 std_msgs/Header header
 
 # Which environment of the node each entry is (0 .. num_envs - 1). Used with `episode`
@@ -21,12 +22,14 @@ uint32[] episode
 # t after the t-th action was applied.
 uint32[] step
 
-# Length D of one observation (CartPole 4, Acrobot 6).
+# Length D of one observation (CartPole 4, Acrobot 6, Pendulum 3, InvertedPendulum 4,
+# InvertedDoublePendulum 9, Hopper 11).
 uint32 observation_size
 
 # Observations, row-major [num_envs x observation_size].
 # CartPole: cart position [m], cart velocity [m/s], pole angle [rad], pole angular velocity [rad/s].
 # Acrobot: cos(theta1), sin(theta1), cos(theta2), sin(theta2), dtheta1 [rad/s], dtheta2 [rad/s].
+# Pendulum: cos(theta), sin(theta), dtheta [rad/s]. MuJoCo tasks: gymnasium's v5 observation.
 float64[] observation
 
 # Reward received for the transition that led to this observation (0 at step 0).
@@ -53,8 +56,18 @@ bool[] truncated
 uint64[] episode_seed
 
 # Pole length in force for this episode [m]: CartPole's half pole length `length`
-# (nominal 0.5), Acrobot's first link LINK_LENGTH_1 (nominal 1.0).
+# (nominal 0.5), Acrobot's first link LINK_LENGTH_1 (nominal 1.0), Pendulum's rod length `l`.
+# NaN for kinds without a pole length (the MuJoCo tasks): see parameter_names/parameter_values.
 float64[] pole_length
+
+# Every kind: the physical parameters in force in each environment's current episode (they
+# change only at an environment's reset, like pole_length). parameter_names: the names, the
+# same for every environment (rsrl_common.env_spec, e.g. CartPole "pole_length"; Pendulum "m",
+# "l", "g"; InvertedPendulum "pole_mass", "cart_mass", "gravity", "damping", "friction"), in SI
+# units (EnvSpec.parameter(name).unit). parameter_values: row-major
+# [num_envs x len(parameter_names)]: row i is environment i's values, in the order of the names.
+string[] parameter_names
+float64[] parameter_values
 
 # The run this step belongs to: a random nonzero 64-bit id the environment node draws when it
 # starts, and the wall-clock time of that start. Episode counters restart at 0 with every run,

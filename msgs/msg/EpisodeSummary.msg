@@ -22,8 +22,14 @@ uint32 length
 # True if the episode ended in a terminal state, false if it was truncated.
 bool terminated
 
-# Pole length the episode ran with [m] (EnvStep.pole_length).
+# Pole length the episode ran with [m] (EnvStep.pole_length; NaN for kinds without one).
 float64 pole_length
+
+# The physical parameters the episode ran with (EnvStep.parameter_names, and the episode's row
+# of EnvStep.parameter_values): parameter_values[j] is the value of parameter_names[j] in SI
+# units. Empty when the publisher does not know them.
+string[] parameter_names
+float64[] parameter_values
 
 # Learning algorithm of the agent: "r_reinforce", "reinforce_baseline" or "r_ac".
 string algorithm

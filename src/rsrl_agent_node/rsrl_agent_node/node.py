@@ -77,7 +77,8 @@ class AgentNode(Node):
         # Steps come in and actions go out as CDR bytes (rsrl_common.cdr: rclpy's conversion of
         # every message to and from a Python object was most of a round trip).
         self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
-        self.action_fields = {"header.frame_id": ""}
+        # discrete actions only: Action.action_values (continuous kinds) stays empty
+        self.action_fields = {"header.frame_id": "", "action_values": []}
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.summary_msg = EpisodeSummary()
@@ -368,6 +369,8 @@ class AgentNode(Node):
         msg.env_id, msg.episode, msg.mode = record.env_id, record.episode, mode
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
         msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
+        # the one physical parameter a discrete kind's env node varies (EnvStep.parameter_names)
+        msg.parameter_names, msg.parameter_values = ["pole_length"], [record.pole_length]
         msg.training_episodes = record.training_episodes
         self.summary_publisher.publish(msg)
         self.published["summaries"] += 1

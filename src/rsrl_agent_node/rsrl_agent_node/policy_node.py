@@ -66,7 +66,8 @@ class PolicyNode(Node):
         self.published = {"action entries": 0, "summaries": 0}
 
         self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
-        self.action_fields = {"header.frame_id": ""}
+        # discrete actions only: Action.action_values (continuous kinds) stays empty
+        self.action_fields = {"header.frame_id": "", "action_values": []}
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.summary_msg = EpisodeSummary()
@@ -154,6 +155,7 @@ class PolicyNode(Node):
             summary.env_id, summary.episode = record.env_id, record.episode
             summary.episode_return, summary.discounted_return = record.episode_return, record.discounted_return
             summary.length, summary.terminated, summary.pole_length = record.length, record.terminated, record.pole_length
+            summary.parameter_names, summary.parameter_values = ["pole_length"], [record.pole_length]
             summary.training_episodes = 0
             self.summary_publisher.publish(summary)
             self.published["summaries"] += 1

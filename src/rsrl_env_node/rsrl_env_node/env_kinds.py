@@ -19,6 +19,10 @@ The interface, the same for all (what ``vector_env.VectorEnv`` offers CartPole/A
   clipped to the action bounds by the physics as gymnasium does.
   ``truncated = episode_steps >= max_episode_steps`` (TimeLimit). Observations keep gymnasium's
   dtype: float32 for the classic kinds, float64 for MuJoCo.
+- ``seed_every_episode=True`` (what the env node runs; docs/reproducibility.md): each episode of
+  environment i gets its own seed, episode k of the seed stream ``seed + i`` getting
+  ``vector_env.episode_seed(seed + i, k)``, and starts from gymnasium's ``reset(seed=that seed)``;
+  ``episode_seed`` [N] holds the current episodes' seeds and ``reset(seed=s)`` restarts the streams.
 - ``set_parameter(name, value, env_ids=None)``: a named physical parameter (``spec.parameters``)
   takes ``value`` at the next reset of each environment in ``env_ids`` (default all), never
   mid-episode; a bad value raises ValueError with the reason and changes nothing.
@@ -38,7 +42,7 @@ import numpy as np
 from rsrl_common.env_spec import ALL_ENV_KINDS, ALL_ENV_SPECS, MUJOCO_KINDS, EnvSpec
 
 from . import acrobot, cartpole, pendulum
-from .vector_env import LENGTH_CONVENTIONS, VectorEnv, _np_random
+from .vector_env import LENGTH_CONVENTIONS, VectorEnv, _np_random, episode_seed
 
 CLASSIC_KINDS = ("CartPole", "Acrobot")
 
@@ -186,7 +190,7 @@ class ClassicControlEnv(VectorEnv):
 class _ContinuousEnv:
     """What PendulumEnv and MujocoEnv share: sizes, parameters, the time limit, action checks."""
 
-    def __init__(self, kind, num_envs, max_episode_steps, parameters):
+    def __init__(self, kind, num_envs, max_episode_steps, parameters, seed=None, seed_every_episode=False):
         self.kind, self.spec = kind, ALL_ENV_SPECS[kind]
         if max_episode_steps is None:
             max_episode_steps = self.spec.max_episode_steps
@@ -204,6 +208,36 @@ class _ContinuousEnv:
         for name, value in (parameters or {}).items():
             self._table.set(name, value)
         self._table.apply(np.arange(self.num_envs))
+        # seed_every_episode: each environment's seed stream and the index of its next episode
+        # (as vector_env.VectorEnv's), and the seed of its current episode
+        self.seed_every_episode = bool(seed_every_episode)
+        self._stream_seed = np.full(self.num_envs, -1, dtype=np.int64)
+        self._stream_index = np.zeros(self.num_envs, dtype=np.int64)
+        self._episode_seed = np.zeros(self.num_envs, dtype=np.uint64)
+        if seed is not None and self.seed_every_episode:
+            self._stream_seed[:] = int(seed) + np.arange(self.num_envs)
+
+    @property
+    def episode_seed(self):
+        """seed_every_episode: the seed of each environment's current episode [N] (uint64, a copy)."""
+        return self._episode_seed.copy()
+
+    def _next_episode_seeds(self, seed, ids) -> list[int]:
+        """seed_every_episode: the seed of the episode each of ``ids`` starts now (``seed``
+        restarts their streams at seed + i), drawn as vector_env.VectorEnv draws it."""
+        if seed is not None:
+            self._stream_seed[ids] = int(seed) + np.asarray(ids, dtype=np.int64)
+            self._stream_index[ids] = 0
+        seeds = []
+        for i in ids:
+            if self._stream_seed[i] < 0:   # never seeded: a stream from fresh OS entropy
+                self._stream_seed[i] = int(np.random.SeedSequence().generate_state(1, np.uint64)[0] >> 2)
+                self._stream_index[i] = 0
+            value = episode_seed(int(self._stream_seed[i]), int(self._stream_index[i]))
+            self._stream_index[i] += 1
+            self._episode_seed[i] = value
+            seeds.append(value)
+        return seeds
 
     def set_parameter(self, name, value, env_ids=None):
         self._table.set(name, value, env_ids)
@@ -234,13 +268,13 @@ class _ContinuousEnv:
 class PendulumEnv(_ContinuousEnv):
     """N Pendulum-v1 environments (rsrl_env_node.pendulum), parameters ``m``, ``l``, ``g``."""
 
-    def __init__(self, num_envs=1, max_episode_steps=None, seed=None, parameters=None):
-        super().__init__("Pendulum", num_envs, max_episode_steps, parameters)
+    def __init__(self, num_envs=1, max_episode_steps=None, seed=None, parameters=None, seed_every_episode=False):
+        super().__init__("Pendulum", num_envs, max_episode_steps, parameters, seed, seed_every_episode)
         n = self.num_envs
         self.state = np.zeros((n, 2))
         self._obs = np.zeros((n, self.observation_size), dtype=np.float32)
         self._rngs = [None] * n   # gymnasium-equivalent reset streams
-        if seed is not None:
+        if seed is not None and not self.seed_every_episode:
             self._seed(seed, range(n))
 
     def _seed(self, seed, ids):
@@ -249,7 +283,10 @@ class PendulumEnv(_ContinuousEnv):
 
     def reset(self, seed=None, mask=None):
         ids = _reset_ids(mask, self.num_envs)
-        if seed is not None:
+        if self.seed_every_episode:   # gymnasium's reset(seed=episode_seed) for each
+            for i, value in zip(ids, self._next_episode_seeds(seed, ids)):
+                self._rngs[i] = _np_random(value)[0]
+        elif seed is not None:
             self._seed(seed, ids)
         for i in ids:
             if self._rngs[i] is None:   # never seeded: fresh OS entropy, as gymnasium
@@ -292,24 +329,30 @@ class PendulumEnv(_ContinuousEnv):
 class MujocoEnv(_ContinuousEnv):
     """N gymnasium MuJoCo v5 environments of one kind (rsrl_env_node.mujoco_tasks)."""
 
-    def __init__(self, kind="InvertedPendulum", num_envs=1, max_episode_steps=None, seed=None, parameters=None):
+    def __init__(self, kind="InvertedPendulum", num_envs=1, max_episode_steps=None, seed=None, parameters=None,
+                 seed_every_episode=False):
         if kind not in MUJOCO_KINDS:
             raise ValueError(f"{kind!r} is not a MuJoCo task; expected one of {list(MUJOCO_KINDS)}")
-        super().__init__(kind, num_envs, max_episode_steps, parameters)
+        super().__init__(kind, num_envs, max_episode_steps, parameters, seed, seed_every_episode)
         from . import mujoco_tasks  # imports mujoco: only when a MuJoCo task is asked for
 
         self.envs = [mujoco_tasks.make_task(kind) for _ in range(self.num_envs)]
         self._models = [mujoco_tasks.ModelParameters(kind, e.model) for e in self.envs]
         # A seed given here is used by each environment's first reset (as VectorEnv's streams).
-        self._first_seed = [None if seed is None else seed + i for i in range(self.num_envs)]
+        self._first_seed = [None if seed is None or self.seed_every_episode else seed + i
+                            for i in range(self.num_envs)]
         self._obs = np.zeros((self.num_envs, self.observation_size))
 
     def reset(self, seed=None, mask=None):
         ids = _reset_ids(mask, self.num_envs)
         self._table.apply(ids)
-        for i in ids:
+        episode_seeds = self._next_episode_seeds(seed, ids) if self.seed_every_episode else None
+        for k, i in enumerate(ids):
             self._models[i].write({n: float(v[i]) for n, v in self._table.in_force.items()}, self.envs[i].data)
-            env_seed = self._first_seed[i] if seed is None else seed + int(i)
+            if episode_seeds is not None:
+                env_seed = episode_seeds[k]
+            else:
+                env_seed = self._first_seed[i] if seed is None else seed + int(i)
             self._first_seed[i] = None
             self._obs[i] = self.envs[i].reset(seed=env_seed)[0]
         self.episode_steps[ids] = 0
@@ -340,15 +383,20 @@ class MujocoEnv(_ContinuousEnv):
 
 
 def make_env(kind="CartPole", num_envs=1, max_episode_steps=None, seed=None, parameters=None,
-             length_convention="consistent", length_range=None):
+             length_convention="consistent", length_range=None, seed_every_episode=False):
     """``num_envs`` environments of ``kind`` behind the common interface (module docstring).
 
     max_episode_steps: None for gymnasium's registration (CartPole/Acrobot 500, Pendulum 200,
     MuJoCo tasks 1000). parameters: {name: value} in force from the start (spec.parameters).
     length_convention, length_range: CartPole/Acrobot only (see vector_env).
+    seed_every_episode: each episode seeded from its environment's seed stream (module docstring),
+    as the env node runs; then ``seed`` is the streams' seed. Pendulum and MuJoCo tasks only: the
+    env node runs CartPole/Acrobot through ``vector_env.make_vector_env(..., seed_every_episode=True)``.
     """
     spec = _spec(kind)
     if kind in CLASSIC_KINDS:
+        if seed_every_episode:
+            raise ValueError("seed_every_episode for CartPole/Acrobot: use vector_env.make_vector_env")
         return ClassicControlEnv(kind, num_envs, max_episode_steps, seed, parameters, length_convention, length_range)
     if length_range is not None:
         raise ValueError(f"length_range (pole length randomisation) applies to {list(CLASSIC_KINDS)} only")
@@ -357,5 +405,5 @@ def make_env(kind="CartPole", num_envs=1, max_episode_steps=None, seed=None, par
     if seed is not None and not (isinstance(seed, numbers.Integral) and seed >= 0):
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     if spec.kind == "Pendulum":
-        return PendulumEnv(num_envs, max_episode_steps, seed, parameters)
-    return MujocoEnv(kind, num_envs, max_episode_steps, seed, parameters)
+        return PendulumEnv(num_envs, max_episode_steps, seed, parameters, seed_every_episode)
+    return MujocoEnv(kind, num_envs, max_episode_steps, seed, parameters, seed_every_episode)

@@ -1,4 +1,10 @@
-"""env_node: CartPole or Acrobot over topics (a thin rclpy adapter around vector_env).
+"""env_node: CartPole, Acrobot, Pendulum or a MuJoCo task over topics (a thin rclpy adapter).
+
+CartPole and Acrobot run on vector_env (discrete actions, `pole_length`, as they always have);
+Pendulum, InvertedPendulum, InvertedDoublePendulum and Hopper on env_kinds.make_env (continuous
+actions in Action.action_values; every physical parameter of the kind's EnvSpec is a node
+parameter, applied at each environment's next reset; EnvStep.parameter_names/values carry the
+values in force).
 
 Publishes `env/step` (rsrl_msgs/EnvStep) after every reset and step, and the state as
 sensor_msgs/JointState on `joint_states` (joint_states.py; `publish_joint_states:=false` turns it
@@ -33,17 +39,17 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from rsrl_common.cdr import CdrError, MessageCodec, time_fields
-from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.env_spec import ALL_ENV_KINDS, ALL_ENV_SPECS, ENV_SPECS
 from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.lifecycle import run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.run_id import new_run_id, run_id_text
 from rsrl_common.topics import ACTION, ENV_STEP, JOINT_STATES, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_env_node import joint_states, lockstep
+from rsrl_env_node.env_kinds import make_env
 from rsrl_env_node.vector_env import (
     DEFAULT_MAX_EPISODE_STEPS,
     LENGTH_CONVENTIONS,
-    MODELS,
     check_pole_length,
     make_vector_env,
     pole_length_range,
@@ -52,28 +58,49 @@ from rsrl_msgs.msg import Action, EnvStep
 from rsrl_msgs.srv import Reset
 
 MODES = ("lockstep", "realtime")
+CLASSIC_KINDS = tuple(ENV_SPECS)   # CartPole, Acrobot: vector_env, discrete actions
+
+
+def parameter_reason(parameter, value):
+    """PhysicalParameter.check's reason without its leading name (the callers prefix the name)."""
+    reason = parameter.check(value)
+    if reason is not None and reason.startswith(parameter.name + " "):
+        reason = reason[len(parameter.name) + 1:]
+    return reason
 
 
 class EnvNode(Node):
     def __init__(self, **kwargs):
         super().__init__("rsrl_env", **kwargs)
         self._declare_parameters()
-        self.env = make_vector_env(
-            self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps,
-            pole_length=self.get_parameter("pole_length").value,
-            length_convention=self.get_parameter("length_convention").value,
-            seed=self.seed, length_range=self._length_range(self.get_parameter("pole_length_range").value),
-            seed_every_episode=True)
+        if self.classic:   # bit for bit what the node always ran
+            self.env = make_vector_env(
+                self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps,
+                pole_length=self.get_parameter("pole_length").value,
+                length_convention=self.get_parameter("length_convention").value,
+                seed=self.seed, length_range=self._length_range(self.get_parameter("pole_length_range").value),
+                seed_every_episode=True)
+        else:
+            self.env = make_env(
+                self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps, seed=self.seed,
+                parameters={name: self.get_parameter(name).value for name in self.spec.parameter_names},
+                seed_every_episode=True)
         n = self.num_envs
+        self.action_size = self.spec.action_size
         # Episode counters restart at 0 with every start of the node: the run id tells runs apart.
         self.run_id = new_run_id()
         self.run_started = self.get_clock().now().to_msg()
         self.episode = np.zeros(n, dtype=np.int64)
-        self.observation = np.zeros((n, self.env.observation_size), dtype=np.float32)
+        # gymnasium's dtype: float32 for the classic kinds, float64 for MuJoCo
+        self.observation = np.zeros((n, self.env.observation_size),
+                                    dtype=np.float32 if self.classic or self.kind == "Pendulum" else np.float64)
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, dtype=bool)
         self.truncated = np.zeros(n, dtype=bool)
-        self.action = np.zeros(n, dtype=np.int64)     # realtime: held; lockstep: received
+        # realtime: held; lockstep: received. Continuous kinds: float32 [n, action size]
+        self.action = (np.zeros(n, dtype=np.int64) if self.classic
+                       else np.zeros((n, self.action_size), dtype=np.float32))
+        self._no_indices = np.zeros(n, dtype=np.int64)   # continuous: the lockstep rules' action indices
         self.answered = np.zeros(n, dtype=bool)       # lockstep: valid action in for this step
         self.dropped = Counter()                      # reason -> count of dropped action entries
         self.steps_taken = 0
@@ -85,7 +112,8 @@ class EnvNode(Node):
         self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
         self.step_fields = {"header.frame_id": self.kind, "env_id": np.arange(n),
                             "observation_size": self.env.observation_size, "run_id": self.run_id,
-                            "run_started.sec": self.run_started.sec, "run_started.nanosec": self.run_started.nanosec}
+                            "run_started.sec": self.run_started.sec, "run_started.nanosec": self.run_started.nanosec,
+                            "parameter_names": ["pole_length"] if self.classic else list(self.spec.parameter_names)}
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_PUBLISH_QOS)
         expect_one_publisher(self, ENV_STEP)  # a second env node in this namespace: say so
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS, raw=True)
@@ -97,21 +125,58 @@ class EnvNode(Node):
             self.joint_publisher = self.create_publisher(JointState, JOINT_STATES, STREAM_PUBLISH_QOS)
 
         self.observation[:] = self.env.reset()
+        self._note_parameters()
         self.publish_step(new_state=True)
         self.timer = None
         self._start_timer()
+        if self.classic:
+            physics = (f"pole_length {self.env.pole_length[0]:g} m "
+                       f"({self.get_parameter('length_convention').value})")
+        else:
+            physics = ", ".join(f"{p.name} {self.get_parameter(p.name).value:g}"
+                                + (f" {p.unit}" if p.unit else "") for p in self.spec.parameters)
         self.get_logger().info(
-            f"{self.kind} x{n}, {self.mode}, pole_length {self.env.pole_length[0]:g} m "
-            f"({self.get_parameter('length_convention').value}), max_episode_steps "
+            f"{self.kind} x{n}, {self.mode}, {physics}, max_episode_steps "
             f"{self.max_episode_steps}, seed {self.seed}; run id {run_id_text(self.run_id)}; "
             f"publishing '{self.step_publisher.topic_name}'")
 
     # --- parameters ---------------------------------------------------------------------------
     def _declare_parameters(self):
         self.kind = declare(self, "env", "CartPole", describe(
-            "Which environment to simulate (gymnasium CartPole-v1 or Acrobot-v1 physics).",
-            read_only=True, choices=MODELS), check=check_choice(MODELS))
-        spec = ENV_SPECS[self.kind]
+            "Which environment to simulate: CartPole, Acrobot (gymnasium CartPole-v1 / Acrobot-v1 "
+            "physics, discrete actions), Pendulum (Pendulum-v1), InvertedPendulum, "
+            "InvertedDoublePendulum, Hopper (gymnasium's MuJoCo v5 tasks); continuous actions for "
+            "the last four (Action.action_values).",
+            read_only=True, choices=ALL_ENV_KINDS), check=check_choice(ALL_ENV_KINDS))
+        self.spec = spec = ALL_ENV_SPECS[self.kind]
+        self.classic = self.kind in CLASSIC_KINDS
+        doubles = ["rate_hz", "resend_period"]
+        if self.classic:
+            self._declare_pole_length(spec)
+            doubles.append("pole_length")
+        else:
+            self._declare_physical_parameters(spec)
+            doubles.extend(spec.parameter_names)
+        self._declare_common_parameters(spec)
+        accept_integers_for_doubles(self, doubles, double_array_names=["pole_length_range"] if self.classic else [])
+        validators = {p.name: (lambda v, p=p: parameter_reason(p, v)) for p in spec.parameters
+                      if not self.classic}
+        if self.classic:
+            validators.update({"pole_length": self._check_pole_length_change,
+                               "pole_length_range": self._check_length_range})   # rate_hz, resend_period: their ranges
+        validate_changes(self, validators=validators, on_changed=self.on_parameters_set)
+
+    def _declare_physical_parameters(self, spec):
+        """Pendulum and the MuJoCo tasks: one double parameter per physical parameter of the spec."""
+        for p in spec.parameters:
+            declare(self, p.name, float(p.nominal), describe(
+                p.summary() + " Changeable at any time; the values in force are stamped on every step "
+                "message (EnvStep.parameter_names / parameter_values).",
+                float_range=p.valid_range, constraints=f"unit: {p.unit or 'dimensionless'}; an integer "
+                "value is taken as that number"), check=lambda v, p=p: parameter_reason(p, v))
+
+    def _declare_pole_length(self, spec):
+        """CartPole, Acrobot: pole_length, length_convention, pole_length_range (as always)."""
         low, high = pole_length_range(self.kind)
         declare(self, "pole_length", spec.nominal_length, describe(
             "Pole length in metres (CartPole: half-length `length`, nominal 0.5; Acrobot: "
@@ -129,14 +194,18 @@ class EnvNode(Node):
             "uniformly from (overrides pole_length); [0, 0] turns it off. Applied at the next reset.",
             constraints=f"low <= high within [{low}, {high}] m, or [0, 0]; integers are taken as metres"),
             check=self._check_length_range)
+
+    def _declare_common_parameters(self, spec):
         self.seed = declare(self, "seed", 0, describe(
             "Seed of the environments' episode seed streams (environment i's stream is seed + i; "
             "each episode's initial state is gymnasium's reset(seed=EnvStep.episode_seed)).",
             read_only=True, int_range=(0, 2**31 - 1)))
-        self.max_episode_steps = declare(self, "max_episode_steps", DEFAULT_MAX_EPISODE_STEPS, describe(
-            "Steps after which an episode is truncated. Default 500, gymnasium's v1 limit (a node "
-            "started alone behaves like gymnasium's env); rsrl launch, rsrl demo and train.launch.py "
-            "set 200, the paper's protocol.", read_only=True, int_range=(1, 1_000_000)))
+        default_steps = DEFAULT_MAX_EPISODE_STEPS if self.classic else spec.max_episode_steps
+        self.max_episode_steps = declare(self, "max_episode_steps", default_steps, describe(
+            "Steps after which an episode is truncated. Default: gymnasium's registration (CartPole "
+            "and Acrobot 500, Pendulum 200, the MuJoCo tasks 1000; a node started alone behaves like "
+            "gymnasium's env); rsrl launch, rsrl demo and train.launch.py set 200, the paper's "
+            "protocol.", read_only=True, int_range=(1, 1_000_000)))
         self.num_envs = declare(self, "num_envs", 1, describe(
             "Number of environments stepped together and published in one message.",
             read_only=True, int_range=(1, 4096)))
@@ -144,7 +213,8 @@ class EnvNode(Node):
             "'lockstep': advance when the answering actions arrive; 'realtime': advance at rate_hz "
             "holding the last action.", read_only=True, choices=MODES), check=check_choice(MODES))
         declare(self, "rate_hz", spec.physical_rate_hz, describe(
-            "realtime mode: steps per second (default: the physics' own rate, CartPole 50, Acrobot 5).",
+            "realtime mode: steps per second (default: the physics' own rate, CartPole 50, Acrobot 5, "
+            "Pendulum 20, InvertedPendulum 25, InvertedDoublePendulum 20, Hopper 125).",
             float_range=(0.1, 10_000.0)))
         declare(self, "publish_joint_states", True, describe(
             "Publish the state as sensor_msgs/JointState on 'joint_states' after every reset and "
@@ -153,13 +223,6 @@ class EnvNode(Node):
         declare(self, "resend_period", 1.0, describe(
             "lockstep mode: seconds without an answer after which the current step message is "
             "published again.", float_range=(0.05, 60.0)))
-
-        accept_integers_for_doubles(self, ["pole_length", "rate_hz", "resend_period"],
-                                    double_array_names=["pole_length_range"])
-        validate_changes(self, validators={
-            "pole_length": self._check_pole_length_change,
-            "pole_length_range": self._check_length_range,   # rate_hz, resend_period: their ranges
-        }, on_changed=self.on_parameters_set)
 
     def _check_pole_length_change(self, value):
         randomised = self._length_range(self.get_parameter("pole_length_range").value)
@@ -200,6 +263,11 @@ class EnvNode(Node):
                 self.get_logger().info(f"pole_length_range {list(p.value)} from the next episode on")
             elif p.name in ("rate_hz", "resend_period"):
                 self._start_timer()
+            elif not self.classic and p.name in self.spec.parameter_names:
+                self.env.set_parameter(p.name, float(p.value))
+                unit = self.spec.parameter(p.name).unit
+                self.get_logger().info(f"{p.name} {float(p.value):g}{' ' + unit if unit else ''} "
+                                       "from each environment's next episode on")
 
     def _start_timer(self):
         if self.timer is not None:
@@ -219,6 +287,7 @@ class EnvNode(Node):
             self.terminated[:], self.truncated[:] = terminated, truncated
         if ending.any():
             self.observation[:] = self.env.reset(mask=ending)
+            self._note_parameters()
             self.episode[ending] += 1
             self.reward[ending] = 0.0
             self.terminated[ending] = self.truncated[ending] = False
@@ -234,17 +303,33 @@ class EnvNode(Node):
         fields["observation"], fields["reward"] = self.observation.reshape(-1), self.reward
         fields["terminated"], fields["truncated"] = self.terminated, self.truncated
         fields["episode_seed"] = self.env.episode_seed
-        fields["pole_length"] = self.env.pole_length
+        fields["pole_length"], fields["parameter_values"] = self.pole_length, self.parameter_values
         self.step_publisher.publish(self.step_codec.encode(fields))
         self.last_publish = time.monotonic()
         if new_state and self.joint_publisher is not None:
             self.publish_joint_states(stamp)
 
+    def _note_parameters(self):
+        """After a reset: the pole length and physical parameters in force, for the step messages."""
+        if self.classic:
+            self.pole_length = self.env.pole_length
+            self.parameter_values = self.pole_length
+            return
+        values = self.env.parameter_values()
+        table = np.stack([values[name] for name in self.spec.parameter_names], axis=1)   # [n, P]
+        self.parameter_values = table.reshape(-1)
+        self.pole_length = values["l"] if self.kind == "Pendulum" else np.full(self.num_envs, np.nan)
+
     def publish_joint_states(self, stamp):
         fields = self.joint_fields
         fields["header.stamp.sec"], fields["header.stamp.nanosec"] = stamp
-        fields["position"], fields["velocity"], fields["effort"] = joint_states.joint_arrays(
-            self.kind, self.env.state, self.action, self.env.episode_steps == 0)
+        at_start = self.env.episode_steps == 0
+        if self.classic:
+            arrays = joint_states.joint_arrays(self.kind, self.env.state, self.action, at_start)
+        else:
+            position, velocity = self.env.joint_state()
+            arrays = joint_states.continuous_joint_arrays(self.kind, position, velocity, self.action, at_start)
+        fields["position"], fields["velocity"], fields["effort"] = arrays
         self.joint_publisher.publish(self.joint_codec.encode(fields))
 
     def resend(self):
@@ -260,26 +345,45 @@ class EnvNode(Node):
         except CdrError as e:
             self._drop("malformed", 1, str(e))
             return
-        env_id, episode, step, action = (msg[name].astype(np.int64) for name in ("env_id", "episode", "step", "action"))
+        env_id, episode, step = (msg[name].astype(np.int64) for name in ("env_id", "episode", "step"))
         n = len(env_id)
-        if not (len(episode) == len(step) == len(action) == n):
-            self._drop("malformed", n or 1, "arrays of different lengths "
-                       f"(env_id {n}, episode {len(episode)}, step {len(step)}, action {len(action)})")
-            return
+        if self.classic:
+            action = msg["action"].astype(np.int64)
+            if not (len(episode) == len(step) == len(action) == n):
+                self._drop("malformed", n or 1, "arrays of different lengths "
+                           f"(env_id {n}, episode {len(episode)}, step {len(step)}, action {len(action)})")
+                return
+            num_actions = self.env.num_actions
+        else:   # continuous: action_values [n x action size]; the rules see index 0 (valid) or -1 (not finite)
+            values = msg["action_values"]
+            if not (len(episode) == len(step) == n) or len(values) != n * self.action_size:
+                self._drop("malformed", n or 1, f"arrays of different lengths (env_id {n}, episode "
+                           f"{len(episode)}, step {len(step)}, action_values {len(values)}; {self.kind} "
+                           f"takes {self.action_size} per entry)")
+                return
+            values = values.reshape(n, self.action_size)
+            finite = np.isfinite(values).all(axis=1)
+            action = self._no_indices[:n] if n <= self.num_envs and finite.all() else np.where(finite, 0, -1)
+            num_actions = 1
         codes = lockstep.classify(
             env_id, episode, step, action, current_episode=self.episode,
             current_step=self.env.episode_steps, answered=self.answered,
-            ending=self.terminated | self.truncated, num_actions=self.env.num_actions,
+            ending=self.terminated | self.truncated, num_actions=num_actions,
             lockstep=self.mode == "lockstep")
         applied = lockstep.last_per_env(env_id, codes == lockstep.ACCEPTED)
-        self.action[env_id[applied]] = action[applied]
+        if self.classic:
+            self.action[env_id[applied]] = action[applied]
+        else:   # a non-finite answer to an ending step lets the env move on but is not held
+            held = applied[finite[applied]]
+            self.action[env_id[held]] = values[held]
         self.answered[env_id[applied]] = True
         if len(applied) < n:
             for code in np.unique(codes[codes != lockstep.ACCEPTED]):
                 dropped = np.flatnonzero(codes == code)
                 i = dropped[0]
+                shown = action[i] if self.classic else values[i].tolist()
                 self._drop(lockstep.REASONS[code - 1], len(dropped),
-                           f"env {env_id[i]} episode {episode[i]} step {step[i]} action {action[i]}")
+                           f"env {env_id[i]} episode {episode[i]} step {step[i]} action {shown}")
         if self.mode == "lockstep" and self.answered.all():
             self.advance()
 
@@ -295,6 +399,7 @@ class EnvNode(Node):
             response.message = f"seed must be in [0, 2^31), got {request.seed}"
             return response
         self.observation[:] = self.env.reset(seed=request.seed if request.use_seed else None)
+        self._note_parameters()
         self.episode += 1
         self.reward[:] = 0.0
         self.terminated[:] = self.truncated[:] = False

@@ -148,14 +148,23 @@ def check_node_name(value) -> str | None:
     return None
 
 
-def subset_entries(fields: dict, keep: list[int], per_env_fields, observation_size: int = 0) -> dict:
+def subset_entries(fields: dict, keep: list[int], per_env_fields, observation_size: int = 0,
+                   row_fields: tuple = ()) -> dict:
     """Decoded fields with only the entries `keep` of their per-env arrays (to re-encode the
-    fresh entries of a message some of whose entries were duplicates: rare, num_envs > 1)."""
+    fresh entries of a message some of whose entries were duplicates: rare, num_envs > 1).
+
+    observation (with observation_size) and the row_fields (row-major [entries x k] arrays such
+    as EnvStep.parameter_values, Action.action_values; empty ones stay empty) keep their rows `keep`."""
     out = dict(fields)
     for name in per_env_fields:
         out[name] = np.asarray(fields[name])[keep]
     if observation_size:
         out["observation"] = np.asarray(fields["observation"]).reshape(-1, observation_size)[keep].reshape(-1)
+    entries = len(np.asarray(fields[per_env_fields[0]]))
+    for name in row_fields:
+        values = np.asarray(fields[name])
+        if values.size and entries:
+            out[name] = values.reshape(entries, -1)[keep].reshape(-1)
     return out
 
 
@@ -365,7 +374,8 @@ class EvalNode(Node):
         if len(msg["episode_seed"]) == 0:   # written without the field (by hand): seeds 0
             msg["episode_seed"] = np.zeros(n, dtype=np.uint64)
         if any(len(msg[f]) != n for f in ENV_STEP_ARRAYS[1:]) or \
-                len(msg["observation"]) != n * msg["observation_size"]:
+                len(msg["observation"]) != n * msg["observation_size"] or \
+                len(msg["parameter_values"]) != n * len(msg["parameter_names"]):
             self._malformed("EnvStep", "per-environment arrays of different lengths")
             return
         run_id = int(msg["run_id"])
@@ -387,7 +397,8 @@ class EvalNode(Node):
                 f"first EnvStep recorded: {msg['header.frame_id']} x{n}, episode "
                 f"{msg['episode'].tolist()} step {msg['step'].tolist()}")
         if len(keep) < n:   # some entries were duplicates: record the fresh ones only
-            msg = subset_entries(msg, keep, ENV_STEP_ARRAYS, int(msg["observation_size"]))
+            msg = subset_entries(msg, keep, ENV_STEP_ARRAYS, int(msg["observation_size"]),
+                                 row_fields=("parameter_values",))
             data = self.step_codec.encode(msg)
         self._record(ENV_STEP, data, stamp_of(msg))
         ended = np.asarray(msg["terminated"]) | np.asarray(msg["truncated"])
@@ -422,7 +433,12 @@ class EvalNode(Node):
         except CdrError as error:
             self._malformed("Action", error)
             return
-        if not (len(msg["env_id"]) == len(msg["episode"]) == len(msg["step"]) == len(msg["action"])):
+        n = len(msg["env_id"])
+        # discrete kinds: one `action` per entry; continuous kinds: `action` empty and
+        # action_values [n x action size]
+        continuous = len(msg["action"]) == 0 and n > 0 and len(msg["action_values"]) > 0
+        if not (n == len(msg["episode"]) == len(msg["step"]) and (
+                len(msg["action"]) == n if not continuous else len(msg["action_values"]) % n == 0)):
             self._malformed("Action", "arrays of different lengths")
             return
         keep = self.action_keys.fresh(int(msg["run_id"]), msg["env_id"].tolist(), msg["episode"].tolist(),
@@ -430,7 +446,8 @@ class EvalNode(Node):
         if not keep:
             return
         if len(keep) < len(msg["env_id"]):
-            msg = subset_entries(msg, keep, ACTION_ARRAYS)
+            per_env = ACTION_ARRAYS[:3] if continuous else ACTION_ARRAYS
+            msg = subset_entries(msg, keep, per_env, row_fields=("action_values",))
             data = self.action_codec.encode(msg)
         self._record(ACTION, data, stamp_of(msg))
         if len(self.pending_summaries):
