@@ -45,8 +45,12 @@ def _same(a, b) -> bool:
 
 def _random_value(rng: random.Random, kind: str, n: int):
     special = [0.0, -0.0, float("nan"), float("inf"), float("-inf"), 1e-300, -1e300, 5e-324]
+    special32 = [0.0, -0.0, float("nan"), float("inf"), float("-inf"), 1e-38, -3e38, 1e-45]
     def real():
         return rng.choice(special) if rng.random() < 0.2 else rng.uniform(-1e3, 1e3)
+    def real32():   # a float32 value (what survives the field exactly)
+        value = rng.choice(special32) if rng.random() < 0.2 else rng.uniform(-1e3, 1e3)
+        return float(np.float32(value))
     return {
         "uint32": lambda: rng.choice([0, U32, rng.randint(0, U32)]),
         "int32": lambda: rng.choice([-I32, I32 - 1, rng.randint(-I32, I32 - 1)]),
@@ -58,6 +62,7 @@ def _random_value(rng: random.Random, kind: str, n: int):
         "sequence<int32>": lambda: [rng.randint(-I32, I32 - 1) for _ in range(n)],
         "sequence<uint64>": lambda: [rng.choice([0, 2**64 - 1, rng.randint(0, 2**64 - 1)]) for _ in range(n)],
         "sequence<double>": lambda: [real() for _ in range(n * rng.choice([1, 4, 6]))],
+        "sequence<float>": lambda: [real32() for _ in range(n * rng.choice([0, 1, 3]))],
         "sequence<boolean>": lambda: [rng.random() < 0.5 for _ in range(n)],
         "sequence<string>": lambda: [rng.choice(["", "cart", "pole", "ü-β ✓", "x" * rng.randint(0, 9)])
                                      for _ in range(n)],
@@ -120,12 +125,14 @@ def test_encode_takes_the_nodes_numpy_arrays():
                    "step": np.array([0, 199]), "observation_size": 4,
                    "observation": np.arange(8, dtype=np.float32) / 3, "reward": np.ones(2),
                    "terminated": np.array([True, False]), "truncated": np.zeros(2, dtype=bool),
-                   "pole_length": np.array([0.5, 0.8]), "run_id": np.uint64(2**63 + 5)})
+                   "pole_length": np.array([0.5, 0.8]), "run_id": np.uint64(2**63 + 5),
+                   "parameter_names": ["pole_length"], "parameter_values": np.array([0.5, 0.8])})
     msg = deserialize_message(codec.encode(fields), EnvStep)
     assert list(msg.episode) == [3, 4] and list(msg.step) == [0, 199]
     assert list(msg.observation) == [float(v) for v in np.arange(8, dtype=np.float32) / 3]
     assert msg.terminated == [True, False] and msg.truncated == [False, False]
     assert msg.run_id == 2**63 + 5 and msg.header.frame_id == "CartPole"
+    assert list(msg.parameter_names) == ["pole_length"] and list(msg.parameter_values) == [0.5, 0.8]
 
 
 def test_bytes_that_are_not_the_message_are_refused_with_the_field():
@@ -183,6 +190,7 @@ def test_decode_refuses_bytes_left_after_the_last_field():
     codec = MessageCodec(Action)
     msg = random_message(Action, random.Random(4))
     msg.env_id, msg.episode, msg.step, msg.action = [1], [2], [3], [1]   # no empty sequence: no slack
+    msg.action_values = [0.5]
     data = serialize_message(msg)
     assert codec.decode(data + b"\x00" * 3)["action"].tolist() == [1]      # payload padding to 4
     with pytest.raises(CdrError, match="4 bytes left after the last field"):

@@ -61,6 +61,38 @@ def test_same_seed_gives_gymnasiums_observations(kind, steps):
         env.close()
 
 
+def test_pendulum_is_gymnasiums_pendulum_with_box_spaces_and_passes_check_env():
+    """rsrl/Pendulum-v1: continuous actions (Action.action_values); each episode is gymnasium's
+    Pendulum-v1 after reset(seed=info["episode_seed"]) with the same float32 actions; info carries
+    the physical parameters; gymnasium's checker passes."""
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("rsrl/Pendulum-v1", start_node=True, node_parameters={"max_episode_steps": 30})
+    reference = gym.make("Pendulum-v1", max_episode_steps=30)
+    try:
+        assert env.observation_space == reference.observation_space
+        assert env.action_space == reference.action_space
+        obs, info = env.reset(seed=11)
+        assert info["episode_seed"] == 11 and info["parameters"] == {"m": 1.0, "l": 1.0, "g": 10.0}
+        np.testing.assert_array_equal(obs, reference.reset(seed=info["episode_seed"])[0])
+        rng = np.random.default_rng(3)
+        episodes = 0
+        for _ in range(75):   # beyond the bounds too: both clip
+            action = rng.uniform(-2.5, 2.5, size=1).astype(np.float32)
+            got, want = env.step(action), reference.step(action)
+            np.testing.assert_array_equal(got[0], want[0])
+            assert got[1:4] == want[1:4]
+            assert got[4]["parameters"] == {"m": 1.0, "l": 1.0, "g": 10.0}
+            if got[2] or got[3]:
+                episodes += 1
+                obs, info = env.reset()
+                np.testing.assert_array_equal(obs, reference.reset(seed=info["episode_seed"])[0])
+        assert episodes == 2
+        check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()
+
+
 def test_passes_gymnasiums_and_sb3s_env_checkers():
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env

@@ -13,9 +13,12 @@ reset()'s `info["episode_seed"]`; the episode is gymnasium's CartPole-v1 (Acrobo
 `reset(seed=info["episode_seed"])` with the same actions, number for number. So an episode is
 reproduced from its seed alone, however many episodes came before it.
 
-`info` holds the env node's `run_id`, the `step`, and `pole_length` (m), the physical
-parameter in force for this episode (it changes at the next reset after a
-`ros2 param set /rsrl_env pole_length ...`); reset()'s info also the `episode` id and the
+Continuous kinds (`rsrl/Pendulum-v1`, `rsrl/InvertedPendulum-v5`, ...) have gymnasium's Box
+spaces; step() sends the action as float32 (`Action.action_values`), clipped by the env node.
+
+`info` holds the env node's `run_id`, the `step`, `pole_length` (m; kinds that have one) and
+`parameters`, {name: value} of every physical parameter in force for this episode (it changes
+at the next reset after a `ros2 param set /rsrl_env pole_mass ...`); reset()'s info also the `episode` id and the
 `episode_seed` (not step()'s: gymnasium's checker wants the same seed and actions to give the same step info). A reset without a seed right after an episode ended
 answers the final step (the env node's own autoreset: one round trip); any other reset goes
 through the `env/reset` service. The episode's step limit is the env node's `max_episode_steps`
@@ -35,9 +38,12 @@ from .link import EnvLink
 
 
 def gymnasium_spaces(kind: str):
-    """(observation space, action space) of gymnasium's own environment of this kind."""
-    from gymnasium.envs.classic_control import AcrobotEnv, CartPoleEnv
-    reference = {"CartPole": CartPoleEnv, "Acrobot": AcrobotEnv}[env_spec(kind).kind]()
+    """(observation space, action space) of gymnasium's own environment of this kind (Discrete
+    actions for CartPole/Acrobot, Box for Pendulum and the MuJoCo tasks)."""
+    from gymnasium.envs.classic_control import AcrobotEnv, CartPoleEnv, PendulumEnv
+    spec = env_spec(kind)
+    classic = {"CartPole": CartPoleEnv, "Acrobot": AcrobotEnv, "Pendulum": PendulumEnv}
+    reference = classic[spec.kind]() if spec.kind in classic else gym.make(spec.gym_id).unwrapped
     try:
         return reference.observation_space, reference.action_space
     finally:
@@ -45,7 +51,17 @@ def gymnasium_spaces(kind: str):
 
 
 def step_info(msg: Dict, i: int = 0) -> Dict[str, Any]:
-    return {"run_id": msg["run_id"], "step": int(msg["step"][i]), "pole_length": float(msg["pole_length"][i])}
+    """run_id, step, pole_length (kinds that have one) and `parameters`: {name: value} of every
+    physical parameter in force in this episode (EnvStep.parameter_names / parameter_values)."""
+    info = {"run_id": msg["run_id"], "step": int(msg["step"][i])}
+    pole_length = float(msg["pole_length"][i])
+    if pole_length == pole_length:   # NaN: a kind without a pole length (the MuJoCo tasks)
+        info["pole_length"] = pole_length
+    names = msg.get("parameter_names", [])
+    if names:
+        row = np.asarray(msg["parameter_values"]).reshape(-1, len(names))[i]
+        info["parameters"] = dict(zip(names, row.tolist()))
+    return info
 
 
 def reset_info(msg: Dict, i: int = 0) -> Dict[str, Any]:
@@ -76,6 +92,7 @@ class RosEnv(gym.Env):
             raise ValueError(f"rsrl environments do not render (render_mode {render_mode!r}); "
                              "watch them with `rsrl watch` or replay their bags with `rsrl replay`")
         self.kind = env_spec(env).kind
+        self.continuous = env_spec(env).continuous_actions
         self.observation_space, self.action_space = gymnasium_spaces(self.kind)
         self._link: Optional[EnvLink] = None
         self._link = EnvLink(self.kind, 1, namespace, start_node, node_parameters, timeout, startup_timeout, executor)
@@ -88,14 +105,15 @@ class RosEnv(gym.Env):
         return self._link
 
     def _observation(self, msg: Dict) -> np.ndarray:
-        # float32 on the node, float64 on the wire: converting back gives the node's numbers exactly
-        return np.asarray(msg["observation"], dtype=np.float32).reshape(self.observation_space.shape)
+        # float32 (classic kinds) or float64 (MuJoCo) on the node, float64 on the wire: converting
+        # back gives the node's numbers exactly
+        return np.asarray(msg["observation"], dtype=self.observation_space.dtype).reshape(self.observation_space.shape)
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[Dict] = None):
         super().reset(seed=seed)
         current = self._current
         if seed is None and current is not None and (current["terminated"][0] or current["truncated"][0]):
-            msg = self.link.step(current, np.zeros(1, dtype=np.int64), what="the answer to an episode's end")
+            msg = self.link.step(current, self.link.null_actions(), what="the answer to an episode's end")
         else:
             msg = self.link.reset(seed)
         self._current = msg
@@ -107,9 +125,18 @@ class RosEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         if current["terminated"][0] or current["truncated"][0]:
             raise gym.error.ResetNeeded("the episode has ended: call reset() before step()")
-        if not self.action_space.contains(action):
-            raise gym.error.InvalidAction(f"action {action!r} is not in {self.action_space}")
-        msg = self.link.step(current, np.array([int(action)], dtype=np.int64))
+        if self.continuous:
+            # as gymnasium's own environments: any finite action of the right shape, clipped to
+            # the bounds by the env node; sent as float32 (Action.action_values)
+            values = np.asarray(action, dtype=np.float32)
+            if values.shape != self.action_space.shape or not np.isfinite(values).all():
+                raise gym.error.InvalidAction(f"action {action!r} is not a finite array of shape "
+                                              f"{self.action_space.shape} ({self.action_space})")
+            msg = self.link.step(current, values[None])
+        else:
+            if not self.action_space.contains(action):
+                raise gym.error.InvalidAction(f"action {action!r} is not in {self.action_space}")
+            msg = self.link.step(current, np.array([int(action)], dtype=np.int64))
         self._current = msg
         return (self._observation(msg), float(msg["reward"][0]), bool(msg["terminated"][0]),
                 bool(msg["truncated"][0]), step_info(msg))

@@ -70,7 +70,11 @@ class EnvLink:
             raise ValueError(f"start_node must be False, True (in this process) or 'process', got {start_node!r}")
         if timeout <= 0:
             raise ValueError(f"timeout must be > 0 s, got {timeout}")
+        from rsrl_common.env_spec import env_spec
         self.kind, self.num_envs, self.timeout = kind, int(num_envs), float(timeout)
+        spec = env_spec(kind)
+        # continuous kinds answer in Action.action_values [n x action size], discrete in Action.action
+        self.continuous, self.action_size = spec.continuous_actions, spec.action_size
         self.namespace = normalise_namespace(namespace)
         self._Reset = Reset
         self.env_node = None          # the in-process EnvNode we started
@@ -83,7 +87,9 @@ class EnvLink:
         try:
             self.node = rclpy.create_node("rsrl_gym", namespace=self.namespace, context=self.context)
             self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
-            self.action_fields: Dict = {"header.frame_id": "", "run_id": 0}
+            self.action_fields: Dict = {"header.frame_id": "", "run_id": 0,
+                                        "action": np.zeros(0, dtype=np.int32),
+                                        "action_values": np.zeros(0, dtype=np.float32)}
             self.env_ids = np.arange(self.num_envs)
             self.step_topic = self.node.resolve_topic_name(ENV_STEP)
             self.subscription = self.node.create_subscription(EnvStep, ENV_STEP, self._on_step, STREAM_QOS, raw=True)
@@ -195,6 +201,8 @@ class EnvLink:
                "terminated": fields["terminated"].copy(), "truncated": fields["truncated"].copy(),
                "pole_length": fields["pole_length"].copy(), "run_id": int(fields["run_id"]),
                "episode_seed": fields["episode_seed"].astype(np.uint64),
+               "parameter_names": fields["parameter_names"],
+               "parameter_values": fields["parameter_values"].copy(),
                "kind": fields["header.frame_id"], "observation_size": int(fields["observation_size"])}
         self.latest = msg
         self.received += 1
@@ -283,15 +291,25 @@ class EnvLink:
                 raise EnvNodeError(f"no step message on '{self.step_topic}' within {self.timeout:g} s after the reset")
             self.executor.spin_once(timeout_sec=0.05)
 
+    def null_actions(self) -> np.ndarray:
+        """Actions that answer an ended episode's last step (the env ignores them)."""
+        if self.continuous:
+            return np.zeros((self.num_envs, self.action_size), dtype=np.float32)
+        return np.zeros(self.num_envs, dtype=np.int64)
+
     def step(self, current: Dict, actions: np.ndarray, what: str = "an action") -> Dict:
-        """Answer `current` (the last message) with actions [n]; the env's next message."""
+        """Answer `current` (the last message) with actions: integers [n] for a discrete kind,
+        floats [n, action size] for a continuous one (sent as float32); the env's next message."""
         episode, step = current["episode"], current["step"]
         ending = current["terminated"] | current["truncated"]
         fields = self.action_fields
         fields["header.stamp.sec"], fields["header.stamp.nanosec"] = time_fields(self.node.get_clock())
         fields["env_id"] = self.env_ids
         fields["episode"], fields["step"] = episode, step
-        fields["action"] = np.asarray(actions)
+        if self.continuous:
+            fields["action_values"] = np.asarray(actions, dtype=np.float32).reshape(-1)
+        else:
+            fields["action"] = np.asarray(actions)
         fields["run_id"] = current["run_id"]
         data = self.action_codec.encode(fields)
         self._expect_now(episode + ending, np.where(ending, 0, step + 1))

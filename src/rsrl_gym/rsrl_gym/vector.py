@@ -49,7 +49,7 @@ class RosVectorEnv(VectorEnv):
         self._current: Optional[Dict] = None
 
     def _observations(self, msg: Dict) -> np.ndarray:
-        return np.asarray(msg["observation"], dtype=np.float32).reshape(self.observation_space.shape)
+        return np.asarray(msg["observation"], dtype=self.observation_space.dtype).reshape(self.observation_space.shape)
 
     def _infos(self, msg: Dict) -> Dict[str, Any]:
         present = np.ones(self.num_envs, dtype=bool)
@@ -78,10 +78,16 @@ class RosVectorEnv(VectorEnv):
         if self._current is None:
             raise RuntimeError("call reset() before step()")
         actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,) or not self.action_space.contains(actions.astype(np.int64)):
-            raise ValueError(f"actions must be {self.num_envs} integers of {self.single_action_space}, got {actions}")
         assert self._link is not None
-        msg = self._link.step(self._current, actions.astype(np.int64), what="the actions")
+        if self._link.continuous:   # floats [num_envs, action size], clipped by the env node
+            if actions.shape != self.action_space.shape or not np.isfinite(actions).all():
+                raise ValueError(f"actions must be finite, of shape {self.action_space.shape}, got {actions}")
+            actions = actions.astype(np.float32)
+        elif actions.shape != (self.num_envs,) or not self.action_space.contains(actions.astype(np.int64)):
+            raise ValueError(f"actions must be {self.num_envs} integers of {self.single_action_space}, got {actions}")
+        else:
+            actions = actions.astype(np.int64)
+        msg = self._link.step(self._current, actions, what="the actions")
         self._current = msg
         return (self._observations(msg), msg["reward"].copy(), msg["terminated"].copy(), msg["truncated"].copy(),
                 self._infos(msg))
