@@ -7,8 +7,9 @@ Two dictionaries:
 - ``ALL_ENV_SPECS``: every kind the environment cores simulate (``rsrl_env_node.env_kinds``):
   CartPole, Acrobot (discrete actions), Pendulum and the MuJoCo tasks InvertedPendulum,
   InvertedDoublePendulum, Hopper (continuous actions).
-- ``ENV_SPECS`` / ``ENV_KINDS``: the kinds the ROS nodes host today (discrete actions). The agent
-  node and the command line offer exactly these; a kind joins them once the nodes carry its actions.
+- ``ENV_SPECS`` / ``ENV_KINDS``: the discrete-action kinds the agent node, the evaluator's sweep
+  and the command line offer today; a kind joins them once the algorithms act in it. The env node
+  and rsrl_gym host every kind of ``ALL_ENV_SPECS`` (continuous actions in Action.action_values).
 
 Each kind declares its perturbable physical parameters (``PhysicalParameter``: name, SI unit,
 nominal value, valid range, description). A change is applied at each environment's next reset,
@@ -257,7 +258,8 @@ ALL_ENV_SPECS: dict[str, EnvSpec] = {
 ALL_ENV_KINDS = tuple(ALL_ENV_SPECS)
 MUJOCO_KINDS = ("InvertedPendulum", "InvertedDoublePendulum", "Hopper")
 
-# The kinds the ROS nodes (env, agent, evaluator) and the command line host today.
+# The kinds the agent node, the evaluator's sweep and the command line offer today (the env node
+# and rsrl_gym host every kind of ALL_ENV_SPECS).
 ENV_SPECS: dict[str, EnvSpec] = {kind: ALL_ENV_SPECS[kind] for kind in ("CartPole", "Acrobot")}
 ENV_KINDS = tuple(ENV_SPECS)
 
