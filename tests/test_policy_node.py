@@ -81,11 +81,10 @@ def test_policy_node_episodes_equal_the_same_policy_on_gymnasium(tmp_path):
     """python:module:function in the node: its first episodes (returns, lengths) are those of the
     same function acting on gymnasium.make("CartPole-v1") reset with each episode's seed."""
     import gymnasium as gym
-
-    from rsrl_env_node.vector_env import episode_seed
     from ros_support import spinning_node, start_node, wait_for
 
     from rsrl_common.topics import EPISODE_SUMMARY, STREAM_QOS
+    from rsrl_env_node.vector_env import episode_seed
     from rsrl_msgs.msg import EpisodeSummary
 
     (tmp_path / "lean_policy.py").write_text(
