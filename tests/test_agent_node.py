@@ -73,13 +73,21 @@ def start_env_and_agent(tmp_path, namespace, env_params, agent_params):
                       ros_args=targeted + ["-r", f"__ns:={namespace}"])
 
 
-def start_graph(tmp_path, namespace, env_params, agent_params, one_process=False):
-    """(env process, agent process): two processes, or env_agent twice (one process)."""
+def start_graph(tmp_path, namespace, env_params, agent_params, one_process=False, listener=None):
+    """(env process, agent process): two processes, or env_agent twice (one process).
+
+    With `listener` (a node subscribed to the agent's summaries), two processes start agent
+    first and the env only once the listener has discovered the agent: the first episodes of a
+    fresh policy end within milliseconds, and their summaries would go out before discovery."""
     if one_process:
         pair = start_env_and_agent(tmp_path, namespace, env_params, agent_params)
         return pair, pair
-    return (start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params),
-            start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"), **agent_params))
+    agent = start_agent(tmp_path, namespace, name="agent" + namespace.replace("/", "_"), **agent_params)
+    if listener is not None:
+        from rsrl_common.topics import EPISODE_SUMMARY
+        wait_for(lambda: listener.count_publishers(f"{namespace}/{EPISODE_SUMMARY}") > 0, 60,
+                 "the listener to discover the agent", process=agent)
+    return start_env(tmp_path, namespace, name="env" + namespace.replace("/", "_"), **env_params), agent
 
 
 def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CARTPOLE, timeout=240,
@@ -91,7 +99,7 @@ def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CA
     agent_params = dict(max_episodes=episodes, checkpoint_dir=str(ckpt_dir), checkpoint_every=0, **agent_params)
     with spinning_node("summary_listener" + namespace.replace("/", "_")) as node:
         summaries = Summaries(node, namespace)
-        env, agent = start_graph(tmp_path, namespace, env_params, agent_params, one_process)
+        env, agent = start_graph(tmp_path, namespace, env_params, agent_params, one_process, listener=node)
         try:
             wait_for(lambda: agent.popen.poll() is not None, timeout, f"the agent to finish {episodes} episodes",
                      poll=0.2, process=None if one_process else env)
