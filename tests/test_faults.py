@@ -378,7 +378,9 @@ def test_evaluator_sigkill_while_the_loop_runs(tmp_path):
     check_summaries_are_whole_episodes(contents, with_summary, actions_may_lag=set(with_summary) - finished)
     keys = bag_summaries(first, cut=True)
     assert len(keys) == len(set(keys)) and set(keys) == set(all_with_summary)
-    assert [p for p in sorted(bags.glob("*.mcap")) if p != first] == [second]
+    # the new evaluator's bag, and on a slow machine the parts it split into (max_bag_episodes)
+    others = [p for p in sorted(bags.glob("*.mcap")) if p != first]
+    assert second in others and all(p == second or p.name.startswith(second.stem + ".part-") for p in others), others
     later = read_bag(second)
     assert not later.truncated
     assert set(later.episodes).isdisjoint(finished)
