@@ -42,7 +42,7 @@ import numpy as np
 from rsrl_common.env_spec import ALL_ENV_KINDS, ALL_ENV_SPECS, MUJOCO_KINDS, EnvSpec
 
 from . import acrobot, cartpole, pendulum
-from .vector_env import LENGTH_CONVENTIONS, VectorEnv, _np_random, episode_seed
+from .vector_env import LENGTH_CONVENTIONS, EpisodeSeedStreams, VectorEnv, _np_random
 
 CLASSIC_KINDS = ("CartPole", "Acrobot")
 
@@ -208,36 +208,18 @@ class _ContinuousEnv:
         for name, value in (parameters or {}).items():
             self._table.set(name, value)
         self._table.apply(np.arange(self.num_envs))
-        # seed_every_episode: each environment's seed stream and the index of its next episode
-        # (as vector_env.VectorEnv's), and the seed of its current episode
         self.seed_every_episode = bool(seed_every_episode)
-        self._stream_seed = np.full(self.num_envs, -1, dtype=np.int64)
-        self._stream_index = np.zeros(self.num_envs, dtype=np.int64)
-        self._episode_seed = np.zeros(self.num_envs, dtype=np.uint64)
-        if seed is not None and self.seed_every_episode:
-            self._stream_seed[:] = int(seed) + np.arange(self.num_envs)
+        self._episode_seeds = EpisodeSeedStreams(self.num_envs, seed if self.seed_every_episode else None)
 
     @property
     def episode_seed(self):
         """seed_every_episode: the seed of each environment's current episode [N] (uint64, a copy)."""
-        return self._episode_seed.copy()
+        return self._episode_seeds.current.copy()
 
     def _next_episode_seeds(self, seed, ids) -> list[int]:
         """seed_every_episode: the seed of the episode each of ``ids`` starts now (``seed``
         restarts their streams at seed + i), drawn as vector_env.VectorEnv draws it."""
-        if seed is not None:
-            self._stream_seed[ids] = int(seed) + np.asarray(ids, dtype=np.int64)
-            self._stream_index[ids] = 0
-        seeds = []
-        for i in ids:
-            if self._stream_seed[i] < 0:   # never seeded: a stream from fresh OS entropy
-                self._stream_seed[i] = int(np.random.SeedSequence().generate_state(1, np.uint64)[0] >> 2)
-                self._stream_index[i] = 0
-            value = episode_seed(int(self._stream_seed[i]), int(self._stream_index[i]))
-            self._stream_index[i] += 1
-            self._episode_seed[i] = value
-            seeds.append(value)
-        return seeds
+        return self._episode_seeds.next(ids, seed)
 
     def set_parameter(self, name, value, env_ids=None):
         self._table.set(name, value, env_ids)

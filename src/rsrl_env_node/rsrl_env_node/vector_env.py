@@ -94,6 +94,37 @@ def episode_seed(stream_seed: int, index: int) -> int:
     return int(state[0]) >> (64 - EPISODE_SEED_BITS)
 
 
+class EpisodeSeedStreams:
+    """Per-episode seeds of N environments (docs/reproducibility.md): environment i's seed stream
+    (stream seed ``seed + i``), the index of its next episode, and its current episode's seed
+    (``current`` [N] uint64). Shared by VectorEnv and env_kinds' continuous kinds."""
+
+    def __init__(self, num_envs: int, seed=None):
+        self.stream_seed = np.full(num_envs, -1, dtype=np.int64)
+        self.stream_index = np.zeros(num_envs, dtype=np.int64)
+        self.current = np.zeros(num_envs, dtype=np.uint64)
+        if seed is not None:
+            self.stream_seed[:] = int(seed) + np.arange(num_envs)
+
+    def next(self, ids, seed=None) -> list:
+        """The seed of the episode each of ``ids`` starts now; ``seed`` restarts their streams
+        at ``seed + i`` first."""
+        ids = np.asarray(ids, dtype=np.int64)
+        if seed is not None:
+            self.stream_seed[ids] = int(seed) + ids
+            self.stream_index[ids] = 0
+        seeds = []
+        for i in ids:
+            if self.stream_seed[i] < 0:   # never seeded: a stream from fresh OS entropy
+                self.stream_seed[i] = int(np.random.SeedSequence().generate_state(1, np.uint64)[0] >> 2)
+                self.stream_index[i] = 0
+            value = episode_seed(int(self.stream_seed[i]), int(self.stream_index[i]))
+            self.stream_index[i] += 1
+            self.current[i] = value
+            seeds.append(value)
+        return seeds
+
+
 def _np_random(seed):
     """gymnasium.utils.seeding.np_random without importing gymnasium: (Generator, entropy)."""
     if seed is not None and not (isinstance(seed, numbers.Integral) and seed >= 0):
@@ -148,15 +179,9 @@ class VectorEnv:
         self._rngs = [None] * n  # gymnasium-equivalent reset streams, created lazily if unseeded
         self._length_rngs = [None] * n
         self.seed_every_episode = bool(seed_every_episode)
-        # seed_every_episode: each environment's seed stream and the index of its next episode
-        self._stream_seed = np.full(n, -1, dtype=np.int64)
-        self._stream_index = np.zeros(n, dtype=np.int64)
-        self._episode_seed = np.zeros(n, dtype=np.uint64)
-        if seed is not None:
-            if self.seed_every_episode:
-                self._stream_seed[:] = int(seed) + np.arange(n)
-            else:
-                self._seed(seed, range(n))
+        self._episode_seeds = EpisodeSeedStreams(n, seed if self.seed_every_episode else None)
+        if seed is not None and not self.seed_every_episode:
+            self._seed(seed, range(n))
 
     # --- pole length --------------------------------------------------------------------------
     @property
@@ -194,7 +219,7 @@ class VectorEnv:
     @property
     def episode_seed(self):
         """seed_every_episode: the seed of each environment's current episode [N] (uint64, a copy)."""
-        return self._episode_seed.copy()
+        return self._episode_seeds.current.copy()
 
     def _seed(self, seed, ids):
         for i in ids:
@@ -204,16 +229,7 @@ class VectorEnv:
     def _seed_episodes(self, seed, ids):
         """seed_every_episode: the next episode's seed from each environment's stream, and its
         reset stream (and length draw) seeded with it, as gymnasium's reset(seed=episode_seed)."""
-        if seed is not None:
-            self._stream_seed[ids] = int(seed) + ids
-            self._stream_index[ids] = 0
-        for i in ids:
-            if self._stream_seed[i] < 0:   # never seeded: a stream from fresh OS entropy
-                self._stream_seed[i] = int(np.random.SeedSequence().generate_state(1, np.uint64)[0] >> 2)
-                self._stream_index[i] = 0
-            value = episode_seed(int(self._stream_seed[i]), int(self._stream_index[i]))
-            self._stream_index[i] += 1
-            self._episode_seed[i] = value
+        for i, value in zip(ids, self._episode_seeds.next(ids, seed)):
             self._rngs[i], entropy = _np_random(value)
             self._length_rngs[i] = np.random.default_rng([_LENGTH_RNG_TAG, entropy])
 
