@@ -247,12 +247,19 @@ def test_resumes_from_checkpoint_after_sigkill(tmp_path):
             resumed_from = int(saved.episodes_completed[0])
             assert resumed_from >= 10 and resumed_from % 5 == 0
             assert env.alive()
-            again = start_agent(tmp_path, ns, name="agent_again", **params)
-            wait_for(lambda: len(summaries) >= before + 3, 60, "training to continue after the restart",
-                     process=again)
-            new = summaries.snapshot()[before:]
+            # log_every 1: the restarted agent's own log names every episode it trains. Its first
+            # summaries can be published before the listener has discovered the new publisher
+            # (at ~50 episodes/s on a fast machine), so the listener alone cannot show where it began.
+            again = start_agent(tmp_path, ns, name="agent_again", log_every=1, **params)
+            wait_for(lambda: f"train episode {resumed_from + 3}:" in again.output, 60,
+                     "training to continue after the restart", process=again)
             assert "resumed from" in again.output
-            assert [s.training_episodes for s in new[:3]] == [resumed_from + 1, resumed_from + 2, resumed_from + 3]
+            assert f"training episodes so far {resumed_from};" in again.output
+            trained = [int(n) for n in re.findall(r"train episode (\d+):", again.output)]
+            assert trained[:3] == [resumed_from + 1, resumed_from + 2, resumed_from + 3]
+            # the killed agent trained at most checkpoint_every - 1 episodes past its checkpoint
+            wait_for(lambda: any(s.training_episodes > resumed_from + 5 for s in summaries.snapshot()[before:]), 30,
+                     "a summary of the restarted agent", process=again)
             assert env.alive(), "the env kept serving"
             again.interrupt()
             assert int(load(latest_checkpoint(ckpt)).episodes_completed[0]) >= resumed_from + 3

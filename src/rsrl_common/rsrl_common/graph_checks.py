@@ -15,10 +15,19 @@ from __future__ import annotations
 CHECK_PERIOD = 2.0  # s: discovery on one machine takes well under a second
 
 
+# What the graph reports for a publisher whose node has not been discovered yet (its DDS writer
+# is known a moment before the node's name reaches this participant).
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
 def publisher_names(node, topic: str) -> list[str]:
     """The fully qualified node names of every publisher of `topic` (resolved in node's namespace)."""
     infos = node.get_publishers_info_by_topic(node.resolve_topic_name(topic))
     return sorted(f"{info.node_namespace.rstrip('/')}/{info.node_name}" for info in infos)
+
+
+def _named(names: list[str]) -> list[str]:
+    return ["(a node not yet discovered)" if UNKNOWN_NODE in name else name for name in names]
 
 
 def expect_one_publisher(node, topic: str, reader: str = "", period: float = CHECK_PERIOD):
@@ -26,12 +35,16 @@ def expect_one_publisher(node, topic: str, reader: str = "", period: float = CHE
     the stream ("the agent", "the evaluator"); empty for the node that publishes it. Returns the
     timer (the node owns it)."""
     resolved = node.resolve_topic_name(topic)
-    state = {"shared": False}
+    state = {"shared": False, "waited": False}
 
     def check():
         names = publisher_names(node, topic)
         if len(names) > 1 and not state["shared"]:
-            state["shared"] = True
+            if any(UNKNOWN_NODE in name for name in names) and not state["waited"]:
+                state["waited"] = True   # say it once the names are known (next check)
+                return
+            state["shared"], state["waited"] = True, False
+            names = _named(names)
             if reader:
                 node.get_logger().error(
                     f"{resolved} has {len(names)} publishers ({', '.join(names)}): {reader} is reading "
