@@ -10,6 +10,7 @@ import os
 
 import pytest
 
+from rsrl_common.atomic_file import atomic_write_text
 from rsrl_eval_node import report as reports
 from rsrl_eval_node.sweep_plan import COUNTED, LEVEL_DONE, NOT_COUNTED, SWEEP_DONE, ReturnTally, SweepPlan
 
@@ -142,10 +143,11 @@ def test_report_files_follow_the_umask_like_a_plain_open(known, tmp_path, umask)
 
 
 def test_atomic_write_replaces_whole_file_and_keeps_old_one_on_failure(tmp_path, monkeypatch):
+    # the write every report file goes through (rsrl_common.atomic_file)
     target = tmp_path / "report.json"
-    reports.atomic_write_text(target, "old content that is longer\n")
+    atomic_write_text(target, "old content that is longer\n")
     inode = target.stat().st_ino
-    reports.atomic_write_text(target, "new\n")
+    atomic_write_text(target, "new\n")
     assert target.read_text() == "new\n"
     assert target.stat().st_ino != inode  # a new file renamed over the old, not rewritten
 
@@ -154,7 +156,7 @@ def test_atomic_write_replaces_whole_file_and_keeps_old_one_on_failure(tmp_path,
 
     monkeypatch.setattr(os, "fsync", broken_fsync)
     with pytest.raises(OSError, match="No space"):
-        reports.atomic_write_text(target, "half written")
+        atomic_write_text(target, "half written")
     assert target.read_text() == "new\n"
     assert [p.name for p in tmp_path.iterdir()] == ["report.json"]  # no temp file left
 

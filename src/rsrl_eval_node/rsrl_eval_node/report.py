@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Sequence, Tuple, Union
 
-from rsrl_common.atomic_file import atomic_write_bytes
+from rsrl_common import markdown
+from rsrl_common.atomic_file import atomic_write_text
 
 from .risk_metrics import RiskSummary, risk_summary
 
@@ -165,31 +166,16 @@ def to_markdown(report: Report) -> str:
                      _number(r["std"])]
                     + [_number(v) for v in r["value_at_risk"]] + [_number(v) for v in r["cvar"]]
                     + [_number(v) for v in r["cvar_conditional_mean"]])
-    widths = [max([len(h)] + [len(cells[i]) for cells in body]) for i, h in enumerate(header)]
-
-    def line(cells):
-        return "| " + " | ".join(c.rjust(w) for c, w in zip(cells, widths)) + " |"
-
     caption = (f"Evaluation returns by pole length: {report.num_episodes} episodes"
                + (f", algorithm {report.algorithm}" if report.algorithm else "")
                + f", beta {report.beta:g}")
-    lines = [caption, "", line(header), "|" + "|".join("-" * (w + 1) + ":" for w in widths) + "|"]
-    lines += [line(cells) for cells in body]
+    lines = [caption, ""] + markdown.table(header, body, aligned=True)
     lines.append("")
     lines.append("(no evaluation episodes yet)" if not body else MARKDOWN_NOTE)
     return "\n".join(lines) + "\n"
 
 
 # ----------------------------------------------------------------------------- files
-def atomic_write_text(path: PathLike, text: str) -> Path:
-    """Write ``text`` to ``path`` so a reader sees the old file or the new one, never a part.
-
-    Writes a temporary file in the same directory, fsyncs it, then os.replace()s it over
-    ``path``. On any error the temporary file is removed and ``path`` is left as it was.
-    """
-    return atomic_write_bytes(path, text.encode("utf-8"))
-
-
 def report_paths(stem: PathLike, label: Optional[str] = None) -> Dict[str, Path]:
     """{'json': <stem>.json, 'csv': <stem>.csv, 'md': <stem>.md}; a suffix on ``stem`` is replaced.
 
