@@ -23,7 +23,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from rsrl_bringup import drawing, replay
+from rsrl_bringup import drawing, replay, replay_episodes
 from rsrl_env_node.vector_env import make_vector_env
 from rsrl_eval_node.bag_reader import read_bag
 from rsrl_eval_node.bag_writer import BagWriter
@@ -388,7 +388,7 @@ def test_one_episode_is_read_through_the_index(cartpole, tmp_path):
     bag, _, _ = cartpole
     full = read_bag(bag)
     key = [k for k, ep in full.episodes.items() if ep.summary and ep.summary["mode"] == "eval"][2]
-    part = replay.read_episodes_indexed(bag, [key[2]], None)
+    part = replay_episodes.read_episodes_indexed(bag, [key[2]], None)
     assert part is not None
     with_steps = [k for k, ep in part.episodes.items() if ep.steps]
     assert key in with_steps and len(with_steps) <= 3  # the window holds at most its neighbours

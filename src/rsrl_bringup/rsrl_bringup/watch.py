@@ -37,7 +37,7 @@ from typing import Dict, List
 
 import numpy as np
 
-from . import drawing, replay
+from . import drawing, replay_layout, replay_rerun, replay_risk
 
 APPLICATION_ID = "rsrl_watch"
 
@@ -92,7 +92,7 @@ class LiveView:
             self.env_ids = sorted(set(env_ids) | set(self.env_ids))
             self.max_length = max([self.max_length] + lengths)
             for e in self.env_ids:
-                replay.log_static_scene(self.rec, rr, e, self.kind)
+                replay_rerun.log_static_scene(self.rec, rr, e, self.kind)
             self.send_layout()
         d = int(msg["observation_size"])
         obs = np.asarray(msg["observation"], dtype=np.float64).reshape(len(env_ids), d)
@@ -103,7 +103,7 @@ class LiveView:
             self.rec.set_time("wall_time", timestamp=np.datetime64(now_ns, "ns"))
             self.rec.set_time("episode", sequence=episode)
             self.rec.set_time("step", sequence=step)
-            rows = replay.StepRows(
+            rows = replay_rerun.StepRows(
                 env_id=e, kind=self.kind, episodes=np.array([episode]), steps=np.array([step]),
                 frames=np.array([self.drawn]), log_times_ns=np.array([now_ns]),
                 observations=obs[i:i + 1], rewards=np.array([float(msg["reward"][i])]),
@@ -116,7 +116,7 @@ class LiveView:
         self.drawn += 1
         return True
 
-    def _log_state(self, rows: replay.StepRows) -> None:
+    def _log_state(self, rows: replay_rerun.StepRows) -> None:
         rr, rec = self.rr, self.rec
         root = f"/system/env_{rows.env_id}"
         if rows.kind == "CartPole":
@@ -132,8 +132,8 @@ class LiveView:
             base, elbow, tip = drawing.acrobot_points(t1, t2, rows.pole_lengths)
             rec.log(f"{root}/links", rr.LineStrips2D(drawing.to_view(np.stack([base, elbow, tip], axis=1))))
             rec.log(f"{root}/joints", rr.Points2D(drawing.to_view(np.concatenate([base, elbow]))))
-        rec.log(f"{root}/caption", rr.Points2D([replay.caption_position(rows.kind)], labels=rows.captions))
-        leaf, _, values = replay.state_signal(rows)
+        rec.log(f"{root}/caption", rr.Points2D([replay_rerun.caption_position(rows.kind)], labels=rows.captions))
+        leaf, _, values = replay_rerun.state_signal(rows)
         rec.log(f"/plots/env_{rows.env_id}/{leaf}", rr.Scalars(float(values[0])))
         rec.log(f"/plots/env_{rows.env_id}/return", rr.Scalars(float(rows.returns_so_far[0])))
 
@@ -146,8 +146,8 @@ class LiveView:
             self.curve_entities.append(entity)
             self.rec.log(entity, self.rr.SeriesPoints(
                 names=[f"{mode} l = {length:.3f} m"], markers=["circle" if mode == "eval" else "diamond"],
-                marker_sizes=[2.5], colors=[replay._colour((length - 0.2) / 0.6) if mode == "eval"
-                                            else replay.TRAIN_COLOUR]), static=True)
+                marker_sizes=[2.5], colors=[replay_rerun.length_colour((length - 0.2) / 0.6) if mode == "eval"
+                                            else replay_rerun.TRAIN_COLOUR]), static=True)
             self.send_layout()
         self.rec.reset_time()  # no step timeline left over from the last drawing
         self.rec.set_time("wall_time", timestamp=np.datetime64(now_ns, "ns"))
@@ -159,10 +159,10 @@ class LiveView:
         self.reports += 1
         from rsrl_eval_node.bag_reader import BagContents
 
-        table = replay.risk_table(BagContents(path="live", risk_reports=[fields]))
+        table = replay_risk.risk_table(BagContents(path="live", risk_reports=[fields]))
         table.check = f"live: report {self.reports} received from the evaluator"
         self.rec.log("/risk/table", self.rr.TextDocument(
-            replay.risk_markdown(table, {}, {}, live=True), media_type=self.rr.MediaType.MARKDOWN), static=True)
+            replay_risk.risk_markdown(table, {}, {}, live=True), media_type=self.rr.MediaType.MARKDOWN), static=True)
         if self.reports == 1:
             self.send_layout()
 
@@ -179,7 +179,7 @@ class LiveView:
         left = [rrb.Spatial2DView(name=f"{self.kind} env {e} (live)", origin=f"/system/env_{e}",
                                   visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1],
                                                                    y_range=list(drawing.view_range(y))))
-                for e in self.env_ids[:replay.MAX_SYSTEM_VIEWS]]
+                for e in self.env_ids[:replay_layout.MAX_SYSTEM_VIEWS]]
         left.append(rrb.Horizontal(
             rrb.TimeSeriesView(name=state_name, origin="/plots", time_ranges=recent,
                                contents=[f"/plots/env_{e}/{leaf}" for e in self.env_ids],
