@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -245,7 +245,7 @@ def assign_frames(tracks: Sequence[EpisodeTrack]) -> int:
 class Selection:
     """The episodes one replay draws, and the bag contents they come from."""
 
-    contents: object  # rsrl_eval_node.bag_reader.BagContents
+    contents: Any  # rsrl_eval_node.bag_reader.BagContents
     indexed: bool  # read through the MCAP index: the unselected episodes are summaries only
     tracks: List[EpisodeTrack]  # the selected episodes
     drawn: List[EpisodeTrack]  # those of them with steps in the bag

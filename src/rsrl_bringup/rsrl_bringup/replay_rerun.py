@@ -23,7 +23,7 @@ POLE_COLOUR = (202, 152, 101)
 AXLE_COLOUR = (129, 132, 203)
 LINK_COLOUR = (0, 204, 204)
 JOINT_COLOUR = (204, 204, 0)
-TRAIN_COLOUR = (170, 170, 170)
+TRAIN_COLOUR = (170, 170, 170)  # the learning curve's training episodes; eval ones: length_colour
 
 
 @dataclass

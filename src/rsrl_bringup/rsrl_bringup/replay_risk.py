@@ -33,6 +33,7 @@ class RiskTable:
 
 
 def length_key(value: float) -> float:
+    """A pole length as a dict key (RiskTable.counted, worst_episodes): rounded to 1e-9 m."""
     return round(float(value), 9)
 
 
@@ -50,6 +51,7 @@ def _eval_keys_by_length(contents) -> Dict[float, List[Tuple[int, int, int]]]:
 
 
 def recorded_return(contents, key) -> Optional[float]:
+    """An episode's return: its summary's, else the sum of its rewards if it finished, else None."""
     ep = contents.episodes.get(key)
     if ep is None:
         return None

@@ -14,8 +14,8 @@ native viewer at once, naming the alternatives, with exit code 2.
 
 It subscribes, relative to its namespace, to ``env/step`` (the system and the step plots),
 ``agent/episode`` (the learning curve) and ``eval/risk_report`` (the evaluator's risk table),
-and logs them to Rerun in the replay's layout (rsrl_bringup.replay), on the timelines
-``wall_time``, ``episode`` and ``step``.
+and logs them to Rerun as the replay does (rsrl_bringup.replay_rerun, replay_risk), on the
+timelines ``wall_time``, ``episode`` and ``step``.
 
 It does not slow the loop it watches: its EnvStep subscription is best effort with a queue
 of one (the env node publishes without waiting for it), and the node does not spin
