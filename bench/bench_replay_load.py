@@ -1,7 +1,9 @@
 """How long the Rerun viewer takes to draw a replay's learning curve: `rsrl replay`'s .rrd as written
 vs the same recording compacted by `rerun rrd optimize`, side by side in one run.
 
-    python bench/bench_replay_load.py BAG.mcap [--runs 2] [--keep DIR]
+    python bench/bench_replay_load.py [BAG.mcap] [--runs 2] [--keep DIR] [--json OUT]
+
+Without BAG it uses the newest bag under bags/ (`make demo` writes one), and says so.
 
 It replays BAG (`rsrl replay BAG -o OUT.rrd`), compacts a copy, then opens each in the real
 viewer, headless (`rerun --headless`, Mesa's software Vulkan; a private port on 127.0.0.1 and
@@ -105,12 +107,20 @@ def load_time(rrd: Path, keep: Path | None, label: str) -> dict:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("bag", type=Path)
+    parser.add_argument("bag", type=Path, nargs="?", default=None,
+                        help="the bag to replay (default: the newest .mcap under bags/)")
     parser.add_argument("--runs", type=int, default=2)
     parser.add_argument("--keep", type=Path, default=None, help="write the grabs as PNGs here")
+    parser.add_argument("--json", type=Path, default=REPO / "bench" / "out" / "replay_load.json",
+                        help="where to write the figures (bench/run_all.py passes its own)")
     args = parser.parse_args()
-    out_dir = REPO / "bench" / "out"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if args.bag is None:
+        bags = sorted((REPO / "bags").rglob("*.mcap"), key=lambda p: p.stat().st_mtime)
+        if not bags:
+            parser.error("no bag given and none under bags/: run `make demo` first, or pass BAG.mcap")
+        args.bag = bags[-1]
+        print(f"replaying the newest bag under bags/: {args.bag}", flush=True)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="rsrl-bench-replay-"))
     written, compacted = work / "replay.rrd", work / "replay.optimized.rrd"
     t0 = time.monotonic()
@@ -132,8 +142,8 @@ def main() -> int:
             print(f"run {run + 1} {label:10s} {r['mib']:5.1f} MiB: learning curve drawn {r['curve_drawn_s']} s "
                   f"after open (pixels drawn: {r['curve_pixels_first_shot']} in the first shot at "
                   f"{r['first_shot_s']} s, {r['curve_pixels_settled']} settled; {r['shots']} shots)", flush=True)
-    (out_dir / "replay_load.json").write_text(json.dumps(results, indent=2))
-    print(f"wrote {out_dir / 'replay_load.json'}")
+    args.json.write_text(json.dumps(results, indent=2))
+    print(f"wrote {args.json}")
     return 0
 
 

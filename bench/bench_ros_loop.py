@@ -54,7 +54,7 @@ for pkg in ("rsrl_agent_node", "rsrl_env_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 
 SIZES = (1, 8, 64)
-EXECUTORS = ("single", "events")   # = rsrl_common.lifecycle.EXECUTORS (not imported here: it loads rclpy)
+EXECUTORS = ("single", "events")   # = rsrl_common.spin.EXECUTORS (not imported here: it loads rclpy)
 LAYOUTS = ("processes", "one_process")
 LAYOUT_NAMES = {"processes": "two processes", "one_process": "one process"}
 CONFIGS = {"r_reinforce": dict(beta=-0.1, lr_actor=0.01),
@@ -78,7 +78,7 @@ def _step_message(n: int):
 
 
 def _executor(kind: str, context=None):
-    from rsrl_common.lifecycle import make_executor  # the nodes' own choice of executor
+    from rsrl_common.spin import make_executor  # the nodes' own choice of executor
     return make_executor(kind, context)
 
 

@@ -38,8 +38,8 @@ from rclpy.parameter import Parameter
 from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.graph_checks import expect_one_publisher
-from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
+from rsrl_common.spin import request_exit, run
 from rsrl_common.topics import ACTION, AGENT_METRICS, ENV_STEP, EPISODE_SUMMARY, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_msgs.msg import Action, AgentMetrics, EnvStep, EpisodeSummary
 

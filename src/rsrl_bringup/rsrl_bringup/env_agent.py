@@ -73,7 +73,7 @@ def main(args=None) -> None:
     from rclpy.parameter import Parameter
 
     from rsrl_agent_node.node import AgentNode
-    from rsrl_common.lifecycle import run_together
+    from rsrl_common.spin import run_together
     from rsrl_env_node.node import EnvNode
 
     try:

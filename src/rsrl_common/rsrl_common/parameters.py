@@ -11,7 +11,7 @@ Setting a parameter to the value it already has is a no-op: it is accepted witho
 the node's "changed" callbacks do not see it (so `ros2 param load` of a `ros2 param dump` works).
 Fixed parameters are `read_only` in their descriptors: rclpy refuses any set of them.
 A bad start-up value (`-p num_envs:=0`, `-p pole_length:=abc`) stops the node with one line
-`error: parameter ...` and exit code 2 (rsrl_common.lifecycle.run prints it), never a traceback.
+`error: parameter ...` and exit code 2 (rsrl_common.spin.run prints it), never a traceback.
 """
 from __future__ import annotations
 

@@ -41,9 +41,9 @@ from sensor_msgs.msg import JointState
 from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ALL_ENV_KINDS, ALL_ENV_SPECS, ENV_SPECS
 from rsrl_common.graph_checks import expect_one_publisher
-from rsrl_common.lifecycle import run
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.run_id import new_run_id, run_id_text
+from rsrl_common.spin import run
 from rsrl_common.topics import ACTION, ENV_STEP, JOINT_STATES, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
 from rsrl_env_node import joint_states, lockstep
 from rsrl_env_node.env_kinds import make_env

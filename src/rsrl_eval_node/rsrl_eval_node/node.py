@@ -38,7 +38,6 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from rsrl_common.graph_checks import expect_one_publisher
-from rsrl_common.lifecycle import request_exit, run
 from rsrl_common.parameters import (
     accept_integers_for_doubles,
     check_finite_in_range,
@@ -47,6 +46,7 @@ from rsrl_common.parameters import (
     start_up_value,
     validate_changes,
 )
+from rsrl_common.spin import request_exit, run
 from rsrl_common.topics import ENV_STEP, RESET_SERVICE, RISK_REPORT
 from rsrl_eval_node import report as reports
 from rsrl_eval_node.env_services import EnvServiceClients

@@ -61,7 +61,7 @@ class EnvLink:
         from rclpy.signals import SignalHandlerOptions
 
         from rsrl_common.cdr import MessageCodec
-        from rsrl_common.lifecycle import make_executor
+        from rsrl_common.spin import make_executor
         from rsrl_common.topics import ACTION, ENV_STEP, RESET_SERVICE, STREAM_PUBLISH_QOS, STREAM_QOS
         from rsrl_msgs.msg import Action, EnvStep
         from rsrl_msgs.srv import Reset
