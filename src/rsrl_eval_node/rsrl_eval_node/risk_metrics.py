@@ -51,6 +51,8 @@ __all__ = [
     "cvar",
     "cvar_conditional_mean",
     "entropic_risk",
+    "percentile_bootstrap",
+    "Bootstrap",
     "bootstrap_ci",
     "BootstrapCI",
     "risk_summary",
@@ -214,6 +216,74 @@ _NAMED_STATISTICS: Dict[str, Callable[..., Any]] = {
 
 
 @dataclass(frozen=True)
+class Bootstrap:
+    """A percentile bootstrap: the statistic of every resample (resamples on axis 0) and the
+    percentile interval of that distribution (arrays follow the statistic's shape)."""
+
+    distribution: np.ndarray
+    low: Any
+    high: Any
+    confidence: float
+    n_boot: int
+
+
+def _percentile_levels(confidence: float) -> Tuple[float, float]:
+    """The interval's two percentiles, 50 (1 - c) and 50 (1 + c), rounded to 10 decimals so that
+    c = 0.95 gives exactly 2.5 and 97.5 (1 - 0.95 is 0.050000000000000044 in binary)."""
+    c = float(confidence)
+    if not (0.0 < c < 1.0):
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    return round(50.0 * (1.0 - c), 10), round(50.0 * (1.0 + c), 10)
+
+
+def percentile_bootstrap(
+    statistic: Callable[..., Any],
+    sizes: Union[int, Sequence[int]],
+    *,
+    n_boot: int = 2000,
+    seed: Union[int, np.random.Generator, None] = 0,
+    confidence: float = 0.95,
+    block: Union[int, None] = None,
+) -> Bootstrap:
+    """The project's one percentile bootstrap: every CI of the evaluator and of rsrl_research.
+
+    ``sizes`` gives the size of each independently resampled sample (an int for one sample).
+    For each block of b resamples (b = ``block``, default all ``n_boot`` in one block), one index
+    array ``rng.integers(0, size, (b, size))`` is drawn per sample, in the order of ``sizes``, and
+    ``statistic(*indices)`` must return the statistic of those b resamples on axis 0 (shape
+    ``(b,) + anything``). So the caller chooses what a resample is made of: the episodes of one
+    sample (``x[..., idx]``), whole seeds with all their episodes, two unpaired groups, or one
+    index array shared by two paired samples. The interval is the (50 (1 - c), 50 (1 + c))
+    percentiles of the distribution (numpy's default linear interpolation; the percentile method of
+    ``scipy.stats.bootstrap``). ``seed``: an int (``np.random.default_rng(seed)``), a Generator,
+    or None. Same seed, same distribution, whatever the block size.
+    """
+    lo_q, hi_q = _percentile_levels(confidence)
+    n_boot = int(n_boot)
+    if n_boot < 1:
+        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+    ns = [int(sizes)] if isinstance(sizes, (int, np.integer)) else [int(n) for n in sizes]
+    if not ns or min(ns) < 1:
+        raise ValueError(f"every sample needs at least one element, got sizes {sizes!r}")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    block = n_boot if block is None else max(1, min(n_boot, int(block)))
+    draws = []
+    done = 0
+    while done < n_boot:
+        b = min(block, n_boot - done)
+        draws.append(np.asarray(statistic(*[rng.integers(0, n, size=(b, n)) for n in ns])))
+        done += b
+    boot = draws[0] if len(draws) == 1 else np.concatenate(draws, axis=0)
+    return Bootstrap(
+        distribution=boot,
+        low=_unwrap(np.percentile(boot, lo_q, axis=0)),
+        high=_unwrap(np.percentile(boot, hi_q, axis=0)),
+        confidence=float(confidence),
+        n_boot=n_boot,
+    )
+
+
+@dataclass(frozen=True)
 class BootstrapCI:
     """Percentile-bootstrap confidence interval (arrays follow the statistic's shape)."""
 
@@ -242,14 +312,11 @@ def bootstrap_ci(
     ``bootstrap_ci(r, "cvar", alpha=0.1)``. Resamples (n_boot of them, each n draws with
     replacement from the same episodes of each batch row) are evaluated in blocks of at most
     ``max_block_elements`` array elements, each block in one vectorised call. The interval is
-    the ((1-c)/2, (1+c)/2) quantiles of the bootstrap distribution. Same seed, same interval.
+    the 50 (1 - c) and 50 (1 + c) percentiles of the bootstrap distribution
+    (:func:`percentile_bootstrap`). Same seed, same interval.
     """
     x = _as_returns(returns)
-    if not (0.0 < float(confidence) < 1.0):
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
-    n_boot = int(n_boot)
-    if n_boot < 1:
-        raise ValueError(f"n_boot must be >= 1, got {n_boot}")
+    _percentile_levels(confidence)
     if isinstance(statistic, str):
         try:
             fn = _NAMED_STATISTICS[statistic]
@@ -261,31 +328,28 @@ def bootstrap_ci(
     else:
         fn = statistic
 
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    n = x.shape[-1]
     batch_ndim = x.ndim - 1
     estimate = np.asarray(fn(x, **statistic_kwargs))
 
+    def resampled(idx: np.ndarray) -> np.ndarray:
+        # x[..., idx] is batch + (b, n); the statistic gives batch + (b,) + extra; resamples first
+        return np.moveaxis(np.asarray(fn(x[..., idx], **statistic_kwargs)), batch_ndim, 0)
+
     per_resample = max(1, int(np.prod(x.shape)))
-    block = max(1, min(n_boot, max_block_elements // per_resample))
-    draws = []
-    done = 0
-    while done < n_boot:
-        b = min(block, n_boot - done)
-        idx = rng.integers(0, n, size=(b, n))
-        sample = x[..., idx]  # batch + (b, n)
-        draws.append(np.asarray(fn(sample, **statistic_kwargs)))  # batch + (b,) + extra
-        done += b
-    boot = np.concatenate(draws, axis=batch_ndim)
-    lo_q, hi_q = (1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0
-    low = np.quantile(boot, lo_q, axis=batch_ndim)
-    high = np.quantile(boot, hi_q, axis=batch_ndim)
+    boot = percentile_bootstrap(
+        resampled,
+        x.shape[-1],
+        n_boot=n_boot,
+        seed=seed,
+        confidence=confidence,
+        block=max(1, max_block_elements // per_resample),
+    )
     return BootstrapCI(
         estimate=_unwrap(estimate),
-        low=_unwrap(low),
-        high=_unwrap(high),
-        confidence=float(confidence),
-        n_boot=n_boot,
+        low=boot.low,
+        high=boot.high,
+        confidence=boot.confidence,
+        n_boot=boot.n_boot,
     )
 
 

@@ -212,11 +212,13 @@ def evaluate(spec: AgentSpec, seed: int, model: Path, args, work: Path) -> List[
 def seed_bootstrap(per_seed: Sequence[np.ndarray], statistic, seed: int = 0):
     """(estimate, low, high): statistic of the pooled returns, 95 % CI resampling seeds (their
     episodes pooled)."""
+    from rsrl_eval_node.risk_metrics import percentile_bootstrap
+
     pooled = np.concatenate(per_seed)
-    rng = np.random.default_rng(seed)
-    n = len(per_seed)
-    draws = [statistic(np.concatenate([per_seed[i] for i in rng.integers(0, n, size=n)])) for _ in range(N_BOOT)]
-    return float(statistic(pooled)), float(np.percentile(draws, 2.5)), float(np.percentile(draws, 97.5))
+    boot = percentile_bootstrap(
+        lambda idx: np.array([statistic(np.concatenate([per_seed[i] for i in row])) for row in idx]),
+        len(per_seed), n_boot=N_BOOT, seed=seed)
+    return float(statistic(pooled)), float(boot.low), float(boot.high)
 
 
 def summarise(episodes: List[Dict], agents: List[str], lengths: Sequence[float]) -> List[Dict]:

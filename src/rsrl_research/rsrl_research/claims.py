@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
+from rsrl_eval_node.risk_metrics import bootstrap_ci, percentile_bootstrap
 
 from . import inference
 from .authors_plot import AUTHORS_PLOT, authors_plot_table
@@ -151,8 +152,6 @@ SEED_MEAN, POOLED = "seed-mean", "pooled (Acerbi-Tasche)"
 
 def _ci(values: np.ndarray, seed: int = 0) -> Dict[str, float]:
     """Seed-mean of `values` (one per seed) with its 95 % seed-bootstrap CI."""
-    from rsrl_eval_node.risk_metrics import bootstrap_ci
-
     values = np.asarray(values, dtype=float)
     if values.size < 2:
         v = float(values.mean()) if values.size else float("nan")
@@ -217,14 +216,18 @@ def pooled_cvar_difference(test_a: np.ndarray, test_b: Optional[np.ndarray], alp
     counts = [np.stack([np.bincount(np.searchsorted(values, row), minlength=values.size) for row in x]).astype(float)
               for x in samples]                                                        # [S, V] each
     S = counts[0].shape[0]
-    w = np.zeros((n_boot, S))
-    idx = np.random.default_rng(seed).integers(0, S, (n_boot, S))
-    np.add.at(w, (np.arange(n_boot)[:, None], idx), 1.0)                               # seed multiplicities
+
+    def resampled(idx: np.ndarray) -> np.ndarray:                   # one index array: paired by seed
+        w = np.zeros(idx.shape)
+        np.add.at(w, (np.arange(idx.shape[0])[:, None], idx), 1.0)                     # seed multiplicities
+        boots = [_pooled_cvar_from_counts(values, w @ c, alpha) for c in counts]
+        return boots[0] - (boots[1] if test_b is not None else 0.0)
+
     est = [float(_pooled_cvar_from_counts(values, c.sum(axis=0), alpha)) for c in counts]
-    boots = [_pooled_cvar_from_counts(values, w @ c, alpha) for c in counts]
     estimate = est[0] - (est[1] if test_b is not None else 0.0)
-    b = boots[0] - (boots[1] if test_b is not None else 0.0)
-    low, high = np.percentile(b, [2.5, 97.5]) if S > 1 else (float("nan"), float("nan"))
+    boot = percentile_bootstrap(resampled, S, n_boot=n_boot, seed=seed)
+    b = boot.distribution
+    low, high = (boot.low, boot.high) if S > 1 else (float("nan"), float("nan"))
     return {"estimate": estimate, "low": float(low), "high": float(high), "n": S,
             "p": inference.bootstrap_p_value(b) if (test_b is not None and S > 1) else float("nan")}
 
@@ -438,11 +441,10 @@ def failure_difference(plain: np.ndarray, baseline: np.ndarray, n_boot: int = 40
     """Failed fraction without minus with a baseline, with a 95 % percentile bootstrap CI that
     resamples each method's seeds independently (the two groups share no initial weights).
     supported: the CI lies above 0 (REINFORCE without a baseline fails on more seeds)."""
-    rng = np.random.default_rng(seed)
     plain, baseline = np.asarray(plain, float), np.asarray(baseline, float)
-    boots = (rng.choice(plain, (n_boot, plain.size)).mean(axis=1)
-             - rng.choice(baseline, (n_boot, baseline.size)).mean(axis=1))
-    low, high = np.percentile(boots, [2.5, 97.5])
+    boot = percentile_bootstrap(lambda i, j: plain[i].mean(axis=1) - baseline[j].mean(axis=1),
+                                (plain.size, baseline.size), n_boot=n_boot, seed=seed)
+    boots, low, high = boot.distribution, boot.low, boot.high
     return {"estimate": float(plain.mean() - baseline.mean()), "low": float(low), "high": float(high),
             "supported": bool(low > 0), "contradicted": bool(high < 0), "p": inference.bootstrap_p_value(boots)}
 

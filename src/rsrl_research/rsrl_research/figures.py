@@ -52,9 +52,10 @@ def seed_bootstrap_band(per_seed: np.ndarray, seed: int = 0) -> tuple[np.ndarray
     n = per_seed.shape[0]
     if n < 2:
         return np.full(per_seed.shape[1:], np.nan), np.full(per_seed.shape[1:], np.nan)
-    idx = np.random.default_rng(seed).integers(0, n, size=(N_BOOT, n))
-    means = per_seed[idx].mean(axis=1)
-    return np.percentile(means, 2.5, axis=0), np.percentile(means, 97.5, axis=0)
+    from rsrl_eval_node.risk_metrics import percentile_bootstrap
+
+    boot = percentile_bootstrap(lambda idx: per_seed[idx].mean(axis=1), n, n_boot=N_BOOT, seed=seed)
+    return np.asarray(boot.low), np.asarray(boot.high)
 
 
 def tt_data(group: Dict[str, Any]) -> Dict[float, Dict[str, np.ndarray]]:

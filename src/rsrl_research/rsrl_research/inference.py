@@ -15,6 +15,7 @@ import math
 from typing import Dict, Optional, Sequence
 
 import numpy as np
+from rsrl_eval_node.risk_metrics import percentile_bootstrap
 
 N_BOOT = 4000
 LEVEL = 0.05
@@ -34,10 +35,9 @@ def mean_difference(values: np.ndarray, seed: int = 0, n_boot: int = N_BOOT) -> 
     if v.size < 2:
         est = float(v.mean()) if v.size else float("nan")
         return {"estimate": est, "low": float("nan"), "high": float("nan"), "n": int(v.size), "p": float("nan")}
-    boots = v[np.random.default_rng(seed).integers(0, v.size, (n_boot, v.size))].mean(axis=1)
-    low, high = np.percentile(boots, [2.5, 97.5])
-    return {"estimate": float(v.mean()), "low": float(low), "high": float(high), "n": int(v.size),
-            "p": bootstrap_p_value(boots)}
+    boot = percentile_bootstrap(lambda idx: v[idx].mean(axis=1), v.size, n_boot=n_boot, seed=seed)
+    return {"estimate": float(v.mean()), "low": float(boot.low), "high": float(boot.high), "n": int(v.size),
+            "p": bootstrap_p_value(boot.distribution)}
 
 
 def two_sample_difference(a: np.ndarray, b: np.ndarray, statistic=np.mean, seed: int = 0,
@@ -48,12 +48,10 @@ def two_sample_difference(a: np.ndarray, b: np.ndarray, statistic=np.mean, seed:
     if a.size < 2 or b.size < 2:
         return {"estimate": est, "low": float("nan"), "high": float("nan"), "n": int(min(a.size, b.size)),
                 "p": float("nan")}
-    rng = np.random.default_rng(seed)
-    boots = (statistic(a[rng.integers(0, a.size, (n_boot, a.size))], axis=1)
-             - statistic(b[rng.integers(0, b.size, (n_boot, b.size))], axis=1))
-    low, high = np.percentile(boots, [2.5, 97.5])
-    return {"estimate": est, "low": float(low), "high": float(high), "n": int(min(a.size, b.size)),
-            "p": bootstrap_p_value(boots)}
+    boot = percentile_bootstrap(lambda i, j: statistic(a[i], axis=1) - statistic(b[j], axis=1),
+                                (a.size, b.size), n_boot=n_boot, seed=seed)
+    return {"estimate": est, "low": float(boot.low), "high": float(boot.high), "n": int(min(a.size, b.size)),
+            "p": bootstrap_p_value(boot.distribution)}
 
 
 def holm(p_values: Sequence[float]) -> np.ndarray:
