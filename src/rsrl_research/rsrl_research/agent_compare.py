@@ -35,6 +35,8 @@ from typing import Dict, List, Sequence
 
 import numpy as np
 
+from rsrl_common import markdown
+
 ALPHAS = (0.1, 0.9)
 N_BOOT = 1000
 EVAL_SEED_OFFSET = 1000   # evaluation env seed = this + seed index (training used the seed index)
@@ -294,18 +296,16 @@ def write_report(out: Path, rows: List[Dict], episodes: List[Dict], agents: List
              "a-fraction (Acerbi-Tasche).", "",
              "![comparison](figures/comparison.png)", ""]
     for metric, name in (("mean", "Mean return"), ("cvar_0.1", "CVaR_0.1"), ("cvar_0.9", "CVaR_0.9")):
-        lines += [f"## {name}", "", "| agent | " + " | ".join(f"{x:g} m" for x in args.lengths) + " |",
-                  "|---|" + "---|" * len(args.lengths)]
+        cells = []
         for agent in agents:
             mine = {r["pole_length"]: r for r in rows if r["agent"] == agent}
-            lines.append(f"| {agent} | " + " | ".join(_cell(mine[x], metric) for x in args.lengths) + " |")
-        lines.append("")
+            cells.append([agent] + [_cell(mine[x], metric) for x in args.lengths])
+        lines += [f"## {name}", ""] + markdown.table(["agent"] + [f"{x:g} m" for x in args.lengths], cells) + [""]
     lines += ["## Time", "", "Wall seconds of this invocation; models and evaluations found in --work were reused "
-              "(their seeds are counted under `reused`).", "",
-              "| agent | training s | evaluation s | reused (train / eval) |", "|---|---|---|---|"]
-    for agent in agents:
-        lines.append(f"| {agent} | {timing['train'][agent]:.0f} | {timing['eval'][agent]:.0f} | "
-                     f"{timing['reused'][agent][0]} / {timing['reused'][agent][1]} |")
+              "(their seeds are counted under `reused`).", ""]
+    lines += markdown.table(["agent", "training s", "evaluation s", "reused (train / eval)"],
+                            [[agent, f"{timing['train'][agent]:.0f}", f"{timing['eval'][agent]:.0f}",
+                              f"{timing['reused'][agent][0]} / {timing['reused'][agent][1]}"] for agent in agents])
     lines.append("")
     (out / "report.md").write_text("\n".join(lines))
     (out / "timing.json").write_text(json.dumps({"command": command, **timing}, indent=2) + "\n")

@@ -22,6 +22,8 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
+
+from rsrl_common import markdown
 from rsrl_eval_node.risk_metrics import bootstrap_ci, percentile_bootstrap
 
 from . import inference
@@ -487,9 +489,8 @@ def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
             lines += [f"**{spec.name}**: not computable from this folder's data (it keeps per-seed summaries, "
                       "not the raw test returns that these pooled numbers need).", ""]
             continue
-        lines += [f"**{spec.name}** ({len(spec.lrs)} lr{'s' if len(spec.lrs) != 1 else ''}: {_lengths(spec.lrs)})", "",
-                  "| beta | " + " | ".join(f"l = {x:g}" for x in spec.test_lengths) + " |",
-                  "|---|" + "---|" * len(spec.test_lengths)]
+        lines += [f"**{spec.name}** ({len(spec.lrs)} lr{'s' if len(spec.lrs) != 1 else ''}: {_lengths(spec.lrs)})", ""]
+        rows = []
         for beta, d in table.items():
             cells = []
             for li in range(len(spec.test_lengths)):
@@ -500,7 +501,8 @@ def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
                 else:
                     cells.append(" / ".join(f"{d[m][li]:.1f}" for m in metrics)
                                  + (f" (lr {lrs[0]:g})" if len(spec.lrs) > 1 else ""))
-            lines.append(f"| {beta:g} | " + " | ".join(cells) + " |")
+            rows.append([f"{beta:g}"] + cells)
+        lines += markdown.table(["beta"] + [f"l = {x:g}" for x in spec.test_lengths], rows)
         lines.append("")
     return lines
 
@@ -508,16 +510,18 @@ def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
 def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
     lines = ["## Claim 1's verdicts side by side", "",
              "Each item under the project's statistic (seed-mean CVaR_0.1, Holm), under the pooled CVaR_0.1 "
-             f"(Acerbi-Tasche, Holm) and {AUTHORS_PLOT} (the sign of the difference; their plot has no test).", "",
-             "| group | length | beta | seed-mean CVaR_0.1 difference | verdict | pooled CVaR_0.1 difference | "
-             f"verdict | CVaR_0.1 {AUTHORS_PLOT}: beta / beta=0 | direction |", "|---|---|---|---|---|---|---|---|---|"]
+             f"(Acerbi-Tasche, Holm) and {AUTHORS_PLOT} (the sign of the difference; their plot has no test).", ""]
+    header = ["group", "length", "beta", "seed-mean CVaR_0.1 difference", "verdict", "pooled CVaR_0.1 difference",
+              "verdict", f"CVaR_0.1 {AUTHORS_PLOT}: beta / beta=0", "direction"]
+    rows = []
     for g in groups:
         c = claim_robustness(g)
         for r in c.get("rows", []) if c["measured"] else []:
             a = r["authors"]
             auth = (f"{a['beta']:.1f} / {a['zero']:.1f}", a["verdict"]) if a else ("n/a", "n/a")
-            lines.append(f"| {g['spec'].name} | {r['pole_length']:g} | {r['beta']:g} | {_fmt_ci(r['diff'])} | "
-                         f"{r['verdict']} | {_fmt_ci(r['pooled_diff'])} | {r['pooled_verdict']} | {auth[0]} | {auth[1]} |")
+            rows.append([g['spec'].name, f"{r['pole_length']:g}", f"{r['beta']:g}", _fmt_ci(r['diff']),
+                         r['verdict'], _fmt_ci(r['pooled_diff']), r['pooled_verdict'], auth[0], auth[1]])
+    lines += markdown.table(header, rows)
     lines += ["", "Claims 2 and 3 have no counterpart in the authors' plot scripts (they draw learning curves per "
               "learning rate, no statistic).", ""]
     return lines
@@ -533,14 +537,15 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
     lines += [f"> {n}" for n in notes] + ([""] if notes else [])
     if wall_seconds is not None:
         lines += [f"Wall time of the whole sweep (this process, incl. resumed parts): {wall_seconds / 60:.1f} min", ""]
-    lines += ["| group | agents (lrs x betas x seeds) | train episodes | test episodes x lengths | "
-              "cap | convention | train s | agent-steps/s | test s |", "|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for g in groups:
         s = g["spec"]
         rate = g["train_agent_steps"] / g["train_seconds"] if g["train_seconds"] else float("nan")
-        lines.append(f"| {s.name} | {s.K} ({len(s.lrs)} x {len(s.betas)} x {s.seeds}) | {s.train_episodes} | "
-                     f"{s.test_episodes} x {len(s.test_lengths)} | {s.max_episode_steps} | {s.length_convention} | "
-                     f"{g['train_seconds']:.0f} | {rate:,.0f} | {g['test_seconds']:.0f} |")
+        rows.append([s.name, f"{s.K} ({len(s.lrs)} x {len(s.betas)} x {s.seeds})", s.train_episodes,
+                     f"{s.test_episodes} x {len(s.test_lengths)}", s.max_episode_steps, s.length_convention,
+                     f"{g['train_seconds']:.0f}", f"{rate:,.0f}", f"{g['test_seconds']:.0f}"])
+    lines += markdown.table(["group", "agents (lrs x betas x seeds)", "train episodes", "test episodes x lengths",
+                             "cap", "convention", "train s", "agent-steps/s", "test s"], rows)
     forms = sorted({g["spec"].weight_form for g in groups if g["spec"].algorithm == "r_reinforce"})
     form_note = (f" R-REINFORCE weight form: {', '.join(forms)} (alg1 = (1/beta) e^{{beta R}} as in Alg. 1; "
                  "centred = (e^{beta R} - 1)/beta).") if forms else ""
@@ -555,8 +560,8 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
     lines += ["## Learning-rate selection", "",
               "Rule: " + SELECTION.format(window=groups[0]["spec"].selection_window) + ". "
               "(The paper chose by visual inspection; its plot scripts take the maximum over lrs per length "
-              "and metric, shown in its own section below.)", "",
-              "| group | beta | selected lr | mean last-window train return per lr |", "|---|---|---|---|"]
+              "and metric, shown in its own section below.)", ""]
+    rows = []
     for g in groups:
         s = g["spec"]
         last = last_window_average(g["train_returns"], s.selection_window)
@@ -564,7 +569,8 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         for beta in s.betas:
             per = ", ".join(f"{lr:g}: {np.mean(last[[r['agent'] for r in g['agents'] if r['beta'] == beta and r['lr'] == lr]]):.1f}"
                             for lr in s.lrs)
-            lines.append(f"| {s.name} | {beta:g} | {chosen[beta]:g} | {per} |")
+            rows.append([s.name, f"{beta:g}", f"{chosen[beta]:g}", per])
+    lines += markdown.table(["group", "beta", "selected lr", "mean last-window train return per lr"], rows)
     lines += ["", "The claims below use the selected lr of each beta.", ""]
 
     # claim 1
@@ -578,21 +584,21 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         if not c["measured"]:
             lines += [c["why"], ""]
             continue
-        lines += [f"Beside it: {verdict_robustness_pooled(c)}. {verdict_robustness_authors(c)}.", "",
-                  "| length | beta (lr) | seed-mean CVaR_0.1, beta | seed-mean CVaR_0.1, beta=0 | difference "
-                  "(seed-mean, paired) | p (Holm) | verdict | difference vs beta=0 at the same lr (seed-mean) | "
-                  "pooled CVaR_0.1 beta / beta=0 | pooled difference | "
-                  f"CVaR_0.1 {AUTHORS_PLOT}: beta (lr) / beta=0 (lr) |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"Beside it: {verdict_robustness_pooled(c)}. {verdict_robustness_authors(c)}.", ""]
+        header = ["length", "beta (lr)", "seed-mean CVaR_0.1, beta", "seed-mean CVaR_0.1, beta=0",
+                  "difference (seed-mean, paired)", "p (Holm)", "verdict",
+                  "difference vs beta=0 at the same lr (seed-mean)", "pooled CVaR_0.1 beta / beta=0",
+                  "pooled difference", f"CVaR_0.1 {AUTHORS_PLOT}: beta (lr) / beta=0 (lr)"]
+        rows = []
         for r in c["rows"]:
             pooled = (f"{r['pooled_beta']['estimate']:.1f} / {r['pooled_zero']['estimate']:.1f}"
                       if r["pooled_beta"] is not None else "n/a")
             a = r["authors"]
             auth = f"{a['beta']:.1f} ({a['beta_lr']:g}) / {a['zero']:.1f} ({a['zero_lr']:g})" if a else "n/a"
-            lines.append(f"| {r['pole_length']:g} | {r['beta']:g} ({r['lr']:g}) | {_fmt_ci(r['cvar_beta'])} | "
-                         f"{_fmt_ci(r['cvar_zero'])} | {_fmt_ci(r['diff'])} | {_fmt_p(r['diff']['p'])} "
-                         f"({_fmt_p(r['p_holm'])}) | {r['verdict']} | {_fmt_ci(r['diff_same_lr'])} | {pooled} | "
-                         f"{_fmt_ci(r['pooled_diff'])} | {auth} |")
+            rows.append([f"{r['pole_length']:g}", f"{r['beta']:g} ({r['lr']:g})", _fmt_ci(r['cvar_beta']),
+                         _fmt_ci(r['cvar_zero']), _fmt_ci(r['diff']), f"{_fmt_p(r['diff']['p'])} ({_fmt_p(r['p_holm'])})",
+                         r['verdict'], _fmt_ci(r['diff_same_lr']), pooled, _fmt_ci(r['pooled_diff']), auth])
+        lines += markdown.table(header, rows)
         lines.append("")
 
     # claim 2
@@ -602,11 +608,11 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         lines += [f"Not measured: {c2['why']} (run `rsrl sweep --preset paper --env Acrobot "
                   "--algorithm r_reinforce reinforce_baseline`).", ""]
     else:
-        lines += ["| method | lr | seed-mean test return at nominal | seed-mean last-window train return | "
-                  "seeds at the cap (seed's mean test return <= -0.95 cap) |", "|---|---|---|---|---|"]
-        for r in c2["rows"]:
-            lines.append(f"| {r['method']} | {r['lr']:g} | {_fmt_ci(r['test_mean'])} | {_fmt_ci(r['train_last'])} | "
-                         f"{r['failed_seeds']}/{r['seeds']} |")
+        lines += markdown.table(
+            ["method", "lr", "seed-mean test return at nominal", "seed-mean last-window train return",
+             "seeds at the cap (seed's mean test return <= -0.95 cap)"],
+            [[r['method'], f"{r['lr']:g}", _fmt_ci(r['test_mean']), _fmt_ci(r['train_last']),
+              f"{r['failed_seeds']}/{r['seeds']}"] for r in c2["rows"]])
         lines += ["", f"**{verdict_acrobot(c2)}**; CI: 95% bootstrap over each method's seeds.", ""]
 
     # claim 3
@@ -620,11 +626,11 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         c = claim_convergence(g)
         lines += [f"**{g['spec'].name}: {verdict_convergence(c)}**", "",
                   f"Threshold {c['threshold']:g} on the {c['window']}-episode moving average, "
-                  f"{c['train_episodes']} training episodes.", "",
-                  "| beta | lr | failure fraction (never reach) | minus beta=0 (paired) | p (Holm) | verdict | "
-                  "median episode, seeds that reach | minus beta=0 | p (Holm) | verdict | "
-                  "at the same lr: failure diff / median diff |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  f"{c['train_episodes']} training episodes.", ""]
+        header = ["beta", "lr", "failure fraction (never reach)", "minus beta=0 (paired)", "p (Holm)", "verdict",
+                  "median episode, seeds that reach", "minus beta=0", "p (Holm)", "verdict",
+                  "at the same lr: failure diff / median diff"]
+        rows = []
         for r in c["rows"]:
             f = r["failure"]
             fail = f"{f['never']}/{f['seeds']} = {f['estimate']:.2f} [{f['low']:.2f}, {f['high']:.2f}]"
@@ -636,7 +642,8 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                          f"{_fmt_ci(r['failure_diff_same_lr'], 2)} / {_fmt_ci(r['speed_diff_same_lr'], 0)}"]
             else:
                 cells = ["reference", "-", "-", med, "reference", "-", "-", "-"]
-            lines.append(f"| {r['beta']:g} | {r['lr']:g} | {fail} | " + " | ".join(cells) + " |")
+            rows.append([f"{r['beta']:g}", f"{r['lr']:g}", fail] + cells)
+        lines += markdown.table(header, rows)
         lines.append("")
 
     lines += _authors_section(groups)

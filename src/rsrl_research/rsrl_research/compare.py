@@ -23,6 +23,8 @@ from typing import Any, Dict, List, Sequence, Tuple
 
 import numpy as np
 
+from rsrl_common import markdown
+
 from . import inference
 from .claims import (
     _ci,
@@ -97,9 +99,8 @@ def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any
         f"{len(held)} of {len(items)} claim items reach the same verdict in both runs "
         "(claim 1: per (length, beta) pair; claim 3: per beta, its failure fraction and its median episode; each at the selected lrs, as the report states "
         "it, and at every lr of the grid, which takes the lr selection out; claim 2: the difference in failed seeds without "
-        "vs with a baseline, its counts shown for reference).", "",
-        f"| claim | group | item | {main_label} | {check_label} | held |", "|---|---|---|---|---|---|"]
-    for i in items:
-        lines.append(f"| {i[0]} | {i[1]} | {i[2]} | {a.get(i, '-')} | {b.get(i, '-')} | "
-                     f"{'yes' if verdict(a.get(i)) == verdict(b.get(i)) else '**no**'} |")
+        "vs with a baseline, its counts shown for reference).", ""]
+    lines += markdown.table(["claim", "group", "item", main_label, check_label, "held"],
+                            [[i[0], i[1], i[2], a.get(i, '-'), b.get(i, '-'),
+                              'yes' if verdict(a.get(i)) == verdict(b.get(i)) else '**no**'] for i in items])
     return "\n".join(lines) + "\n"

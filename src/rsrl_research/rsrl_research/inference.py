@@ -15,6 +15,7 @@ import math
 from typing import Dict, Optional, Sequence
 
 import numpy as np
+
 from rsrl_eval_node.risk_metrics import percentile_bootstrap
 
 N_BOOT = 4000
