@@ -44,7 +44,9 @@ MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
 	src/rsrl_eval_node/rsrl_eval_node/risk_metrics.py src/rsrl_eval_node/rsrl_eval_node/report.py \
 	src/rsrl_eval_node/rsrl_eval_node/sweep_plan.py src/rsrl_eval_node/rsrl_eval_node/bag_writer.py \
 	src/rsrl_eval_node/rsrl_eval_node/bag_reader.py src/rsrl_research/rsrl_research/claims.py \
-	src/rsrl_research/rsrl_research/engine.py src/rsrl_research/rsrl_research/sweep.py \
+	src/rsrl_research/rsrl_research/engine.py src/rsrl_research/rsrl_research/group_spec.py \
+	src/rsrl_research/rsrl_research/checkpoints.py src/rsrl_research/rsrl_research/progress.py \
+	src/rsrl_research/rsrl_research/sweep.py \
 	src/rsrl_research/rsrl_research/ray_sweep.py src/rsrl_agent_node/rsrl_agent_node/env_sync.py \
 	src/rsrl_env_node/rsrl_env_node/env_kinds.py src/rsrl_env_node/rsrl_env_node/pendulum.py \
 	src/rsrl_env_node/rsrl_env_node/mujoco_tasks.py src/rsrl_bringup/rsrl_bringup/drawing_continuous.py

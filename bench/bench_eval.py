@@ -1,7 +1,7 @@
 """Evaluation speed: 1000 episodes x 7 pole lengths of a trained CartPole policy (200-step cap).
 
 Side by side, same run (2 shared cores: compare the ratio, not the figures):
-  1. vectorised: rsrl_research.engine.test_returns -- the `rsrl sweep` test engine: one
+  1. vectorised: rsrl_research.engine.evaluation_returns -- the `rsrl sweep` test engine: one
      VectorEnv of 1000 CartPoles per pole length, the frozen actor batched over all of them,
      actions sampled with the core's counter-based sampler; seconds and env-steps/s for all 7000;
   2. gymnasium one env at a time: gymnasium CartPole-v1 (pole length set on env.unwrapped, the
@@ -44,13 +44,13 @@ def trained_agents(checkpoint, episodes: int):
 
 
 def vectorised(agents, episodes: int) -> dict:
-    from rsrl_research.engine import test_returns
+    from rsrl_research.engine import evaluation_returns
     spec = SimpleNamespace(env="CartPole", test_episodes=episodes, test_lengths=LENGTHS, max_episode_steps=200,
                            length_convention="consistent", test_policy="sample")
     seeds = [int(agents.seed[0])]
     counter = {}
     t0 = time.perf_counter()
-    means = [float(test_returns(agents, spec, seeds, i, counter=counter)[0].mean()) for i in range(len(LENGTHS))]
+    means = [float(evaluation_returns(agents, spec, seeds, i, counter=counter)[0].mean()) for i in range(len(LENGTHS))]
     seconds = time.perf_counter() - t0
     return {"episodes": episodes * len(LENGTHS), "env_steps": counter["agent_steps"], "seconds": seconds,
             "env_steps_per_s": counter["agent_steps"] / seconds, "mean_return_by_length": dict(zip(map(str, LENGTHS), means))}
@@ -104,7 +104,7 @@ def main() -> int:
     ref = one_at_a_time(agents, args.reference_episodes)
     ref["seconds_for_all_episodes"] = vec["env_steps"] / ref["env_steps_per_s"]
     ratio = vec["env_steps_per_s"] / ref["env_steps_per_s"]
-    print(f"vectorised (engine.test_returns): {vec['episodes']} episodes, {vec['env_steps']} env-steps in "
+    print(f"vectorised (engine.evaluation_returns): {vec['episodes']} episodes, {vec['env_steps']} env-steps in "
           f"{vec['seconds']:.1f} s = {vec['env_steps_per_s']:.0f} env-steps/s; mean return by length "
           + ", ".join(f"{k}: {v:.0f}" for k, v in vec["mean_return_by_length"].items()))
     print(f"gymnasium one env at a time: {ref['env_steps_per_s']:.0f} env-steps/s ({ref['episodes']} episodes); "

@@ -71,8 +71,8 @@ def test_batched_sweep_equals_single_agent_runs(tmp_path, algorithm):
         # testing: agent k's test returns do not depend on the batch either
         agent.train = False
         if k % 5 == 0:
-            single = sweep_runner.test_returns(agent, spec, [r["seed"]], 0)
-            batched = sweep_runner.test_returns(trained, spec, seeds, 0)
+            single = sweep_runner.evaluation_returns(agent, spec, [r["seed"]], 0)
+            batched = sweep_runner.evaluation_returns(trained, spec, seeds, 0)
             np.testing.assert_array_equal(batched[k], single[0])
 
 
@@ -80,8 +80,8 @@ def test_test_returns_do_not_depend_on_chunking():
     spec, = sweep_runner.group_specs(tiny_preset(test=5), ["CartPole"], ["r_reinforce"])
     agents = sweep_runner.make_agents_for(spec)
     seeds = [r["seed"] for r in spec.agents()]
-    a = sweep_runner.test_returns(agents, spec, seeds, 6)
-    b = sweep_runner.test_returns(agents, spec, seeds, 6, max_envs=7)  # one agent per chunk
+    a = sweep_runner.evaluation_returns(agents, spec, seeds, 6)
+    b = sweep_runner.evaluation_returns(agents, spec, seeds, 6, max_envs=7)  # one agent per chunk
     np.testing.assert_array_equal(a, b)
     assert a.shape == (spec.K, 5) and np.all(a >= 1) and np.all(a <= spec.max_episode_steps)
 

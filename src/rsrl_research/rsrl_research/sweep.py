@@ -183,7 +183,7 @@ def measure_step_seconds(spec, min_seconds: float = 0.25, min_steps: int = 30) -
     rng = np.random.default_rng(0)
     index = torch.arange(K)
 
-    def test_step():   # what engine.test_returns does per step: the frozen actors, then the envs
+    def test_step():   # what engine.evaluation_returns does per step: the frozen actors, then the envs
         with torch.no_grad():
             x = torch.from_numpy(test_obs["obs"].astype(np.float64)).reshape(K, E, -1)
             p = torch.softmax(agents.actor(x, index).reshape(K * E, -1), dim=-1).numpy()

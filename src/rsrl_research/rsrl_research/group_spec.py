@@ -1,0 +1,201 @@
+"""A group of `rsrl sweep` (one environment x one algorithm) and its seeds (pure: numpy, no rclpy).
+
+`GroupSpec` is the group: its grid of learning rates x betas x seeds, episodes, pole lengths and the
+algorithm's settings; `group_specs` builds the groups of a preset, `validate` checks one,
+`make_agents_for` / `make_train_env` make its batch of agents and its training VectorEnv.
+
+Seeds (so that agent k of a batch draws the random numbers of a single-agent run with the same
+seed; None of them depends on K or on the position of the agent in the batch):
+    agent seed        s = base_seed + seed_index           (same for every lr/beta: common init)
+    training env      gymnasium reset stream of seed TRAIN_ENV_OFFSET + s
+    test episode e    env seed and sampling seed evaluation_seed(s, length_index, e)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+TRAIN_ENV_OFFSET = 1 << 32
+_TEST_OFFSET = 1 << 48
+_SAMPLING_TAG = 0x5EED5A3D
+
+
+def derive_seed(base_seed: int, seed_index: int) -> int:
+    """The agent seed of seed index j: base_seed + j (non-negative; shared by all lrs/betas)."""
+    s = int(base_seed) + int(seed_index)
+    if s < 0:
+        raise ValueError(f"seeds must be non-negative, got base {base_seed} + index {seed_index}")
+    return s
+
+
+def evaluation_seed(agent_seed: int, length_index: int, episode: int) -> int:
+    """Env/sampling seed of test episode `episode` at test length number `length_index`."""
+    return _TEST_OFFSET + ((int(agent_seed) * 64 + int(length_index)) << 20) + int(episode)
+
+
+@dataclass
+class GroupSpec:
+    """Everything one batch (one env x one algorithm) needs; built from a preset by group_specs()."""
+
+    env: str
+    algorithm: str
+    hidden: int
+    betas: List[float]
+    lrs: List[float]
+    seeds: int
+    base_seed: int
+    train_episodes: int
+    test_episodes: int
+    test_lengths: List[float]
+    nominal_length: float
+    max_episode_steps: int
+    length_convention: str
+    gamma: float = 0.99
+    critic_lr_ratio: float = 1.0
+    variant: str = "paper"          # r_ac: "paper" (Alg. 2) or "authors" (their released update)
+    critic_hidden: int = 0          # critic width (0: the same as hidden)
+    lr_decay_episodes: float = 0.0  # step sizes alpha / (1 + n / tau) after n episodes (0: constant)
+    cut_lr: int = -1                # the authors' stop-learning rule (stop_rule.py); -1 = never stop
+    goal: float = 200.0             # ... its goal (cut_lr = 1) and the return range it measures plateaus in
+    return_range: float = 200.0
+    weight_form: str = "alg1"
+    selection_window: int = 100
+    moving_average: int = 100
+    test_policy: str = "sample"
+    checkpoint_every: int = 100
+    bb_lengths: List[float] = field(default_factory=list)
+    extreme_lengths: List[float] = field(default_factory=list)
+    threshold: float = 0.0
+    # a registered algorithm's own parameters (its extra_parameters, e.g. entropy_coef), from the
+    # preset group's "parameters"
+    algorithm_parameters: Dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"{self.env.lower()}_{self.algorithm}"
+
+    def agents(self) -> List[Dict[str, Any]]:
+        """Agent k's configuration; order: lr (outer), beta, seed index (inner)."""
+        rows: List[Dict[str, Any]] = []
+        for lr in self.lrs:
+            for beta in self.betas:
+                for j in range(self.seeds):
+                    rows.append({"agent": len(rows), "algorithm": self.algorithm, "beta": float(beta),
+                                 "lr": float(lr), "seed_index": j, "seed": derive_seed(self.base_seed, j)})
+        return rows
+
+    @property
+    def K(self) -> int:
+        return len(self.lrs) * len(self.betas) * self.seeds
+
+    def to_dict(self) -> Dict[str, Any]:
+        return asdict(self)
+
+
+def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
+                algorithms: Optional[Sequence[str]] = None) -> List[GroupSpec]:
+    """The groups of a preset (optionally only some envs / algorithms), validated."""
+    from rsrl_agent_node.algorithms import canonical_algorithm
+
+    envs = list(envs or preset.get("default_envs") or preset["envs"])
+    specs = []
+    for env in envs:
+        if env not in preset["envs"]:
+            raise ValueError(f"environment {env!r} is not in the preset (has {sorted(preset['envs'])})")
+        e = preset["envs"][env]
+        wanted = [canonical_algorithm(a) for a in algorithms] if algorithms else list(e["groups"])
+        for alg in wanted:
+            if alg not in e["groups"]:
+                raise ValueError(f"algorithm {alg!r} is not in the preset for {env} (has {sorted(e['groups'])})")
+            g = e["groups"][alg]
+            spec = GroupSpec(
+                env=env, algorithm=alg, hidden=int(g.get("hidden", e["hidden"])),
+                betas=[float(b) for b in g["betas"]], lrs=[float(x) for x in g["lrs"]],
+                seeds=int(preset["seeds"]), base_seed=int(preset["base_seed"]),
+                train_episodes=int(preset["train_episodes"]), test_episodes=int(preset["test_episodes"]),
+                test_lengths=[float(x) for x in e["test_lengths"]], nominal_length=float(e["nominal_length"]),
+                max_episode_steps=int(preset["max_episode_steps"]),
+                length_convention=str(preset["length_convention"]), gamma=float(preset["gamma"]),
+                critic_lr_ratio=float(g.get("critic_lr_ratio", preset["critic_lr_ratio"])),
+                variant=str(g.get("variant", preset.get("variant", "paper"))) if alg == "r_ac" else "paper",
+                critic_hidden=int(g.get("critic_hidden", 0)),
+                lr_decay_episodes=float(g.get("lr_decay_episodes", preset.get("lr_decay_episodes", 0.0))),
+                cut_lr=int(e.get("cut_lr", -1) if preset.get("stop_learning_rule") else -1),
+                goal=float(e.get("goal", 0.0)), return_range=float(preset["max_episode_steps"]),
+                weight_form=str(preset.get("weight_form", "alg1")),
+                selection_window=int(preset["selection_window"]), moving_average=int(preset["moving_average"]),
+                test_policy=str(preset["test_policy"]), checkpoint_every=int(preset["checkpoint_every"]),
+                bb_lengths=[float(x) for x in e.get("bb_lengths", [])],
+                extreme_lengths=[float(x) for x in e.get("extreme_lengths", [])],
+                threshold=float(e.get("threshold", 0.0)),
+                algorithm_parameters=dict(g.get("parameters", {})))
+            validate(spec)
+            specs.append(spec)
+    return specs
+
+
+def validate(spec: GroupSpec) -> None:
+    from rsrl_env_node.vector_env import LENGTH_CONVENTIONS, check_pole_length
+
+    problems = []
+    if spec.seeds < 1 or spec.train_episodes < 1 or spec.test_episodes < 1:
+        problems.append("seeds, train_episodes and test_episodes must be >= 1")
+    if spec.test_episodes > (1 << 20):
+        problems.append("test_episodes must be <= 2^20")
+    if not spec.betas or not spec.lrs:
+        problems.append("betas and lrs must not be empty")
+    if any(lr <= 0 or not math.isfinite(lr) for lr in spec.lrs):
+        problems.append(f"learning rates must be positive, got {spec.lrs}")
+    if spec.length_convention not in LENGTH_CONVENTIONS:
+        problems.append(f"length_convention must be one of {LENGTH_CONVENTIONS}")
+    if spec.variant not in ("paper", "authors") or (spec.variant == "authors" and spec.algorithm != "r_ac"):
+        problems.append(f"variant must be 'paper', or 'authors' for r_ac, got {spec.variant!r}")
+    if spec.cut_lr not in (-1, 0, 1):
+        problems.append(f"cut_lr must be -1, 0 or 1, got {spec.cut_lr}")
+    if spec.test_policy not in ("sample", "greedy"):
+        problems.append("test_policy must be 'sample' or 'greedy'")
+    if spec.max_episode_steps < 1:
+        problems.append("max_episode_steps must be >= 1")
+    for length in [spec.nominal_length, *spec.test_lengths]:
+        reason = check_pole_length(spec.env, length)
+        if reason:
+            problems.append(reason)
+    if spec.nominal_length not in spec.test_lengths:
+        problems.append(f"the nominal length {spec.nominal_length} must be one of the test lengths")
+    if problems:
+        raise ValueError(f"group {spec.name}: " + "; ".join(problems))
+
+
+def make_agents_for(spec: GroupSpec):
+    from rsrl_agent_node.algorithms import make_agents, parameters_of
+    from rsrl_env_node.vector_env import make_vector_env
+
+    probe = make_vector_env(spec.env, 1)
+    rows = spec.agents()
+    lr = [r["lr"] for r in rows]
+    # the preset's settings that this algorithm uses (weight_form, critic_*, variant are preset-wide)
+    options = {"lr_critic": [spec.critic_lr_ratio * x for x in lr], "critic_hidden": spec.critic_hidden or None,
+               "weight_form": spec.weight_form, "variant": spec.variant,
+               "reward_sign": 1.0 if spec.env == "CartPole" else -1.0, **spec.algorithm_parameters}
+    uses = parameters_of(spec.algorithm, spec.variant)
+    return make_agents(spec.algorithm, probe.observation_size, probe.num_actions, spec.hidden,
+                       beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr, seed=[r["seed"] for r in rows],
+                       lr_decay_episodes=spec.lr_decay_episodes,
+                       **{k: v for k, v in options.items() if k in uses or k in spec.algorithm_parameters})
+
+
+def make_train_env(spec: GroupSpec, seeds: Sequence[int]):
+    """One VectorEnv with env k on the reset stream of seed TRAIN_ENV_OFFSET + seeds[k]."""
+    from rsrl_env_node.vector_env import make_vector_env
+
+    env = make_vector_env(spec.env, len(seeds), spec.max_episode_steps, spec.nominal_length,
+                          spec.length_convention)
+    obs = None
+    for k, s in enumerate(seeds):  # reset(seed=x) seeds env i with x + i: aim env k at its own seed
+        mask = np.zeros(len(seeds), dtype=bool)
+        mask[k] = True
+        obs = env.reset(seed=TRAIN_ENV_OFFSET + int(s) - k, mask=mask)
+    return env, obs
