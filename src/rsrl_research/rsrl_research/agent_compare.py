@@ -321,6 +321,15 @@ def main(args) -> int:
     timing: Dict = {"train": {}, "eval": {}, "reused": {}, "train_episodes": {}}
     episodes: List[Dict] = []
     started = time.monotonic()
+    from .progress import bar
+    seeds_bar = bar(len(specs) * args.seeds, "compare", unit="seed")      # a tqdm bar on a TTY, else None
+
+    def say(line: str) -> None:
+        if seeds_bar is not None:
+            seeds_bar.write(line, file=sys.stdout)
+        else:
+            print(line, flush=True)
+
     for spec in specs:
         timing["train"][spec.label] = timing["eval"][spec.label] = 0.0
         timing["reused"][spec.label] = [0, 0]
@@ -334,7 +343,7 @@ def main(args) -> int:
                                                                          args.max_episode_steps, model)
                 timing["train"][spec.label] += time.monotonic() - t0
                 timing["train_episodes"].setdefault(spec.label, []).append(info.get("episodes"))
-                print(f"[compare] trained {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s)", flush=True)
+                say(f"[compare] trained {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s)")
             done = work / "evaluations" / f"{spec.slug}_seed{seed}.json"
             if done.exists():
                 found = json.loads(done.read_text())
@@ -346,9 +355,13 @@ def main(args) -> int:
                 done.parent.mkdir(parents=True, exist_ok=True)
                 done.write_text(json.dumps(found) + "\n")
                 mean = np.mean([e["return"] for e in found if e["pole_length"] == 0.5] or [np.nan])
-                print(f"[compare] evaluated {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s; mean "
-                      f"return at 0.5 m {mean:.1f})", flush=True)
+                say(f"[compare] evaluated {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s; mean "
+                    f"return at 0.5 m {mean:.1f})")
             episodes += found
+            if seeds_bar is not None:
+                seeds_bar.update(1)
+    if seeds_bar is not None:
+        seeds_bar.close()
     timing["wall_seconds"] = time.monotonic() - started
     agents = [spec.label for spec in specs]
     rows = summarise(episodes, agents, [float(x) for x in args.lengths])
