@@ -262,7 +262,7 @@ def percentile_bootstrap(
     n_boot = int(n_boot)
     if n_boot < 1:
         raise ValueError(f"n_boot must be >= 1, got {n_boot}")
-    ns = [int(sizes)] if isinstance(sizes, (int, np.integer)) else [int(n) for n in sizes]
+    ns = [int(sizes)] if isinstance(sizes, int | np.integer) else [int(n) for n in sizes]
     if not ns or min(ns) < 1:
         raise ValueError(f"every sample needs at least one element, got sizes {sizes!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
