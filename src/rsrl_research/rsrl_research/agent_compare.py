@@ -35,6 +35,8 @@ from typing import Dict, List, Sequence
 
 import numpy as np
 
+from rsrl_common import markdown
+
 ALPHAS = (0.1, 0.9)
 N_BOOT = 1000
 EVAL_SEED_OFFSET = 1000   # evaluation env seed = this + seed index (training used the seed index)
@@ -212,11 +214,13 @@ def evaluate(spec: AgentSpec, seed: int, model: Path, args, work: Path) -> List[
 def seed_bootstrap(per_seed: Sequence[np.ndarray], statistic, seed: int = 0):
     """(estimate, low, high): statistic of the pooled returns, 95 % CI resampling seeds (their
     episodes pooled)."""
+    from rsrl_eval_node.risk_metrics import percentile_bootstrap
+
     pooled = np.concatenate(per_seed)
-    rng = np.random.default_rng(seed)
-    n = len(per_seed)
-    draws = [statistic(np.concatenate([per_seed[i] for i in rng.integers(0, n, size=n)])) for _ in range(N_BOOT)]
-    return float(statistic(pooled)), float(np.percentile(draws, 2.5)), float(np.percentile(draws, 97.5))
+    boot = percentile_bootstrap(
+        lambda idx: np.array([statistic(np.concatenate([per_seed[i] for i in row])) for row in idx]),
+        len(per_seed), n_boot=N_BOOT, seed=seed)
+    return float(statistic(pooled)), float(boot.low), float(boot.high)
 
 
 def summarise(episodes: List[Dict], agents: List[str], lengths: Sequence[float]) -> List[Dict]:
@@ -292,18 +296,16 @@ def write_report(out: Path, rows: List[Dict], episodes: List[Dict], agents: List
              "a-fraction (Acerbi-Tasche).", "",
              "![comparison](figures/comparison.png)", ""]
     for metric, name in (("mean", "Mean return"), ("cvar_0.1", "CVaR_0.1"), ("cvar_0.9", "CVaR_0.9")):
-        lines += [f"## {name}", "", "| agent | " + " | ".join(f"{x:g} m" for x in args.lengths) + " |",
-                  "|---|" + "---|" * len(args.lengths)]
+        cells = []
         for agent in agents:
             mine = {r["pole_length"]: r for r in rows if r["agent"] == agent}
-            lines.append(f"| {agent} | " + " | ".join(_cell(mine[x], metric) for x in args.lengths) + " |")
-        lines.append("")
+            cells.append([agent] + [_cell(mine[x], metric) for x in args.lengths])
+        lines += [f"## {name}", ""] + markdown.table(["agent"] + [f"{x:g} m" for x in args.lengths], cells) + [""]
     lines += ["## Time", "", "Wall seconds of this invocation; models and evaluations found in --work were reused "
-              "(their seeds are counted under `reused`).", "",
-              "| agent | training s | evaluation s | reused (train / eval) |", "|---|---|---|---|"]
-    for agent in agents:
-        lines.append(f"| {agent} | {timing['train'][agent]:.0f} | {timing['eval'][agent]:.0f} | "
-                     f"{timing['reused'][agent][0]} / {timing['reused'][agent][1]} |")
+              "(their seeds are counted under `reused`).", ""]
+    lines += markdown.table(["agent", "training s", "evaluation s", "reused (train / eval)"],
+                            [[agent, f"{timing['train'][agent]:.0f}", f"{timing['eval'][agent]:.0f}",
+                              f"{timing['reused'][agent][0]} / {timing['reused'][agent][1]}"] for agent in agents])
     lines.append("")
     (out / "report.md").write_text("\n".join(lines))
     (out / "timing.json").write_text(json.dumps({"command": command, **timing}, indent=2) + "\n")
@@ -319,6 +321,15 @@ def main(args) -> int:
     timing: Dict = {"train": {}, "eval": {}, "reused": {}, "train_episodes": {}}
     episodes: List[Dict] = []
     started = time.monotonic()
+    from .progress import bar
+    seeds_bar = bar(len(specs) * args.seeds, "compare", unit="seed")      # a tqdm bar on a TTY, else None
+
+    def say(line: str) -> None:
+        if seeds_bar is not None:
+            seeds_bar.write(line, file=sys.stdout)
+        else:
+            print(line, flush=True)
+
     for spec in specs:
         timing["train"][spec.label] = timing["eval"][spec.label] = 0.0
         timing["reused"][spec.label] = [0, 0]
@@ -332,7 +343,7 @@ def main(args) -> int:
                                                                          args.max_episode_steps, model)
                 timing["train"][spec.label] += time.monotonic() - t0
                 timing["train_episodes"].setdefault(spec.label, []).append(info.get("episodes"))
-                print(f"[compare] trained {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s)", flush=True)
+                say(f"[compare] trained {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s)")
             done = work / "evaluations" / f"{spec.slug}_seed{seed}.json"
             if done.exists():
                 found = json.loads(done.read_text())
@@ -344,9 +355,13 @@ def main(args) -> int:
                 done.parent.mkdir(parents=True, exist_ok=True)
                 done.write_text(json.dumps(found) + "\n")
                 mean = np.mean([e["return"] for e in found if e["pole_length"] == 0.5] or [np.nan])
-                print(f"[compare] evaluated {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s; mean "
-                      f"return at 0.5 m {mean:.1f})", flush=True)
+                say(f"[compare] evaluated {spec.label} seed {seed} ({time.monotonic() - t0:.0f} s; mean "
+                    f"return at 0.5 m {mean:.1f})")
             episodes += found
+            if seeds_bar is not None:
+                seeds_bar.update(1)
+    if seeds_bar is not None:
+        seeds_bar.close()
     timing["wall_seconds"] = time.monotonic() - started
     agents = [spec.label for spec in specs]
     rows = summarise(episodes, agents, [float(x) for x in args.lengths])
