@@ -1,11 +1,12 @@
 """The project's one percentile bootstrap (rsrl_eval_node.risk_metrics.percentile_bootstrap, which
 bootstrap_ci and every CI of rsrl_research go through) against scipy.stats.bootstrap (percentile
-method), and the resampling patterns its callers use. Pure numpy; scipy is optional (the tests that
-need it skip without it)."""
+method), and the resampling patterns its callers use. scipy is a test requirement (requirements.txt):
+the project's code uses numpy only."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from rsrl_eval_node.risk_metrics import bootstrap_ci, cvar, percentile_bootstrap
 
@@ -17,8 +18,7 @@ def sample():
 
 
 def scipy_ci(x, statistic, seed):
-    stats = pytest.importorskip("scipy.stats")
-    res = stats.bootstrap((x,), statistic, n_resamples=N_BOOT, method="percentile", confidence_level=0.95,
+    res = scipy.stats.bootstrap((x,), statistic, n_resamples=N_BOOT, method="percentile", confidence_level=0.95,
                           vectorized=True, rng=np.random.default_rng(seed))
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
