@@ -84,3 +84,21 @@ def test_slug_follows_github():
     assert slug("Sweeps on a Ray cluster: `rsrl sweep --ray`") == "sweeps-on-a-ray-cluster-rsrl-sweep---ray"
     assert slug("The log domain: what happens for |beta R| in the hundreds") == \
         "the-log-domain-what-happens-for-beta-r-in-the-hundreds"
+
+
+def test_every_parameter_a_node_declares_is_in_the_nodes_reference():
+    """docs/nodes.md is the parameters' reference: a parameter added to a node without a line there
+    is one a user meets only through `ros2 param describe`."""
+    reference = (ROOT / "docs" / "nodes.md").read_text()
+    nodes = {"env_node": ROOT / "src/rsrl_env_node/rsrl_env_node/node.py",
+             "agent_node": ROOT / "src/rsrl_agent_node/rsrl_agent_node/node.py",
+             "eval_node": ROOT / "src/rsrl_eval_node/rsrl_eval_node/node.py"}
+    missing = {}
+    for node, source in nodes.items():
+        text = source.read_text()
+        declared = set(re.findall(r'declare\(self, "([a-z_]+)"', text))
+        declared |= set(re.findall(r'^DOUBLE_ARRAYS = \(([^)]*)\)', text, re.M)[0].replace('"', "").replace(" ", "").split(",")) \
+            if "DOUBLE_ARRAYS" in text else set()
+        assert len(declared) >= 5, f"{node}: the pattern found only {sorted(declared)}"
+        missing[node] = sorted(name for name in declared if name and f"`{name}`" not in reference)
+    assert missing == {node: [] for node in nodes}
