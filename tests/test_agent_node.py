@@ -199,7 +199,11 @@ def test_r_ac_in_one_process_equals_local_loop(tmp_path):
     assert re.search(r"rsrl_env\]: shutting down after \d+ steps", output), output[-2000:]   # the env too
 
 
-FIRST_COMPARED = 2   # the listener may match the agent after its first summaries went out
+# The listener may match the agent's publisher after its first summaries went out. Two processes
+# wait for it (start_graph's listener), but env_agent starts both nodes at once, and there a fresh
+# policy finishes ~40 episodes per environment per second: the compared window starts well after
+# any discovery delay (once, in CI, episodes 2-11 of every environment had all gone out unseen).
+FIRST_COMPARED = 150
 
 
 def eval_episodes(tmp_path, namespace, one_process, per_env=10):
@@ -209,7 +213,7 @@ def eval_episodes(tmp_path, namespace, one_process, per_env=10):
     agent_params = dict(mode="eval", seed=2, log_every=1000000)
     with spinning_node("eval_listener" + namespace.replace("/", "_")) as node:
         summaries = Summaries(node, namespace)
-        env, agent = start_graph(tmp_path, namespace, env_params, agent_params, one_process)
+        env, agent = start_graph(tmp_path, namespace, env_params, agent_params, one_process, listener=node)
 
         def episodes():
             return {(s.env_id, s.episode): (s.episode_return, s.length, s.pole_length)
