@@ -29,6 +29,11 @@ def bar(total: int, desc: str, stream=None, unit: str = "it") -> Optional[Any]:
     return tqdm(total=total, desc=desc, file=stream, unit=unit, dynamic_ncols=True)
 
 
+# tqdm's default line less its episodes/s and its own ETA (the postfix has the slowest agent's):
+# on an 80-100 column terminal the default leaves the bar itself one character.
+BAR_FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} ep [{elapsed}{postfix}]"
+
+
 # ------------------------------------------------------------------ progress output
 class SweepProgress:
     """Rate-limited progress lines: phase, episodes done / total, agent-steps/s, ETA; a tqdm bar per
@@ -71,13 +76,14 @@ class SweepProgress:
         b = self._bars.get(label)
         if b is None:
             b = self._bars[label] = tqdm(total=int(total), desc=label, file=self.stream, unit="ep",
-                                         dynamic_ncols=True, initial=int(done))
+                                         dynamic_ncols=True, initial=int(done), bar_format=BAR_FORMAT)
         rate = agent_steps / elapsed if elapsed > 0 else 0.0
         frac = done / total if total else 1.0
         ahead = frac if slowest is None else slowest
         eta = elapsed * (1 - ahead) / ahead if ahead > 0 else float("nan")
-        behind = "" if slowest is None else f"slowest {100 * slowest:.0f}%, "
-        b.set_postfix_str(f"{behind}{rate:,.0f} agent-steps/s, ETA {_fmt(eta)}", refresh=False)
+        # the ETA first: a narrow terminal cuts the line's end
+        behind = "" if slowest is None else f" (slowest {100 * slowest:.0f}%)"
+        b.set_postfix_str(f"ETA {_fmt(eta)}{behind}, {rate:,.0f} agent-steps/s", refresh=False)
         b.update(int(done) - b.n)
         if done >= total:
             b.close()
