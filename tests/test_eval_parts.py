@@ -39,16 +39,18 @@ class FakeEnv:
     set_service_name, reset_service_name = "/rsrl_env/set_parameters", "/env/reset"
 
     def __init__(self, length=0.45, ready=True):
-        self.length, self.is_ready, self.calls = length, ready, []
+        self.length, self.is_ready, self.calls, self.names = length, ready, [], []
 
     def ready(self):
         return self.is_ready
 
-    def get_length(self, done):
+    def get_parameter(self, name, done):
+        self.names.append(name)
         self.calls.append(("get", None, done))
 
-    def set_length(self, length, done):
-        self.calls.append(("set", length, done))
+    def set_parameter(self, name, value, done):
+        self.names.append(name)
+        self.calls.append(("set", value, done))
 
     def reset(self, seed, done):
         self.calls.append(("reset", seed, done))
@@ -57,7 +59,7 @@ class FakeEnv:
         kind, value, done = self.calls.pop(0)
         if kind == "set" and not args:
             self.length = value
-        done(*(args or {"get": (self.length,), "set": (None, None), "reset": (None, RUN, {0: 10})}[kind]))
+        done(*(args or {"get": (self.length, False), "set": (None, None), "reset": (None, RUN, {0: 10})}[kind]))
         return kind, value
 
 

@@ -1,6 +1,7 @@
 # Risk metrics of the episode returns at one pole length (one row of a RiskReport).
 
-# Pole length the episodes ran with [m].
+# Pole length the episodes ran with [m]; NaN when the rows are keyed by another parameter
+# (RiskReport.parameter_name).
 float64 pole_length
 
 # Number of finished episodes the row is computed over.
@@ -31,3 +32,8 @@ float64[] cvar_conditional_mean
 uint32[] counted_env_id
 uint32[] counted_episode
 uint64[] counted_run_id
+
+# The value of RiskReport.parameter_name the row's episodes ran with, in
+# RiskReport.parameter_unit (equal to pole_length when the parameter is pole_length). Added after
+# the first release: 0 from an older publisher (read pole_length then).
+float64 parameter_value

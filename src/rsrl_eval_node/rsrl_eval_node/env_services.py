@@ -1,4 +1,4 @@
-"""The env node's parameter and reset services as a sweep_driver.EnvServices (rclpy clients).
+"""The env node's parameter (any double parameter: the swept one) and reset services as a sweep_driver.EnvServices (rclpy clients).
 
 Each call returns at once; its future's done-callback hands the answer on as plain values.
 """
@@ -14,9 +14,12 @@ from rsrl_msgs.srv import Reset
 PARAMETER_DOUBLE = 3   # rcl_interfaces/msg/ParameterType
 
 
-def _set_length_request(length: float) -> SetParameters.Request:
+PARAMETER_NOT_SET = 0
+
+
+def _set_request(name: str, value: float) -> SetParameters.Request:
     return SetParameters.Request(parameters=[
-        Parameter("pole_length", Parameter.Type.DOUBLE, length).to_parameter_msg()])
+        Parameter(name, Parameter.Type.DOUBLE, float(value)).to_parameter_msg()])
 
 
 class EnvServiceClients:
@@ -30,16 +33,18 @@ class EnvServiceClients:
     def ready(self) -> bool:
         return self.set_client.service_is_ready()
 
-    def get_length(self, done: Callable[[Optional[float]], None]) -> None:
+    def get_parameter(self, name: str, done: Callable[[Optional[float], bool], None]) -> None:
         def answered(future):
             result = future.result() if future.exception() is None else None
             if result is not None and result.values and result.values[0].type == PARAMETER_DOUBLE:
-                done(float(result.values[0].double_value))
-            else:
-                done(None)
-        self.get_client.call_async(GetParameters.Request(names=["pole_length"])).add_done_callback(answered)
+                done(float(result.values[0].double_value), False)
+            else:   # NOT_SET: rclpy's answer for a parameter the node has not declared
+                done(None, result is not None and (
+                    not result.values or result.values[0].type == PARAMETER_NOT_SET))
+        self.get_client.call_async(GetParameters.Request(names=[name])).add_done_callback(answered)
 
-    def set_length(self, length: float, done: Callable[[Optional[str], Optional[str]], None]) -> None:
+    def set_parameter(self, name: str, value: float,
+                      done: Callable[[Optional[str], Optional[str]], None]) -> None:
         def answered(future):
             error = future.exception()
             if error is not None:
@@ -50,7 +55,7 @@ class EnvServiceClients:
                 done(None, results[0].reason if results else "no result in the response")
                 return
             done(None, None)
-        self.set_client.call_async(_set_length_request(length)).add_done_callback(answered)
+        self.set_client.call_async(_set_request(name, value)).add_done_callback(answered)
 
     def reset(self, seed: int, done: Callable[[Optional[str], int, Dict[int, int]], None]) -> None:
         def answered(future):

@@ -1,4 +1,5 @@
-"""eval_node: records a run to MCAP and reports risk metrics per pole length (thin rclpy adapter).
+"""eval_node: records a run to MCAP and reports risk metrics per pole length, or per value of
+another physical parameter (thin rclpy adapter).
 
 Subscribes the topics of recorder.RECORDED_TOPICS (env/step, agent/action, agent/episode,
 agent/metrics and the env node's joint_states) as raw CDR bytes; the Recorder writes them to a
@@ -13,11 +14,13 @@ Finished eval episodes feed the Reporter: rsrl_msgs/RiskReport on `eval/risk_rep
 every `report_period` s while eval episodes arrive, and at the end of each sweep level); beside
 the bag <bag>.sweep-<n>.json/.csv/.md per sweep and the cumulative <bag>.json/.csv/.md.
 
-The SweepDriver runs a sweep (`sweep_pole_lengths`, `sweep_episodes`, `sweep_seed`): per level it
-sets the env node's `pole_length` through its parameter service, resets the env through
+The SweepDriver runs a sweep (`sweep_parameter`, default pole_length, over `sweep_values` or
+`sweep_pole_lengths`: sweep_plan.resolve_sweep_values; `sweep_episodes`, `sweep_seed`): per level
+it sets that parameter on the env node through its parameter service, resets the env through
 `env/reset` with sweep_plan.level_seed(sweep_seed, level) and counts the first `sweep_episodes`
-eval episodes from that reset on (docs/reproducibility.md); afterwards the env gets its length
-back (`restore_pole_length`). Started by the Trigger service `eval/start_sweep` or
+eval episodes from that reset on whose summary carries the level's value
+(docs/reproducibility.md); afterwards the env gets its old value back (`restore_pole_length`).
+The cumulative report is keyed by sweep_parameter too. Started by the Trigger service `eval/start_sweep` or
 `sweep_autostart`; `exit_when_done` ends the node afterwards (exit code 1 if the sweep failed).
 
 Everything runs on one single-threaded executor: service calls return futures whose
@@ -53,7 +56,13 @@ from rsrl_eval_node.env_services import EnvServiceClients
 from rsrl_eval_node.recorder import RECORDED_TOPICS, Recorder, schema_name
 from rsrl_eval_node.reporter import Reporter
 from rsrl_eval_node.sweep_driver import CANCEL_SWEEP_SERVICE, SweepDriver
-from rsrl_eval_node.sweep_plan import check_sweep_lengths
+from rsrl_eval_node.sweep_plan import (
+    POLE_LENGTH,
+    check_parameter_name,
+    check_sweep_lengths,
+    check_sweep_values,
+    resolve_sweep_values,
+)
 from rsrl_msgs.msg import RiskReport
 from rsrl_msgs.srv import Reset
 
@@ -64,7 +73,7 @@ START_SWEEP_SERVICE = "eval/start_sweep"
 RECORD_QOS = QoSProfile(depth=10_000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST)
 DOUBLES = ("report_period", "env_timeout", "drain_timeout")
-DOUBLE_ARRAYS = ("alphas", "sweep_pole_lengths")
+DOUBLE_ARRAYS = ("alphas", "sweep_pole_lengths", "sweep_values")
 
 
 def default_bag_dir() -> str:
@@ -119,7 +128,8 @@ class EvalNode(Node):
         self.reporter = Reporter(
             self.alphas, self.get_logger(), bag_path=self.bag.path, node_name=self.get_fully_qualified_name(),
             stream_counts=self.recorder.stream_counts, publish=self.publish_risk_report,
-            stamp=lambda: self.get_clock().now().to_msg())
+            stamp=lambda: self.get_clock().now().to_msg(),
+            parameter=self.get_parameter("sweep_parameter").value, env_kind=lambda: self.recorder.env_kind)
         self.sweep = SweepDriver(
             self.get_logger(), start_timer=self.create_timer, cancel_timer=self.destroy_timer,
             now=lambda: self.get_clock().now().nanoseconds * 1e-9,
@@ -151,26 +161,39 @@ class EvalNode(Node):
         declare(self, "report_period", 1.0, describe(
             "Seconds between RiskReport messages while evaluation episodes arrive (a report is "
             "also published at the end of each sweep level).", float_range=(0.05, 3600.0)))
+        declare(self, "sweep_parameter", POLE_LENGTH, describe(
+            "The env node's physical parameter a sweep sets (and the reports are keyed by), "
+            "e.g. pole_length (CartPole, Acrobot), m (Pendulum's mass), pole_mass "
+            "(InvertedPendulum); its values: sweep_values, or sweep_pole_lengths for pole_length. "
+            "A change applies to the next sweep (and keys the cumulative report from then on)."))
+        self._declare_double_array("sweep_values", [], describe(
+            "Values of sweep_parameter, one sweep level each, in its SI unit (env_spec), e.g. "
+            "[2.5, 5.0, 7.5, 10.0] for pole_mass [kg]; empty: sweep_pole_lengths gives the values "
+            "(pole_length sweeps only). Setting both is refused at the sweep's start. A change "
+            "applies to the next sweep.", constraints="finite, no value twice"))
         self._declare_double_array("sweep_pole_lengths", [], describe(
             "Pole lengths [m] of a sweep, e.g. [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]; empty: no "
-            "sweep. A change applies to the next sweep.",
+            "sweep (unless sweep_values). The values of a sweep_parameter:=pole_length sweep, as "
+            "before sweep_values; refused with another sweep_parameter or beside sweep_values. "
+            "A change applies to the next sweep.",
             constraints="positive, no length twice"))
         declare(self, "sweep_episodes", 100, describe(
-            "Evaluation episodes counted per sweep length (episodes that ran with that length). "
-            "A change applies to the next sweep.", int_range=(1, 10_000_000)))
+            "Evaluation episodes counted per sweep level (episodes that ran with that level's "
+            "value). A change applies to the next sweep.", int_range=(1, 10_000_000)))
         declare(self, "sweep_seed", 0, describe(
             "Seed of the sweep: level n resets the env (env/reset) with seed "
             "sweep_plan.level_seed(sweep_seed, n), so each level's counted episodes are the same in "
             "every run. A change applies to the next sweep.", int_range=(0, 2**31 - 1)))
         declare(self, "restore_pole_length", True, describe(
-            "After a sweep (done, failed or cancelled), set the env's pole_length back to the value "
-            "it had before the sweep; false: the env keeps the sweep's last length."))
+            "After a sweep (done, failed or cancelled), set the env's swept parameter "
+            "(sweep_parameter; pole_length by default, hence the name) back to the value it had "
+            "before the sweep; false: the env keeps the sweep's last value."))
         declare(self, "drain_timeout", 5.0, describe(
             "At shutdown, at most this many seconds to record what is still queued, until every "
             "episode with a summary is complete; what is still missing then is listed as incomplete.",
             float_range=(0.0, 600.0)))
         declare(self, "env_node", "rsrl_env", describe(
-            "Name of the env node whose pole_length the sweep sets; relative names resolve in "
+            "Name of the env node whose sweep_parameter the sweep sets; relative names resolve in "
             "this node's namespace. A change applies to the next sweep."))
         declare(self, "env_timeout", 30.0, describe(
             "Seconds a sweep waits for the env node's parameter service before it stops with "
@@ -195,12 +218,15 @@ class EvalNode(Node):
             "alphas": check_alphas,
             "report_period": lambda v: check_finite_in_range(v, 0.05, 3600.0, "s"),
             "sweep_pole_lengths": check_sweep_lengths,
+            "sweep_values": check_sweep_values,
+            "sweep_parameter": check_parameter_name,
             "env_node": self._check_env_node,
             "env_timeout": lambda v: check_finite_in_range(v, 0.1, 3600.0, "s"),
             "drain_timeout": lambda v: check_finite_in_range(v, 0.0, 600.0, "s"),
         }, frozen={})
         self.add_post_set_parameters_callback(self.on_parameters_set)
         for name, check in (("alphas", check_alphas), ("sweep_pole_lengths", check_sweep_lengths),
+                            ("sweep_values", check_sweep_values), ("sweep_parameter", check_parameter_name),
                             ("env_node", self._check_env_node)):
             reason = check(self.get_parameter(name).value)
             if reason is not None:
@@ -243,6 +269,8 @@ class EvalNode(Node):
                     self.reporter.set_alphas(self.alphas)
             elif p.name == "report_period":
                 self._start_report_timer()
+            elif p.name == "sweep_parameter" and self.reporter is not None:
+                self.reporter.set_parameter(p.value)
 
     def _start_report_timer(self):
         if self.report_timer is not None:
@@ -280,11 +308,18 @@ class EvalNode(Node):
 
     # --- sweep --------------------------------------------------------------------------------
     def start_sweep(self) -> tuple[bool, str]:
+        parameter = self.get_parameter("sweep_parameter").value
+        sweep_values = list(self.get_parameter("sweep_values").value)
+        values, reason = resolve_sweep_values(parameter, sweep_values,
+                                              self.get_parameter("sweep_pole_lengths").value)
+        if values is None:
+            return False, reason
         return self.sweep.start(
-            self.get_parameter("sweep_pole_lengths").value, self.get_parameter("sweep_episodes").value,
+            values, self.get_parameter("sweep_episodes").value,
             self.get_parameter("sweep_seed").value, self._env_services,
             restore=self.get_parameter("restore_pole_length").value,
-            env_kind=self.recorder.env_kind, agent_mode=self.reporter.agent_mode)
+            env_kind=self.recorder.env_kind, agent_mode=self.reporter.agent_mode,
+            parameter=parameter, source="sweep_values" if sweep_values else "sweep_pole_lengths")
 
     def _env_services(self) -> EnvServiceClients:
         """The env node's services (env_node as it is now); the reset service is in its namespace."""

@@ -1,6 +1,8 @@
-"""Reporter: the evaluator's risk report per pole length. No rclpy.
+"""Reporter: the evaluator's risk report per pole length (or per value of another parameter). No rclpy.
 
-Counts finished episodes by mode, tallies the eval ones by pole length, builds the RiskReport
+Counts finished episodes by mode, tallies the eval ones by pole length (by the value of
+`parameter` when the evaluator's sweep_parameter names another one, e.g. Pendulum's `m`: an
+episode that does not carry it is recorded but left out, said once in the log), builds the RiskReport
 message (handed to a `publish` callback) and writes the JSON/CSV/Markdown files beside the bag
 through report.py: <bag>.sweep-<n>.* per sweep and the cumulative <bag>.*.
 """
@@ -11,7 +13,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 from rsrl_eval_node import report as reports
-from rsrl_eval_node.sweep_plan import ReturnTally, SweepPlan
+from rsrl_eval_node.sweep_plan import POLE_LENGTH, ReturnTally, SweepPlan, episode_parameters, parameter_unit
 from rsrl_msgs.msg import RiskReport, RiskRow
 
 MODES = ("train", "eval")
@@ -24,8 +26,10 @@ def risk_report_message(report: reports.Report, stamp: Any = None) -> RiskReport
     if stamp is not None:
         msg.header.stamp = stamp
     msg.algorithm, msg.beta, msg.alphas = fields["algorithm"], fields["beta"], fields["alphas"]
+    msg.parameter_name, msg.parameter_unit = report.parameter, report.unit
     msg.rows = [RiskRow(**row) for row in fields["rows"]]
     for row_msg, row in zip(msg.rows, report.rows):
+        row_msg.parameter_value = float(row.value)
         row_msg.counted_run_id = [run_id for run_id, _, _ in row.episodes]
         row_msg.counted_env_id = [env_id for _, env_id, _ in row.episodes]
         row_msg.counted_episode = [episode for _, _, episode in row.episodes]
@@ -36,17 +40,26 @@ class Reporter:
     """The risk reports of one recording (bag_path names the files beside it).
 
     stream_counts() gives the recording's side of the counts (runs, duplicates dropped, steps
-    missed); publish(msg) sends a RiskReport (and records it); stamp() is its header stamp.
+    missed); publish(msg) sends a RiskReport (and records it); stamp() is its header stamp;
+    env_kind() the kind the recording has seen ("" before its first step: units from env_spec).
+    `parameter` keys the cumulative report (set_parameter: the node's sweep_parameter).
     """
 
     def __init__(self, alphas, log, *, bag_path: Path, node_name: str,
                  stream_counts: Callable[[], dict], publish: Callable[[RiskReport], None],
-                 stamp: Callable[[], Any] = lambda: None):
+                 stamp: Callable[[], Any] = lambda: None, parameter: str = POLE_LENGTH,
+                 env_kind: Callable[[], str] = lambda: ""):
         self.alphas = tuple(alphas)
         self.log = log
         self.bag_path, self.node_name = Path(bag_path), node_name
         self._stream_counts, self._publish, self._stamp = stream_counts, publish, stamp
-        self.follow_tally = ReturnTally()   # every eval episode (the report without a sweep)
+        self._env_kind = env_kind
+        self.parameter = parameter
+        # every counted eval episode: (its parameters, return, key), and a tally per parameter
+        # asked for (built from these the first time, then kept up to date)
+        self._eval_episodes: list[tuple[dict, float, Any]] = []
+        self._tallies: dict[str, ReturnTally] = {}
+        self._said_missing: set[str] = set()   # parameters whose missing episodes the log named
         self.sweeps: list[SweepPlan] = []   # every sweep started, in order (sweep n = sweeps[n-1])
         self.algorithm, self.beta = "", 0.0
         self.episodes_seen = {mode: 0 for mode in MODES}
@@ -54,10 +67,32 @@ class Reporter:
         self.dirty = False            # something changed since the last RiskReport
 
     # --- input --------------------------------------------------------------------------------
+    @property
+    def follow_tally(self) -> ReturnTally:
+        """Every eval episode that carries `parameter`, by its value (the report without a sweep)."""
+        return self._tally(self.parameter)
+
+    def _tally(self, parameter: str) -> ReturnTally:
+        tally = self._tallies.get(parameter)
+        if tally is None:
+            tally = self._tallies[parameter] = ReturnTally()
+            for values, episode_return, key in self._eval_episodes:
+                if parameter in values:
+                    tally.add(values[parameter], episode_return, key)
+        return tally
+
+    def set_parameter(self, parameter: str) -> None:
+        """Key the cumulative report by `parameter` from now on (every eval episode so far that
+        carries it counts)."""
+        if parameter != self.parameter:
+            self.parameter = parameter
+            self.dirty = True
+
     def episode(self, summary: dict, key) -> Optional[tuple]:
-        """A recorded EpisodeSummary (decoded fields); (pole_length, return, key) if it is an
-        eval episode the report counts, else None."""
-        mode, episode_return, pole_length = summary["mode"], float(summary["episode_return"]), float(summary["pole_length"])
+        """A recorded EpisodeSummary (decoded fields); (parameters, return, key) if it is an
+        eval episode with a finite return (parameters: sweep_plan.episode_parameters), else None."""
+        mode, episode_return = summary["mode"], float(summary["episode_return"])
+        pole_length = float(summary["pole_length"])
         if summary["algorithm"]:  # the agent's, also when no eval episode ever comes
             self.algorithm, self.beta = summary["algorithm"], float(summary["beta"])
         if mode not in MODES:
@@ -69,14 +104,26 @@ class Reporter:
         self.agent_mode = mode
         if mode != "eval":
             return None
-        if not (math.isfinite(episode_return) and math.isfinite(pole_length)):
+        if not math.isfinite(episode_return):
             self.log.warning(
                 f"eval episode {key.env_id}/{key.episode} has return {episode_return} and "
                 f"pole_length {pole_length}: recorded, not counted")
             return None
-        self.follow_tally.add(pole_length, episode_return, key)
+        values = episode_parameters(summary)
+        self._eval_episodes.append((values, episode_return, key))
+        for parameter, tally in self._tallies.items():
+            if parameter in values:
+                tally.add(values[parameter], episode_return, key)
+        if self.parameter not in values and self.parameter not in self._said_missing:
+            self._said_missing.add(self.parameter)
+            carried = ", ".join(sorted(values)) or "none"
+            self.log.info(
+                f"eval episodes without {self.parameter} (e.g. {key.env_id}/{key.episode} of "
+                f"{self._env_kind() or 'the env'}; its parameters: {carried}) are recorded, not in "
+                f"the report by {self.parameter}; set sweep_parameter to one of them to count them "
+                "(said once)")
         self.dirty = True
-        return pole_length, episode_return, key
+        return values, episode_return, key
 
     def set_alphas(self, alphas) -> None:
         self.alphas = tuple(alphas)
@@ -101,24 +148,26 @@ class Reporter:
             "env_steps_missed": stream["env_steps_missed"],
         }
 
-    def _build(self, tally: ReturnTally, info: dict) -> reports.Report:
+    def _build(self, tally: ReturnTally, info: dict, parameter: str, unit: str) -> reports.Report:
         return reports.build_report(tally.returns_by_length(), self.alphas, algorithm=self.algorithm,
-                                    beta=self.beta, episodes_by_length=tally.episodes_by_length(), info=info)
+                                    beta=self.beta, episodes_by_length=tally.episodes_by_length(), info=info,
+                                    parameter=parameter, unit=unit)
 
     def cumulative_report(self) -> reports.Report:
-        """Every eval episode of the recording by pole length: the sweeps' and those run by hand
-        (a pole length set with `ros2 param set`); written to <bag>.json/.csv/.md."""
+        """Every eval episode of the recording by pole length (by `parameter`): the sweeps' and
+        those run by hand (a value set with `ros2 param set`); written to <bag>.json/.csv/.md."""
         info = {"source": "all eval episodes",
                 "sweep": self.sweep_info(len(self.sweeps)) if self.sweeps else None,
                 "sweeps": [self.sweep_info(n) for n in range(1, len(self.sweeps) + 1)],
                 **self._counts(self.follow_tally)}
-        return self._build(self.follow_tally, info)
+        return self._build(self.follow_tally, info, self.parameter,
+                           parameter_unit(self.parameter, self._env_kind()))
 
     def sweep_report(self, number: int) -> reports.Report:
         """The counted episodes of sweep `number` (1-based); written to <bag>.sweep-<n>.*."""
         plan = self.sweeps[number - 1]
         info = {"source": f"sweep {number}", "sweep": self.sweep_info(number), **self._counts(plan.tally)}
-        return self._build(plan.tally, info)
+        return self._build(plan.tally, info, plan.parameter, plan.unit)
 
     def sweep_info(self, number: int) -> dict:
         return {"number": number, **self.sweeps[number - 1].as_dict()}
@@ -166,9 +215,9 @@ class Reporter:
     def level_done(self, plan: SweepPlan) -> None:
         report = self.publish()
         level = plan.lengths[plan.level - 1]
-        row = next((r for r in report.rows if abs(r.pole_length - level) < 1e-9), None)
+        row = next((r for r in report.rows if abs(r.value - level) < 1e-9), None)
         mean = f", mean return {float(row.summary.mean):.2f}" if row is not None else ""
-        self.log.info(f"sweep: pole_length {level:g} m done ({plan.episodes_per_length} episodes"
+        self.log.info(f"sweep: {plan.parameter} {plan.label(level)} done ({plan.episodes_per_length} episodes"
                       f"{mean}); {plan.progress()}")
 
     def sweep_done(self, plan: SweepPlan) -> None:

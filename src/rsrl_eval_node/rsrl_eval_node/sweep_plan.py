@@ -1,7 +1,9 @@
-"""Which evaluation returns count, and the pole-length sweep as a small state machine. No rclpy.
+"""Which evaluation returns count, and the parameter sweep as a small state machine. No rclpy.
 
-:class:`ReturnTally` groups finished episodes' returns by the pole length they ran with.
-:class:`SweepPlan` walks a list of pole lengths::
+:class:`ReturnTally` groups finished episodes' returns by the value of one physical parameter
+they ran with (the pole length unless a sweep names another, e.g. Pendulum's mass ``m``;
+:func:`episode_parameters` reads them from an EpisodeSummary).
+:class:`SweepPlan` walks a list of values of that parameter (pole lengths here)::
 
     plan = SweepPlan([0.3, 0.5], episodes_per_length=100, seed=1)
     plan.current_length            # 0.3: the node sets the env's pole_length to it, then
@@ -19,11 +21,17 @@ ran before or how long the switch took (docs/reproducibility.md). Summaries that
 the reset's answer are held and offered once it is known.
 Without a reset (``length_requested()``, the older protocol): counting starts when the length
 was sent, and only the episode's pole length decides.
+
+``SweepPlan(values, n, parameter="m", unit="kg")`` sweeps another physical parameter the same
+way: ``lengths``/``current_length`` then hold its values, and count() takes the value of that
+parameter the episode ran with. :func:`resolve_sweep_values` says which values a sweep takes
+from the evaluator's parameters (sweep_values, sweep_pole_lengths), :func:`parameter_unit` the
+unit to label it with.
 """
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -65,6 +73,96 @@ def check_sweep_lengths(lengths: Sequence[float]) -> Optional[str]:
     return None
 
 
+POLE_LENGTH = "pole_length"
+
+
+def check_sweep_values(values: Sequence[float], parameter: Optional[str] = None) -> Optional[str]:
+    """None if ``values`` is a usable sweep of ``parameter`` (finite, no repeats; pole lengths
+    also > 0: check_sweep_lengths; None: any parameter); else the reason. Ranges are the env
+    kind's (EnvSpec)."""
+    if parameter == POLE_LENGTH:
+        return check_sweep_lengths(values)
+    seen = set()
+    for value in values:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            return f"must hold finite numbers, got {value!r}"
+        key = length_key(value)
+        if key in seen:
+            return f"lists {value:g} twice (each value is one row of the report)"
+        seen.add(key)
+    return None
+
+
+def check_parameter_name(name: str) -> Optional[str]:
+    """None if ``name`` is a physical parameter of some env kind (rsrl_common.env_spec), else why not."""
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
+    known = sorted({p for spec in ALL_ENV_SPECS.values() for p in spec.parameter_names})
+    if name not in known:
+        return f"must name a physical parameter of an env kind ({', '.join(known)}), got {name!r}"
+    return None
+
+
+def parameter_unit(parameter: str, env_kind: str = "") -> str:
+    """The SI unit of ``parameter`` (env_spec): that of env_kind's parameter if the kind is known
+    and has it, else the unit every kind with that parameter agrees on; "" if none is known
+    (or the parameter is dimensionless)."""
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
+    if parameter == POLE_LENGTH:
+        return "m"
+    spec = ALL_ENV_SPECS.get(env_kind)
+    if spec is not None and parameter in spec.parameter_names:
+        return spec.parameter(parameter).unit
+    units = {s.parameter(parameter).unit for s in ALL_ENV_SPECS.values() if parameter in s.parameter_names}
+    return units.pop() if len(units) == 1 else ""
+
+
+def resolve_sweep_values(parameter: str, sweep_values: Sequence[float],
+                         sweep_pole_lengths: Sequence[float]) -> Tuple[Optional[List[float]], Optional[str]]:
+    """The values a sweep of ``parameter`` takes, and None; or None and why the combination is refused.
+
+    ``sweep_values`` are the values of any sweep_parameter; ``sweep_pole_lengths`` (the older
+    parameter) are a pole_length sweep's values only. Set one of them: both non-empty is
+    ambiguous (refused, even if they agree), and sweep_pole_lengths with another parameter is
+    refused too (it would sweep nothing the name says)."""
+    values, lengths = [float(v) for v in sweep_values], [float(v) for v in sweep_pole_lengths]
+    if values and lengths:
+        return None, ("both sweep_values and sweep_pole_lengths are set: which values? set the "
+                      "other one to [] (sweep_pole_lengths is the older name of a pole_length "
+                      "sweep's values)")
+    if lengths and parameter != POLE_LENGTH:
+        return None, (f"sweep_pole_lengths is set but sweep_parameter is {parameter!r}: give the "
+                      f"{parameter} values in sweep_values and set sweep_pole_lengths to []")
+    chosen, source = (values, "sweep_values") if values else (lengths, "sweep_pole_lengths")
+    if not chosen:
+        return None, ("no sweep lengths: set the parameter sweep_pole_lengths (or sweep_values) first"
+                      if parameter == POLE_LENGTH else
+                      f"no sweep values: set the parameter sweep_values ({parameter} values) first")
+    reason = check_sweep_values(chosen, parameter)
+    if reason is not None:
+        return None, f"{source} {reason}"
+    return chosen, None
+
+
+def episode_parameters(summary: Mapping[str, object]) -> Dict[str, float]:
+    """The physical parameters an EpisodeSummary (decoded fields) says its episode ran with:
+    parameter_names/values, and pole_length from its own field when it is a number (NaN: the
+    kind has none). Non-finite values are left out."""
+    out: Dict[str, float] = {}
+    names = list(summary.get("parameter_names", ()) or ())
+    values = list(summary.get("parameter_values", ()) or ())
+    for name, value in zip(names, values):
+        if math.isfinite(float(value)):
+            out[str(name)] = float(value)
+    pole_length = float(summary.get("pole_length", math.nan))   # type: ignore[arg-type]
+    if math.isfinite(pole_length):
+        out[POLE_LENGTH] = pole_length
+    else:
+        out.pop(POLE_LENGTH, None)
+    return out
+
+
 class ReturnTally:
     """Returns (and episode keys) grouped by pole length, in arrival order within a length."""
 
@@ -96,15 +194,20 @@ class ReturnTally:
 
 
 class SweepPlan:
-    """A sweep over pole lengths, ``episodes_per_length`` counted evaluation episodes each."""
+    """A sweep over values of ``parameter`` (pole lengths by default), ``episodes_per_length``
+    counted evaluation episodes each; ``unit`` labels the values (``parameter_unit``)."""
 
-    def __init__(self, lengths: Sequence[float], episodes_per_length: int, seed: int = 0):
+    def __init__(self, lengths: Sequence[float], episodes_per_length: int, seed: int = 0,
+                 parameter: str = POLE_LENGTH, unit: Optional[str] = None):
         lengths = [float(v) for v in lengths]
         if not lengths:
-            raise ValueError("a sweep needs at least one pole length")
-        reason = check_sweep_lengths(lengths)
+            raise ValueError("a sweep needs at least one pole length" if parameter == POLE_LENGTH
+                             else f"a sweep needs at least one value of {parameter}")
+        reason = check_sweep_values(lengths, parameter)
         if reason is not None:
-            raise ValueError(f"sweep lengths {reason}")
+            raise ValueError(f"sweep {'lengths' if parameter == POLE_LENGTH else 'values'} {reason}")
+        self.parameter = str(parameter)
+        self.unit = parameter_unit(parameter) if unit is None else str(unit)
         if int(episodes_per_length) < 1:
             raise ValueError(f"episodes per length must be >= 1, got {episodes_per_length}")
         self.lengths: Tuple[float, ...] = tuple(lengths)
@@ -118,6 +221,15 @@ class SweepPlan:
         self.awaiting = False     # the current level's reset is on its way
         self.error: Optional[str] = None
         self.tally = ReturnTally()
+
+    @property
+    def values(self) -> Tuple[float, ...]:
+        """The sweep's values of ``parameter`` (the same tuple as ``lengths``)."""
+        return self.lengths
+
+    def label(self, value: float) -> str:
+        """``value`` with the unit, e.g. "0.3 m", "2.5 kg", "0.5" (dimensionless)."""
+        return f"{value:g} {self.unit}" if self.unit else f"{value:g}"
 
     # --- state ------------------------------------------------------------------------------
     @property
@@ -217,12 +329,16 @@ class SweepPlan:
         if self.failed:
             return f"failed at level {self.level + 1}/{total}: {self.error}"
         if self.finished:
-            return f"done: {total} lengths x {self.episodes_per_length} episodes"
-        return (f"level {self.level + 1}/{total}, pole_length {self.lengths[self.level]:g} m, "
+            what = "lengths" if self.parameter == POLE_LENGTH else f"{self.parameter} values"
+            return f"done: {total} {what} x {self.episodes_per_length} episodes"
+        return (f"level {self.level + 1}/{total}, {self.parameter} {self.label(self.lengths[self.level])}, "
                 f"{self.counted}/{self.episodes_per_length} episodes")
 
     def as_dict(self) -> Dict[str, object]:
-        """For the JSON report."""
-        return {"lengths": list(self.lengths), "episodes_per_length": self.episodes_per_length,
+        """For the JSON report. A pole_length sweep as always ("lengths"); another parameter's
+        names it ("parameter", "unit") and lists "values" instead."""
+        values: Dict[str, object] = {"lengths": list(self.lengths)} if self.parameter == POLE_LENGTH else {
+            "parameter": self.parameter, "unit": self.unit, "values": list(self.lengths)}
+        return {**values, "episodes_per_length": self.episodes_per_length,
                 "seed": self.seed, "reset_seeds": [level_seed(self.seed, n) for n in range(len(self.lengths))],
                 "status": self.status, "level": self.level, "error": self.error}
