@@ -484,3 +484,92 @@ def test_start_sweep_service_and_a_refused_length(tmp_path):
     report = json.loads(bag.with_name(bag.stem + ".sweep-1.json").read_text())
     assert report["sweep"]["status"] == "failed" and "99" in report["sweep"]["error"]
     assert [(r["pole_length"], r["num_episodes"]) for r in report["rows"]] == [(0.4, 2)]
+
+
+class PendulumAgent(ScriptedAgent):
+    """ScriptedAgent for Pendulum: a small seeded torque in Action.action_values, and summaries
+    that carry the episode's parameter_names/parameter_values (as the env stamped them)."""
+
+    def on_step(self, msg):
+        if not self.gate.is_set():
+            return
+        names = list(msg.parameter_names)
+        values = np.asarray(msg.parameter_values).reshape(len(msg.env_id), -1) if names else None
+        answers = []
+        for i, (env_id, episode, step) in enumerate(zip(msg.env_id, msg.episode, msg.step)):
+            key = (int(env_id), int(episode), int(step))
+            if key not in self.seen:
+                self.seen.add(key)
+                ep_key = key[:2]
+                self.returns[ep_key] = self.returns.get(ep_key, 0.0) + float(msg.reward[i])
+                self.discounted[ep_key] = self.discounted.get(ep_key, 0.0) + float(msg.reward[i])
+                if msg.terminated[i] or msg.truncated[i]:
+                    self._summarise(msg, i, ep_key, key[2], bool(msg.terminated[i]))
+                    with self.lock:
+                        self.summaries[-1]["parameters"] = dict(zip(names, values[i].tolist()))
+                self.actions[key] = float(self.rng.uniform(-0.5, 0.5))
+            answers.append((key, self.actions[key]))
+        action = self._Action()
+        action.env_id = [k[0] for k, _ in answers]
+        action.episode = [k[1] for k, _ in answers]
+        action.step = [k[2] for k, _ in answers]
+        action.action_values = [a for _, a in answers]
+        action.run_id = msg.run_id
+        self.action_pub.publish(action)
+
+    def _summarise(self, msg, i, ep_key, length, terminated):
+        names = list(msg.parameter_names)
+        row = list(np.asarray(msg.parameter_values).reshape(len(msg.env_id), -1)[i]) if names else []
+        with self.lock:
+            summary = dict(run_id=int(msg.run_id), env_id=ep_key[0], episode=ep_key[1], mode="eval",
+                           episode_return=self.returns[ep_key], discounted_return=self.discounted[ep_key],
+                           length=length, terminated=terminated, pole_length=float(msg.pole_length[i]),
+                           algorithm="scripted", beta=0.0, training_episodes=0)
+            self.summaries.append(summary)
+        out = self._EpisodeSummary(**summary, parameter_names=names, parameter_values=[float(v) for v in row])
+        out.header.stamp = self.node.get_clock().now().to_msg()
+        self.summary_pub.publish(out)
+
+
+def test_sweep_of_pendulum_mass_reports_each_value_in_kg_and_restores_it(tmp_path):
+    """sweep_parameter:=m over sweep_values [0.8, 1.2] on a Pendulum env node: per level the
+    evaluator sets m, resets, counts 3 episodes whose summary carries that m, labels the rows
+    `m [kg]`, and sets m back to the 1.3 kg it had before."""
+    bag_dir = tmp_path / "bags"
+    env = env_node(tmp_path, "-p", "env:=Pendulum", "-p", "max_episode_steps:=10", "-p", "m:=1.3")
+    ev = eval_node(tmp_path, bag_dir, "-p", "sweep_parameter:=m", "-p", "sweep_values:=[0.8,1.2]",
+                   "-p", "sweep_episodes:=3", "-p", "sweep_autostart:=true", "-p", "exit_when_done:=true")
+    try:
+        with spinning_node("pendulum_agent") as node:
+            agent = PendulumAgent(node, seed=4)
+            listener = ReportListener(node)
+            agent.start_when_evaluator_listens(ev)
+            wait_for(lambda: not ev.alive(), 120, "the sweep to finish and the evaluator to exit")
+            assert ev.popen.returncode == 0, ev.output[-3000:]
+            wait_for(lambda: listener.covers(6), 10, "the final report")
+            final = listener.reports[-1]
+            from rcl_interfaces.srv import GetParameters
+            client = node.create_client(GetParameters, "/rsrl_env/get_parameters")
+            future = client.call_async(GetParameters.Request(names=["m"]))
+            wait_for(future.done, 10, "the env's m")
+            assert future.result().values[0].double_value == 1.3
+    finally:
+        ev.interrupt()
+        env.interrupt()
+    assert "m set back to 1.3 kg" in ev.output
+    assert (final.parameter_name, final.parameter_unit) == ("m", "kg")
+    assert [(r.parameter_value, r.num_episodes) for r in final.rows] == [(0.8, 3), (1.2, 3)]
+
+    [bag] = bag_files(bag_dir)
+    report = json.loads(bag.with_name(bag.stem + ".sweep-1.json").read_text())
+    assert report["sweep"]["status"] == "done" and report["sweep"]["parameter"] == "m"
+    assert (report["parameter_name"], report["parameter_unit"]) == ("m", "kg")
+    assert [(r["parameter_value"], r["num_episodes"]) for r in report["rows"]] == [(0.8, 3), (1.2, 3)]
+    # every counted episode ran with its row's m, as the agent's summaries say
+    by_key = {(s["run_id"], s["env_id"], s["episode"]): s for s in agent.summaries}
+    for row in report["rows"]:
+        for key in row["episodes"]:
+            assert by_key[tuple(key)]["parameters"]["m"] == row["parameter_value"]
+    table = bag.with_name(bag.stem + ".sweep-1.md").read_text()
+    assert "| m [kg] |" in table and "Evaluation returns by m [kg]: 6 episodes" in table
+    print(table)

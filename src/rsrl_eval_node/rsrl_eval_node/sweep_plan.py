@@ -31,7 +31,7 @@ unit to label it with.
 from __future__ import annotations
 
 import math
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -145,7 +145,7 @@ def resolve_sweep_values(parameter: str, sweep_values: Sequence[float],
     return chosen, None
 
 
-def episode_parameters(summary: Mapping[str, object]) -> Dict[str, float]:
+def episode_parameters(summary: Mapping[str, Any]) -> Dict[str, float]:
     """The physical parameters an EpisodeSummary (decoded fields) says its episode ran with:
     parameter_names/values, and pole_length from its own field when it is a number (NaN: the
     kind has none). Non-finite values are left out."""
@@ -155,7 +155,7 @@ def episode_parameters(summary: Mapping[str, object]) -> Dict[str, float]:
     for name, value in zip(names, values):
         if math.isfinite(float(value)):
             out[str(name)] = float(value)
-    pole_length = float(summary.get("pole_length", math.nan))   # type: ignore[arg-type]
+    pole_length = float(summary.get("pole_length", math.nan))
     if math.isfinite(pole_length):
         out[POLE_LENGTH] = pole_length
     else:
