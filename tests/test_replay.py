@@ -549,9 +549,14 @@ def test_truncated_bag_replays_as_far_as_it_goes(tmp_path):
     bag = record_run(tmp_path / "run.mcap", "CartPole", CARTPOLE_PHASES, seed=3, chunk_size=2000)
     cut = tmp_path / "killed.mcap"
     data = bag.read_bytes()
-    cut.write_bytes(data[: int(len(data) * 0.4)])  # the writer "killed" mid-chunk, no footer
-    expected = read_bag(cut)
-    partial = [ep for ep in expected.episodes.values() if not ep.finished]
+    # the writer "killed" mid-chunk, no footer: about 40% in, at the first cut inside an episode
+    # (where exactly the episodes end moves with the schemas' text, e.g. a field added to a .msg)
+    for fraction in (0.4, 0.41, 0.42, 0.43, 0.44, 0.45):
+        cut.write_bytes(data[: int(len(data) * fraction)])
+        expected = read_bag(cut)
+        partial = [ep for ep in expected.episodes.values() if not ep.finished]
+        if partial:
+            break
     assert expected.truncated and 0 < len(expected.episodes) < len(read_bag(bag).episodes)
     assert len(partial) == 1
     code, out, err = run_replay(cut, "-o", tmp_path / "killed.rrd", "--recover")

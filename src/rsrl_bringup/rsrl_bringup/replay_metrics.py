@@ -16,6 +16,7 @@ view() is the "training metrics" tab of the replay's layout (a grid of these plo
 """
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Tuple
 
@@ -63,7 +64,7 @@ def read_metrics(bag: Path) -> Optional[Dict[str, np.ndarray]]:
     with open(bag, "rb") as f:
         try:
             summary = make_reader(f).get_summary()
-        except (McapError, OSError, ValueError, EOFError):
+        except (McapError, OSError, ValueError, EOFError, struct.error):   # a cut file: no footer
             summary = None
         f.seek(0)
         if summary is not None:
