@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from rsrl_eval_node.reporter import Reporter
@@ -321,6 +322,9 @@ def test_episode_parameters_come_from_names_and_values_and_pole_length_from_its_
                   parameter_values=[7.5, 9.81])
     assert episode_parameters(mujoco) == {"pole_mass": 7.5, "gravity": 9.81}
     assert episode_parameters(summary(pole_length=0.4)) == {"pole_length": 0.4}   # no names: older agents
+    decoded = dict(summary(pole_length=1.0), parameter_names=["m", "l", "g"],   # as rsrl_common.cdr decodes
+                   parameter_values=np.array([0.8, 1.0, 10.0]))
+    assert episode_parameters(decoded) == {"m": 0.8, "l": 1.0, "g": 10.0, "pole_length": 1.0}
 
 
 def test_parameter_units_come_from_the_env_spec():

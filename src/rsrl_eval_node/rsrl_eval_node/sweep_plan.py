@@ -150,8 +150,10 @@ def episode_parameters(summary: Mapping[str, Any]) -> Dict[str, float]:
     parameter_names/values, and pole_length from its own field when it is a number (NaN: the
     kind has none). Non-finite values are left out."""
     out: Dict[str, float] = {}
-    names = list(summary.get("parameter_names", ()) or ())
-    values = list(summary.get("parameter_values", ()) or ())
+    # decoded CDR fields are lists (strings) and numpy arrays (numbers): no truth tests on them
+    names = summary.get("parameter_names")
+    values = summary.get("parameter_values")
+    names, values = list(names) if names is not None else [], list(values) if values is not None else []
     for name, value in zip(names, values):
         if math.isfinite(float(value)):
             out[str(name)] = float(value)
