@@ -123,6 +123,16 @@ def _eval_rules(name, value, current):
         ok = (values is not None and all(math.isfinite(v) and v > 0 for v in values)
               and len(set(values)) == len(values))
         return values if ok else None
+    if name == "sweep_values":   # "finite, no value twice" (twice: the same report row, LENGTH_DECIMALS)
+        from rsrl_eval_node.sweep_plan import LENGTH_DECIMALS
+        values = _double_array(value)
+        ok = (values is not None and all(math.isfinite(v) for v in values)
+              and len({round(v, LENGTH_DECIMALS) for v in values}) == len(values))
+        return values if ok else None
+    if name == "sweep_parameter":   # a physical parameter of some env kind (env_spec)
+        from rsrl_common.env_spec import ALL_ENV_SPECS
+        known = {p for spec in ALL_ENV_SPECS.values() for p in spec.parameter_names}
+        return value if isinstance(value, str) and value in known else None
     if name == "report_period":
         return finite_in(value, 0.05, 3600.0)
     if name == "env_timeout":
@@ -145,7 +155,8 @@ def _eval_rules(name, value, current):
 def test_eval_node_parameter_fuzz(tmp_path):
     names = ["bag_dir", "alphas", "report_period", "sweep_pole_lengths", "sweep_episodes",
              "env_node", "env_timeout", "sweep_autostart", "exit_when_done", "max_bag_episodes",
-             "max_bag_size_mb", "executor", "sweep_seed", "restore_pole_length", "drain_timeout"]
+             "max_bag_size_mb", "executor", "sweep_seed", "restore_pole_length", "drain_timeout",
+             "sweep_parameter", "sweep_values"]
     ev = start_node("rsrl_eval_node", "eval_node", tmp_path,
                     ros_args=["-p", f"bag_dir:={tmp_path / 'bags'}"])
     try:
