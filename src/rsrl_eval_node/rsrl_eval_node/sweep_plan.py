@@ -58,19 +58,25 @@ def length_key(pole_length: float) -> float:
     return round(float(pole_length), LENGTH_DECIMALS)
 
 
-def check_sweep_lengths(lengths: Sequence[float]) -> Optional[str]:
-    """None if ``lengths`` is a usable sweep (finite, > 0, no repeats); else the reason."""
+def _check_levels(values: Sequence[float], numbers: str, twice: str, positive: bool) -> Optional[str]:
+    """The one check behind check_sweep_lengths and check_sweep_values: finite numbers (positive
+    if asked), no two the same report row (length_key)."""
     seen = set()
-    for value in lengths:
+    for value in values:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            return f"must hold finite numbers of metres, got {value!r}"
-        if value <= 0:
+            return f"must hold finite numbers{numbers}, got {value!r}"
+        if positive and value <= 0:
             return f"must hold positive lengths in metres, got {value}"
         key = length_key(value)
         if key in seen:
-            return f"lists {value:g} m twice (each length is one row of the report)"
+            return f"lists {value:g}{twice}"
         seen.add(key)
     return None
+
+
+def check_sweep_lengths(lengths: Sequence[float]) -> Optional[str]:
+    """None if ``lengths`` is a usable sweep (finite, > 0, no repeats); else the reason."""
+    return _check_levels(lengths, " of metres", " m twice (each length is one row of the report)", positive=True)
 
 
 POLE_LENGTH = "pole_length"
@@ -82,15 +88,7 @@ def check_sweep_values(values: Sequence[float], parameter: Optional[str] = None)
     kind's (EnvSpec)."""
     if parameter == POLE_LENGTH:
         return check_sweep_lengths(values)
-    seen = set()
-    for value in values:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            return f"must hold finite numbers, got {value!r}"
-        key = length_key(value)
-        if key in seen:
-            return f"lists {value:g} twice (each value is one row of the report)"
-        seen.add(key)
-    return None
+    return _check_levels(values, "", " twice (each value is one row of the report)", positive=False)
 
 
 def check_parameter_name(name: str) -> Optional[str]:
