@@ -297,14 +297,22 @@ def test_agent_sigkill_mid_episode_resumes_and_the_bag_has_no_half_episode(tmp_p
     assert recorded >= 5, agent_starts
     # each agent's summaries are one run of training_episodes n, n + 1, ... in the bag; the
     # evaluator's Action subscription is matched separately from its summary one, so the first
-    # episodes of a run may lack actions -- until the first with all of them, from then on none
-    window, previous, lagging = set(), None, True
+    # episodes of a run may lack actions -- until the first with all of them, from then on none.
+    # A new agent's run starts where the count does not go on by one, or where the test saw the
+    # summary come from the next agent: an agent killed just after a checkpoint is resumed from
+    # its own last count, so the next agent's count goes on by one.
+    agent_of = {}
+    for i in range(len(agent_starts)):
+        for s in summaries[bounds[i]:bounds[i + 1]]:
+            agent_of[(s.run_id, s.env_id, s.episode)] = i
+    window, previous, previous_agent, lagging = set(), None, None, True
     for k in sorted(keys, key=lambda k: k[2]):
         ep = contents.episodes[k]
         n = ep.summary["training_episodes"]
-        if previous is None or n != previous + 1:
+        agent_index = agent_of.get(k, previous_agent)   # a summary the test missed: the same agent
+        if previous is None or n != previous + 1 or agent_index != previous_agent:
             lagging = True   # a new agent's run
-        previous = n
+        previous, previous_agent = n, agent_index
         if lagging:
             window.add(k)
             lagging = ep.action_steps != list(range(ep.summary["length"] + 1))
