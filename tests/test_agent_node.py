@@ -186,6 +186,36 @@ def test_r_ac_over_topics_equals_local_loop(tmp_path):
     _assert_same_parameters(over_topics, in_process)
 
 
+PENDULUM = dict(env="Pendulum", max_episode_steps=50, seed=5)
+
+
+def test_gaussian_r_ac_on_pendulum_over_topics_equals_local_loop(tmp_path):
+    """A continuous kind: the Gaussian policy's actions go out in Action.action_values (float32)
+    and the run over topics is the in-process run (local_loop, with the env node's seeds)."""
+    import torch
+
+    from rsrl_agent_node.algorithms import make_agents
+    from rsrl_agent_node.local_loop import run_episodes
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+    from rsrl_env_node.env_kinds import make_env
+    torch.set_num_threads(1)
+    hyper = dict(beta=-0.01, gamma=0.99, lr_actor=0.002, lr_critic=0.02)
+    episodes = 6
+    summaries, over_topics, _ = train_over_topics(
+        tmp_path, "/gauss", episodes, dict(algorithm="r_ac", seed=5, env="Pendulum", **hyper), env_params=PENDULUM)
+    spec = ALL_ENV_SPECS["Pendulum"]
+    in_process = make_agents("r_ac", spec.observation_size, 0, 16, seed=5, critic_hidden=64, action_low=spec.action_low,
+                             action_high=spec.action_high, **hyper)
+    env = make_env("Pendulum", 1, max_episode_steps=50, seed=5, seed_every_episode=True)   # as the env node
+    records = run_episodes(in_process, env, episodes)[0]
+    assert over_topics.continuous and [s.length for s in summaries] == [50] * episodes
+    assert [s.episode_return for s in summaries] == [r.episode_return for r in records]
+    assert all(list(s.parameter_names) == ["m", "l", "g"] for s in summaries)
+    assert all(list(s.parameter_values) == [p.nominal for p in spec.parameters] for s in summaries)
+    _assert_same_parameters(over_topics, in_process)
+    assert float((over_topics.actor.flat[0, -1]).abs()) > 0        # sigma was learnt over topics too
+
+
 def test_r_ac_in_one_process_equals_local_loop(tmp_path):
     """env_agent (both nodes in one process) is the same loop over the same topics: same run."""
     hyper = dict(beta=-0.001, gamma=0.99, lr_actor=0.002, lr_critic=0.002)

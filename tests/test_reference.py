@@ -15,7 +15,9 @@ OBS, ACTIONS, HIDDEN = 4, 2, 8
 
 
 def flat(net):
-    """A reference nn.Sequential's parameters in the batched core's [W1, b1, W2, b2] layout."""
+    """A reference net's parameters in the batched core's [W1, b1, W2, b2] (+ log_std) layout."""
+    if isinstance(net, ref.GaussianActor):
+        return torch.cat([flat(net.mean), net.log_std.detach()])
     return torch.cat([p.detach().reshape(-1) for p in (net[0].weight.t(), net[0].bias, net[2].weight.t(), net[2].bias)])
 
 
@@ -32,6 +34,9 @@ def drive(batched, references, per_step: bool, updates: int = 50, reward_sign: f
     buffers = [([], [], []) for _ in range(K)]
     while int(batched.updates.min()) < updates:
         a = batched.act(s).numpy()
+        if batched.continuous:   # the env gets the clipped action, the update the sample itself
+            assert np.all(np.abs(a) <= 1.0)
+            a = batched.last_action.numpy()
         s1 = rng.normal(size=(K, OBS))
         r = reward_sign * rng.uniform(0.0, 2.0, size=K)           # rewards of one sign, varied
         end = t + 1 == 3 + np.arange(K) % 7
@@ -44,9 +49,9 @@ def drive(batched, references, per_step: bool, updates: int = 50, reward_sign: f
             if int(batched.updates[k]) > updates:
                 continue        # agent k is done, and so is its reference
             if per_step:
-                references[k].update(s[k], int(a[k]), float(r[k]), s1[k], bool(term[k]), int(t[k]))
+                references[k].update(s[k], action_of(a, k), float(r[k]), s1[k], bool(term[k]), int(t[k]))
             else:
-                for buf, x in zip(buffers[k], (s[k], int(a[k]), float(r[k]))):
+                for buf, x in zip(buffers[k], (s[k], action_of(a, k), float(r[k]))):
                     buf.append(x)
                 if end[k]:
                     references[k].update(np.array(buffers[k][0]), buffers[k][1], buffers[k][2])
@@ -54,6 +59,10 @@ def drive(batched, references, per_step: bool, updates: int = 50, reward_sign: f
         t = np.where(end, 0, t + 1)
         episodes += end
         s = np.where(end[:, None], rng.normal(size=(K, OBS)), s1)
+
+
+def action_of(actions, k):
+    return actions[k] if actions.ndim > 1 else int(actions[k])
 
 
 def max_relative_difference(batched_flat, reference_flat):
@@ -77,13 +86,13 @@ CASES = [
 REFERENCE = {"r_reinforce": ref.RReinforce, "reinforce_baseline": ref.ReinforceBaseline, "r_ac": ref.RActorCritic}
 
 
-def _reference_for(algorithm, options, **common):
+def _reference_for(algorithm, options, num_actions=ACTIONS, **common):
     if options.get("variant") == "authors":
-        return ref.AuthorsActorCritic(OBS, ACTIONS, HIDDEN, reward_sign=options["reward_sign"], **common)
+        return ref.AuthorsActorCritic(OBS, num_actions, HIDDEN, reward_sign=options["reward_sign"], **common)
     if algorithm == "r_reinforce":
-        return ref.RReinforce(OBS, ACTIONS, HIDDEN, weight_form=options["weight_form"],
+        return ref.RReinforce(OBS, num_actions, HIDDEN, weight_form=options["weight_form"],
                               **{k: v for k, v in common.items() if k != "lr_critic"})
-    return REFERENCE[algorithm](OBS, ACTIONS, HIDDEN, **common)
+    return REFERENCE[algorithm](OBS, num_actions, HIDDEN, **common)
 
 
 @pytest.mark.parametrize("K", [1, 64])
@@ -92,21 +101,44 @@ def test_batched_core_equals_reference_after_50_updates(algorithm, options, per_
     """Every agent of the batch ends 50 updates (float64) within 1e-9 relative of its own
     reference.py agent: same seed, beta and learning rates, fed the same transitions. K = 64 mixes
     seeds, betas and lrs (and, for the episodic algorithms, episode ends at different steps)."""
+    _compare_with_reference(algorithm, options, per_step, betas, reward_sign, K)
+
+
+# a continuous action space of 2 dimensions in [-1, 1]: sigma starts at 1, so many samples are
+# clipped for the env, and the update must use the sample itself
+GAUSSIAN = dict(action_low=[-1.0, -1.0], action_high=[1.0, 1.0])
+GAUSSIAN_CASES = [case for case in CASES if case[4] > 0]
+
+
+@pytest.mark.parametrize("K", [1, 64])
+@pytest.mark.parametrize("algorithm,options,per_step,betas,reward_sign", GAUSSIAN_CASES, ids=lambda x: str(x))
+def test_gaussian_policy_core_equals_reference_after_50_updates(algorithm, options, per_step, betas, reward_sign, K):
+    """The same agreement for a Gaussian policy (mean network + learnt log std) on 2-dimensional
+    continuous actions: every algorithm, both R-AC variants, K = 1 and 64."""
+    _compare_with_reference(algorithm, options, per_step, betas, reward_sign, K, continuous=True)
+
+
+def _compare_with_reference(algorithm, options, per_step, betas, reward_sign, K, continuous=False):
     gen = np.random.default_rng(K)
     beta = [float(betas[k % len(betas)]) for k in range(K)] if K > 1 else [float(betas[-1])]
     seed = [int(x) for x in gen.integers(0, 10_000, size=K)]
     lr_actor = [float(x) for x in gen.uniform(0.002, 0.02, size=K)]
     lr_critic = [float(x) for x in gen.uniform(0.002, 0.02, size=K)]
     with_critic = algorithm != "r_reinforce"
-    batched = make_agents(algorithm, OBS, ACTIONS, HIDDEN, beta=beta, gamma=0.99, lr_actor=lr_actor, seed=seed,
-                          **({"lr_critic": lr_critic} if with_critic else {}), **options)
+    space = GAUSSIAN if continuous else {}
+    batched = make_agents(algorithm, OBS, 0 if continuous else ACTIONS, HIDDEN, beta=beta, gamma=0.99,
+                          lr_actor=lr_actor, seed=seed, **({"lr_critic": lr_critic} if with_critic else {}),
+                          **options, **space)
+    dims = {"num_actions": 0, "action_dim": 2} if continuous else {}
     references = [_reference_for(algorithm, options, beta=beta[k], gamma=0.99, lr_actor=lr_actor[k],
-                                 lr_critic=lr_critic[k], seed=seed[k]) for k in range(K)]
+                                 lr_critic=lr_critic[k], seed=seed[k], **dims) for k in range(K)]
     before = [flat(r.actor) for r in references]
     drive(batched, references, per_step, reward_sign=reward_sign)
     worst = 0.0
     for k in range(K):
         assert (flat(references[k].actor) - before[k]).abs().max() > 0.01          # learning happened
+        if continuous:   # and sigma was learnt too
+            assert (references[k].actor.log_std.detach() - ref.LOG_STD_INIT).abs().max() > 1e-5
         nets = [("actor", batched.actor, references[k].actor)]
         if with_critic:
             nets.append(("critic", batched.critic, references[k].critic))

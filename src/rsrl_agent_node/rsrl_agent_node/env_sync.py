@@ -16,7 +16,7 @@ tests/test_env_sync.py holds the table to EnvSync and EpisodeAccumulator on rand
 """
 from __future__ import annotations
 
-from typing import Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -36,7 +36,7 @@ class EnvSync:
 
     def __init__(self) -> None:
         self.expected: Optional[Tuple[int, int]] = None   # None: waiting for a step 0
-        self.last: Optional[Tuple[int, int, int]] = None  # (episode, step, action) answered last
+        self.last: Optional[Tuple[int, int, Any]] = None  # (episode, step, action) answered last
         self.in_episode = False                           # an episode is being played from step 0
 
     def classify(self, e: int, t: int) -> Tuple[str, Optional[str]]:
@@ -58,8 +58,9 @@ class EnvSync:
             return "unexpected", FUTURE_EPISODE
         return "unexpected", (GAP if t > exp_t else STALE_STEP)
 
-    def answered(self, e: int, t: int, action: int, done: bool, synced: bool) -> None:
-        self.last = (e, t, int(action))
+    def answered(self, e: int, t: int, action, done: bool, synced: bool) -> None:
+        """action: an int, or a continuous action's row (kept as a copy, for a resend)."""
+        self.last = (e, t, int(action) if np.ndim(action) == 0 else np.array(action))
         if not synced:
             self.expected, self.in_episode = None, False
         elif done:
@@ -92,12 +93,15 @@ class RowSync(EnvSync):
             t.expected_episode[r], t.expected_step[r] = value
 
     @property
-    def last(self) -> Optional[Tuple[int, int, int]]:
+    def last(self) -> Optional[Tuple[int, int, Any]]:
         t, r = self.table, self.row
-        return (int(t.last_episode[r]), int(t.last_step[r]), int(t.last_action[r])) if t.has_last[r] else None
+        if not t.has_last[r]:
+            return None
+        action = t.last_action[r]   # an int, or a continuous action's row (a copy)
+        return int(t.last_episode[r]), int(t.last_step[r]), (int(action) if action.ndim == 0 else action.copy())
 
     @last.setter
-    def last(self, value: Optional[Tuple[int, int, int]]) -> None:
+    def last(self, value: Optional[Tuple[int, int, Any]]) -> None:
         t, r = self.table, self.row
         t.has_last[r] = value is not None
         if value is not None:
@@ -161,21 +165,22 @@ class EnvSyncTable:
     length: np.ndarray
     pole_length: np.ndarray
 
-    def __init__(self, gamma: float):
+    def __init__(self, gamma: float, action_shape=(), action_dtype=np.int64):
         self.gamma = float(gamma)
+        self.action_shape, self.action_dtype = tuple(action_shape), action_dtype   # continuous: (d,), float64
         self.row_map = RowMap()
         self._grow(0)
 
     def _grow(self, capacity: int) -> None:
         fields = {   # name: (dtype, value of a fresh row)
             "has_last": (bool, False), "last_episode": (np.int64, 0), "last_step": (np.int64, 0),
-            "last_action": (np.int64, 0),
+            "last_action": (self.action_dtype, 0),
             "has_expected": (bool, False), "expected_episode": (np.int64, 0), "expected_step": (np.int64, 0),
             "in_episode": (bool, False),
             "total": (np.float64, 0.0), "discounted": (np.float64, 0.0), "discount": (np.float64, 1.0),
             "length": (np.int64, 0), "pole_length": (np.float64, np.nan)}
         for name, (dtype, fill) in fields.items():
-            new = np.full(capacity, fill, dtype=dtype)
+            new = np.full((capacity,) + (self.action_shape if name == "last_action" else ()), fill, dtype=dtype)
             old = getattr(self, name, None)
             if old is not None:
                 new[:len(old)] = old

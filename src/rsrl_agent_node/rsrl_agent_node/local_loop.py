@@ -32,6 +32,8 @@ def step(agents, env, obs):
     calls over topics. Returns (obs for the next act(), reward, terminated, truncated).
     """
     actions = agents.act(obs).numpy()
+    if agents.continuous:   # the env gets them as Action.action_values carries them: float32
+        actions = actions.astype(np.float32)
     next_obs, reward, terminated, truncated = env.step(actions)
     reward = np.asarray(reward, dtype=np.float64)
     agents.observe(reward, next_obs, terminated, truncated)
@@ -39,6 +41,12 @@ def step(agents, env, obs):
     if done.any():
         next_obs = env.reset(mask=done)
     return next_obs, reward, terminated, truncated
+
+
+def _pole_lengths(env) -> np.ndarray:
+    """Each environment's pole length in force (NaN for kinds without one, as EnvStep says)."""
+    lengths = getattr(env, "pole_length", None)
+    return np.full(env.num_envs, np.nan) if lengths is None else lengths
 
 
 def run_episodes(agents, env, num_episodes: int, *, gamma: Optional[float] = None,
@@ -62,7 +70,7 @@ def run_episodes(agents, env, num_episodes: int, *, gamma: Optional[float] = Non
     accumulators = [EpisodeAccumulator(gamma) for _ in range(K)]
 
     obs = env.reset()
-    for k, length in enumerate(env.pole_length):
+    for k, length in enumerate(_pole_lengths(env)):
         accumulators[k].start(length)
     steps = 0
     while min(len(r) for r in records) < num_episodes:
@@ -82,7 +90,7 @@ def run_episodes(agents, env, num_episodes: int, *, gamma: Optional[float] = Non
                     on_episode(k, record)
         if done.any():
             episode_ids[done] += 1
-            lengths = env.pole_length
+            lengths = _pole_lengths(env)
             for ended in np.flatnonzero(done):
                 accumulators[ended].start(lengths[ended])
     return records

@@ -25,18 +25,21 @@ message objects; on the wire they are the same messages.
 Training hyperparameters (algorithm, beta, gamma, lr_actor, lr_critic, weight_form, hidden,
 critic_hidden, seed, env), checkpoint, checkpoint_dir and max_episodes are read_only: fixed while the node runs.
 Messages from another environment kind are dropped and reported once (not once per resend).
+Continuous kinds (Pendulum and the MuJoCo tasks): a Gaussian policy (algorithms/distributions.py),
+its actions, clipped to the kind's bounds, in Action.action_values.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from rclpy.duration import Duration
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rsrl_common.cdr import CdrError, MessageCodec, time_fields
-from rsrl_common.env_spec import ENV_SPECS
+from rsrl_common.env_spec import ALL_ENV_SPECS
 from rsrl_common.graph_checks import expect_one_publisher
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
 from rsrl_common.spin import request_exit, run
@@ -45,8 +48,8 @@ from rsrl_msgs.msg import Action, AgentMetrics, EnvStep, EpisodeSummary
 
 MODES = ("train", "eval")
 AFTER_TRAINING = ("exit", "eval")
-# environment kind -> (observation size, number of actions) of the env node's models
-ENV_SPACES = {kind: (spec.observation_size, spec.num_actions) for kind, spec in ENV_SPECS.items()}
+# every kind the env node hosts: discrete (CartPole, Acrobot) and continuous (EnvSpec.action_low/high)
+ENV_KINDS = tuple(ALL_ENV_SPECS)
 HYPERPARAMETERS = ("algorithm", "beta", "gamma", "lr_actor", "lr_critic", "weight_form", "hidden", "critic_hidden",
                    "seed", "env")
 CHECKPOINT_PREFIX = "agent_"
@@ -77,8 +80,10 @@ class AgentNode(Node):
         # Steps come in and actions go out as CDR bytes (rsrl_common.cdr: rclpy's conversion of
         # every message to and from a Python object was most of a round trip).
         self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
-        # discrete actions only: Action.action_values (continuous kinds) stays empty
-        self.action_fields = {"header.frame_id": "", "action_values": []}
+        # discrete kinds fill Action.action, continuous ones Action.action_values (the other stays empty)
+        self.continuous = self.agents.continuous
+        self.action_fields = {"header.frame_id": "", ("action" if self.continuous else "action_values"): []}
+        self.parameters_at_start = {}   # env_id -> (names, values) of its episode, from its step 0
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.summary_msg = EpisodeSummary()
@@ -150,9 +155,10 @@ class AgentNode(Node):
             "Seed of the initial weights and of the action sampling stream." + fixed, read_only=True,
             int_range=(0, 2**31 - 1)))
         self.env_kind = declare(self, "env", "CartPole", describe(
-            "Environment the agent acts in; fixes the observation size and action count "
-            "(CartPole 4/2, Acrobot 6/3). Messages from another kind are dropped." + fixed,
-            read_only=True, choices=tuple(ENV_SPACES)), check=check_choice(ENV_SPACES))
+            "Environment the agent acts in; fixes the observation size and the actions: CartPole "
+            "4 / 2 actions, Acrobot 6 / 3 (softmax policy); Pendulum, InvertedPendulum, "
+            "InvertedDoublePendulum, Hopper: continuous actions (Gaussian policy). Messages from "
+            "another kind are dropped." + fixed, read_only=True, choices=ENV_KINDS), check=check_choice(ENV_KINDS))
         declare(self, "mode", "train", describe(
             "'train': learn online (needs num_envs = 1); 'eval': frozen policy for any number of "
             "environments. Changeable at runtime; a switch abandons the partial episode.", choices=MODES),
@@ -211,7 +217,9 @@ class AgentNode(Node):
     # --- agents: fresh, from a checkpoint, or resumed -----------------------------------------
     def _make_or_resume_agents(self):
         alg = self.algorithms
-        obs_size, num_actions = ENV_SPACES[self.env_kind]
+        spec = ALL_ENV_SPECS[self.env_kind]
+        obs_size, num_actions = spec.observation_size, spec.num_actions
+        space = dict(action_low=spec.action_low, action_high=spec.action_high) if spec.num_actions == 0 else {}
         try:
             # the algorithm's own parameters, and any other one set to a non-default value, which
             # make_agents then refuses (a setting that would do nothing)
@@ -223,7 +231,7 @@ class AgentNode(Node):
                 ("critic_hidden", self.critic_hidden or None, defaults["critic_hidden"] or None),
                 ("weight_form", self.weight_form, "alg1")) if name in uses or value != default}
             wanted = alg.make_agents(self.algorithm, obs_size, num_actions, self.hidden, beta=self.beta,
-                                     gamma=self.gamma, lr_actor=self.lr_actor, seed=self.seed, **options)
+                                     gamma=self.gamma, lr_actor=self.lr_actor, seed=self.seed, **space, **options)
         except ValueError as e:
             raise SystemExit(f"invalid hyperparameters: {e}") from None
         directory = self.get_parameter("checkpoint_dir").value
@@ -303,7 +311,7 @@ class AgentNode(Node):
             step = self.protocol.read_step(
                 msg["env_id"], msg["episode"], msg["step"], msg["observation_size"], msg["observation"],
                 msg["reward"], msg["terminated"], msg["truncated"], msg["pole_length"],
-                ENV_SPACES[self.env_kind][0], episode_seed=msg["episode_seed"])
+                ALL_ENV_SPECS[self.env_kind].observation_size, episode_seed=msg["episode_seed"])
         except self.protocol.MalformedStep as e:
             self.malformed += 1
             self.get_logger().error(f"dropped a malformed env step ({e}); malformed so far: {self.malformed}",
@@ -316,6 +324,7 @@ class AgentNode(Node):
                 "environments: dropped (start the env with -p num_envs:=1, or set mode:=eval here)",
                 throttle_duration_sec=5.0)
             return
+        self.note_episode_parameters(msg, step)
         mode = self.online.mode
         actions, records = self.online.answer_step(step)   # eval: every environment at once
         self.publish_actions(msg, actions)
@@ -329,6 +338,20 @@ class AgentNode(Node):
             if mode == "train":
                 self.after_training_episode(record)
 
+    def note_episode_parameters(self, msg: dict, step):
+        """The physical parameters of each episode that starts in this message (they change only
+        at a reset), for its summary (EpisodeSummary.parameter_names / parameter_values)."""
+        starts = np.flatnonzero(step.step == 0)
+        if len(starts) == 0:
+            return
+        names = list(msg["parameter_names"])
+        values = np.asarray(msg["parameter_values"], dtype=np.float64)
+        if not names or len(values) != len(names) * len(step):   # a publisher that does not send them
+            names, values = ["pole_length"], step.pole_length.reshape(-1, 1)
+        values = values.reshape(len(step), len(names))
+        for i in starts.tolist():
+            self.parameters_at_start[int(step.env_id[i])] = (names, values[i].tolist())
+
     def publish_actions(self, step: dict, actions):
         """Answer every entry of `step` (decoded EnvStep fields), in its order (so its
         env/episode/step arrays are the answer's)."""
@@ -336,7 +359,10 @@ class AgentNode(Node):
         fields["header.stamp.sec"], fields["header.stamp.nanosec"] = time_fields(self.get_clock())
         fields["run_id"] = step["run_id"]
         fields["env_id"], fields["episode"], fields["step"] = step["env_id"], step["episode"], step["step"]
-        fields["action"] = actions
+        if self.continuous:
+            fields["action_values"] = np.asarray(actions, dtype=np.float32).reshape(-1)   # [n x d] row-major
+        else:
+            fields["action"] = actions
         self.action_publisher.publish(self.action_codec.encode(fields))
         self.published["action entries"] += len(actions)
 
@@ -369,8 +395,9 @@ class AgentNode(Node):
         msg.env_id, msg.episode, msg.mode = record.env_id, record.episode, mode
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
         msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
-        # the one physical parameter a discrete kind's env node varies (EnvStep.parameter_names)
-        msg.parameter_names, msg.parameter_values = ["pole_length"], [record.pole_length]
+        # the physical parameters of the episode, as its step 0 carried them (EnvStep.parameter_names)
+        msg.parameter_names, msg.parameter_values = self.parameters_at_start.get(
+            record.env_id, (["pole_length"], [record.pole_length]))
         msg.training_episodes = record.training_episodes
         self.summary_publisher.publish(msg)
         self.published["summaries"] += 1

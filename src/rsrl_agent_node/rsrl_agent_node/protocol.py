@@ -19,6 +19,10 @@ Protocol (per environment, lockstep):
   = env reset or restart) abandons the partial episode (core's abandon_episode: nothing is
   learnt from it), is counted by reason, and is still answered -- by a frozen copy of the
   policy, so the loop never deadlocks -- until the next step 0 resynchronises.
+Actions are int64 for a discrete policy; for a Gaussian one (continuous kinds) each is a float64
+row of the action size, clipped to the bounds (what Action.action_values carries), and the final
+entry's ignored answer is a row of zeros.
+
 In eval mode every environment is acted for by the frozen policy (FrozenPolicy), which samples
 each episode from its own stream, episode_stream(agent seed, EnvStep.episode_seed): an eval
 episode's actions depend on the two seeds only (docs/reproducibility.md). Only complete episodes
@@ -160,7 +164,9 @@ class FrozenPolicy:
     Sampling: the action at step t of the episode with seed `episode_seed` uses uniform number t
     of episode_stream(agent seed, episode_seed) -- the same action for the same (episode seed,
     step, observation) whatever ran before, which is what makes an evaluation independent of
-    timing. Greedy takes the most probable action. Each environment's row keeps the stream of
+    timing. Greedy takes the most probable action (a Gaussian policy: the mean). A Gaussian
+    policy with d action dimensions draws uniforms t d .. t d + d - 1 of the stream at step t.
+    Each environment's row keeps the stream of
     its current episode with UNIFORM_BLOCK numbers drawn ahead (draw t is a pure function of
     (key, t), so drawing ahead changes no number).
     """
@@ -199,18 +205,34 @@ class FrozenPolicy:
     def set_greedy(self, greedy: bool) -> None:
         self.greedy = bool(greedy)
 
-    def act(self, env_id: int, observation: np.ndarray, episode_seed: int = 0, step: int = 0) -> int:
-        return int(self.act_many([env_id], np.asarray(observation)[None], [episode_seed], [step])[0])
+    def act(self, env_id: int, observation: np.ndarray, episode_seed: int = 0, step: int = 0):
+        """One environment's action: an int, or a continuous action's row."""
+        action = self.act_many([env_id], np.asarray(observation)[None], [episode_seed], [step])[0]
+        return action if self.agents.continuous else int(action)
 
     def act_many(self, env_ids, observations: np.ndarray, episode_seeds=None, steps=None) -> np.ndarray:
         """Actions (int64 [n]) for distinct environments env_ids at observations [n, D], at
         `steps` [n] of the episodes seeded `episode_seeds` [n] (default: seed 0, step 0)."""
         policy = self._refresh()
         n = len(env_ids)
-        p = policy.probs(np.asarray(observations, dtype=np.float64).reshape(n, -1))
         seeds = np.zeros(n, dtype=np.uint64) if episode_seeds is None else np.asarray(episode_seeds, dtype=np.uint64)
         at = np.zeros(n, dtype=np.int64) if steps is None else np.asarray(steps, dtype=np.int64)
-        return choose_actions(p, self._uniforms(env_ids, seeds, at), greedy=self.greedy)
+        x = np.asarray(observations, dtype=np.float64).reshape(n, -1)
+        if self.agents.continuous:
+            return self._act_gaussian(policy, x, seeds, at)
+        return choose_actions(policy.probs(x), self._uniforms(env_ids, seeds, at), greedy=self.greedy)
+
+    def _act_gaussian(self, policy: NumpyMLP, x: np.ndarray, seeds: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """A Gaussian policy's actions [n, d] for the env (clipped): step t of an episode uses
+        uniforms t d .. t d + d - 1 of its stream."""
+        distribution, mean = self.agents.policy, policy.outputs(x)
+        d = mean.shape[1]
+        if self.greedy:
+            return distribution.for_env(mean)
+        u = uniform_block(episode_stream(self.agent_seed, seeds), steps * d, d)
+        assert policy.log_std is not None   # a Gaussian policy's net holds it
+        log_std = np.broadcast_to(policy.log_std, mean.shape)
+        return distribution.for_env(distribution.sample(mean, log_std, u, greedy=False))
 
     def _uniforms(self, env_ids, seeds: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """Uniform number steps[i] of the episode stream of seeds[i], from each row's block."""
@@ -253,7 +275,11 @@ class OnlineAgent:
         self.mode = mode
         self.train_sync = EnvSync()
         self.train_episode = EpisodeAccumulator(gamma)
-        self.eval_table = EnvSyncTable(gamma)   # eval: every environment's EnvSync + episode sums
+        self.continuous = bool(agents.continuous)
+        policy = agents.policy
+        # the answer to a final entry (ignored by the env): action 0, or a row of zeros
+        self.no_action = np.zeros(policy.action_shape, dtype=policy.action_dtype)
+        self.eval_table = EnvSyncTable(gamma, policy.action_shape, policy.action_dtype)   # eval: every environment's EnvSync + episode sums
         self.counts: Counter = Counter()      # unexpected entries by reason
         self.abandoned: Counter = Counter()   # training episodes abandoned by reason
         self.steps = 0                        # entries answered with a real action choice
@@ -285,7 +311,11 @@ class OnlineAgent:
             np.asarray(entry.observation, dtype=np.float64)[None], np.array([entry.reward]),
             np.array([entry.terminated]), np.array([entry.truncated]), np.array([entry.pole_length]),
             np.array([entry.episode_seed], dtype=np.uint64)))
-        return int(actions[0]), (records[0] if records else None)
+        return self._one(actions[0]), (records[0] if records else None)
+
+    def _one(self, action):
+        """One environment's action as answer() gives it: an int, or a continuous action's row."""
+        return np.array(action, dtype=np.float64) if self.continuous else int(action)
 
     def answer_step(self, step: StepArrays) -> Tuple[np.ndarray, List[EpisodeRecord]]:
         """The actions (int64 [n]) answering every entry of one message, in its order, and the
@@ -293,7 +323,7 @@ class OnlineAgent:
         the message's environments are answered at once (EnvSyncTable, one policy evaluation)."""
         if self.mode == "train":
             answers = [self.answer(entry) for entry in step.entries()]
-            return (np.array([a for a, _ in answers], dtype=np.int64),
+            return (np.array([a for a, _ in answers], dtype=self.no_action.dtype),
                     [r for _, r in answers if r is not None])
         return self._answer_eval(step)
 
@@ -309,7 +339,7 @@ class OnlineAgent:
         if kind == "start":
             if reason == RESTART:
                 self.abandon(RESTART)
-            action = int(self.agents.act(x.observation[None])[0])
+            action = self._one(self.agents.act(x.observation[None]).numpy()[0])
             self.train_episode.start(x.pole_length)
             self.steps += 1
             sync.answered(x.episode, x.step, action, done=False, synced=True)
@@ -322,16 +352,16 @@ class OnlineAgent:
             self.train_episode.add(x.reward)
             if x.done:
                 record = self.train_episode.finish(x.env_id, x.episode, x.terminated, self.training_episodes)
-                sync.answered(x.episode, x.step, 0, done=True, synced=True)
-                return 0, record
-            action = int(self.agents.act(x.observation[None])[0])
+                sync.answered(x.episode, x.step, self.no_action, done=True, synced=True)
+                return self._one(self.no_action), record
+            action = self._one(self.agents.act(x.observation[None]).numpy()[0])
             self.steps += 1
             sync.answered(x.episode, x.step, action, done=False, synced=True)
             return action, None
         # unexpected: never learn from the partial episode; keep the loop going frozen
         assert reason is not None   # classify() names the reason of every unexpected entry
         self.abandon(reason)
-        action = 0 if x.done else self.frozen.act(x.env_id, x.observation, x.episode_seed, x.step)
+        action = self._one(self.no_action) if x.done else self.frozen.act(x.env_id, x.observation, x.episode_seed, x.step)
         sync.answered(x.episode, x.step, action, done=x.done, synced=False)
         return action, None
 
@@ -360,7 +390,8 @@ class OnlineAgent:
             actions = self.frozen.act_many(x.env_id, x.observation, x.episode_seed, x.step)
             self.steps += len(actions)
         else:
-            actions = np.where(duplicate, table.last_action[rows], 0)
+            actions = np.where(duplicate.reshape((-1,) + (1,) * len(self.no_action.shape)), table.last_action[rows],
+                               self.no_action)
             if acting.any():
                 seeds = x.episode_seed
                 assert seeds is not None
@@ -385,18 +416,18 @@ class OnlineAgent:
             self.counts[reason] += 1
         if kind == "duplicate":
             assert sync.last is not None
-            return np.array([sync.last[2]]), []
+            return np.array([sync.last[2]], dtype=self.no_action.dtype), []
         if kind == "start":
             table.start_episodes(row, x.pole_length[0])
         elif kind == "next":
             table.add_rewards(row, x.reward[0])
         synced = kind in ("start", "next")
         if x.terminated[0] or x.truncated[0]:
-            sync.answered(e, t, 0, done=True, synced=synced)
-            return np.zeros(1, dtype=np.int64), (self._eval_records(x, [0], [row]) if synced else [])
+            sync.answered(e, t, self.no_action, done=True, synced=synced)
+            return self.no_action[None].copy(), (self._eval_records(x, [0], [row]) if synced else [])
         actions = self.frozen.act_many(x.env_id, x.observation, x.episode_seed, x.step)
         self.steps += 1
-        sync.answered(e, t, int(actions[0]), done=False, synced=synced)
+        sync.answered(e, t, self._one(actions[0]), done=False, synced=synced)
         return actions, []
 
     def _eval_records(self, x: StepArrays, entries, rows) -> List[EpisodeRecord]:

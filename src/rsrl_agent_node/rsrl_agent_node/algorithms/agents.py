@@ -15,10 +15,15 @@ Online interface (identical for a ROS topic loop and a local gymnasium loop):
     agents = make_agents("r_ac", obs_size, num_actions, hidden, beta=[...], gamma=0.99,
                          lr_actor=[...], lr_critic=[...], seed=[...])   # scalars broadcast to K
     a = agents.act(obs)                                   # obs [K, D] -> int64 [K]
+                                                          # (continuous: float64 [K, d], clipped)
     agents.observe(reward, next_obs, terminated, truncated)   # [K], [K, D], [K] bool, [K] bool
     agents.metrics, agents.updates                        # the last update's diagnostics, per agent
 After a done (terminated or truncated) the next act() starts a new episode for that agent (t = 0);
 next_obs at a done is the *final* observation of the episode (used to bootstrap a truncation).
+
+Continuous actions: make_agents(..., num_actions=0, action_low=[...], action_high=[...]) gives
+every algorithm a diagonal Gaussian policy (distributions.py: learnt state-independent log std,
+the update on the log-probability of the unclipped sample, the env given the clipped action).
 
 A new algorithm is a file of this package with a @register("name") class (registry.py,
 docs/adding_an_algorithm.md).
@@ -35,6 +40,7 @@ import numpy as np
 import torch
 
 from .batched_adam import BatchedAdam
+from .distributions import action_distribution
 from .policy import BatchedMLP
 from .registry import algorithm_class, canonical_algorithm, register
 from .rng import choose_actions, mixed_seeds, uniform_block
@@ -150,11 +156,6 @@ def _masked_mean(x: torch.Tensor, valid: Optional[torch.Tensor]) -> torch.Tensor
     return torch.where(valid, x, torch.zeros_like(x)).sum(dim=-1) / valid.sum(dim=-1)
 
 
-def _entropy(log_probs: torch.Tensor) -> torch.Tensor:
-    """H(pi(.|s)) = -sum_a pi log pi over the last axis."""
-    return -(log_probs.exp() * log_probs).sum(dim=-1)
-
-
 def _log_weight_range(log_w: torch.Tensor, valid: Optional[torch.Tensor]):
     if valid is not None:
         lo = torch.where(valid, log_w, torch.full_like(log_w, math.inf)).amin(dim=-1)
@@ -183,7 +184,7 @@ class BatchedAgents:
     t = _snapshot("t", "int64 [K]: step index within the current episode")
     pending = _snapshot("pending", "bool [K]: act() called, observe() due")
     last_obs = _snapshot("last_obs", "float64 [K, D]: s_t of the last act()")
-    last_action = _snapshot("last_action", "int64 [K]: a_t of the last act()")
+    last_action = _snapshot("last_action", "int64 [K] (continuous: float64 [K, d], unclipped): a_t of the last act()")
     episode_return = _snapshot("episode_return", "float64 [K]: undiscounted return so far")
     episodes_completed = _snapshot("episodes_completed", "int64 [K]")
     updates_done = _snapshot("updates_done", "int64 [K]")
@@ -201,11 +202,15 @@ class BatchedAgents:
     def __init__(self, obs_size: int, num_actions: int, hidden: int = 16, beta: ArrayLike = 0.0,
                  gamma: float = 0.99, lr_actor: ArrayLike = 1e-3, lr_critic: ArrayLike = 1e-3,
                  seed: ArrayLike = 0, num_agents: Optional[int] = None, critic_hidden: Optional[int] = None,
-                 lr_decay_episodes: float = 0.0):
+                 lr_decay_episodes: float = 0.0, action_low: Optional[Sequence[float]] = None,
+                 action_high: Optional[Sequence[float]] = None):
         K = num_agents or max(_length(beta), _length(lr_actor), _length(lr_critic), _length(seed))
         if not 0.0 < float(gamma) <= 1.0:
             raise ValueError(f"gamma must be in (0, 1], got {gamma}")
-        self.K, self.obs_size, self.num_actions, self.hidden = int(K), int(obs_size), int(num_actions), int(hidden)
+        # pi(.|s): softmax over num_actions, or a Gaussian over len(action_low) dimensions
+        self.policy = action_distribution(num_actions, action_low, action_high)
+        self.continuous = self.policy.continuous
+        self.K, self.obs_size, self.num_actions, self.hidden = int(K), int(obs_size), self.policy.num_actions, int(hidden)
         self.critic_hidden = int(hidden if critic_hidden is None else critic_hidden)
         # step sizes alpha_n = alpha / (1 + n / tau) after n training episodes (0: constant): the
         # decreasing steps of stochastic approximation, which Alg. 2's convergence argument assumes
@@ -228,7 +233,7 @@ class BatchedAgents:
         # Agent k draws its initial weights from its own generator, actor first then critic,
         # exactly as a K = 1 agent with seed_k would.
         gens = [torch.Generator().manual_seed(int(s)) for s in self.seed.tolist()]
-        self.actor = BatchedMLP(obs_size, hidden, num_actions, gens)
+        self.actor = BatchedMLP(obs_size, hidden, self.policy.out_size, gens, log_std=self.policy.log_std_init)
         self.actor_opt = BatchedAdam([self.actor.flat], self.lr_actor)
         if self.has_critic:
             self.critic = BatchedMLP(obs_size, self.critic_hidden, 1, gens)
@@ -240,7 +245,7 @@ class BatchedAgents:
         self._t = np.zeros(K, dtype=np.int64)                 # step index within the episode
         self._pending = np.zeros(K, dtype=bool)                # act() called, observe() due
         self._last_obs = np.zeros((K, obs_size))
-        self._last_action = np.zeros(K, dtype=np.int64)
+        self._last_action = np.zeros((K,) + self.policy.action_shape, dtype=self.policy.action_dtype)
         self._episode_return = np.zeros(K)
         # counters
         self._episodes_completed = np.zeros(K, dtype=np.int64)
@@ -262,6 +267,7 @@ class BatchedAgents:
         self._t_bound = int(self._t.max())                    # an upper bound of t.max()
         self._last_obs_t = torch.from_numpy(self._last_obs.reshape(self.K, 1, self.obs_size))
         self._logits: Optional[torch.Tensor] = None          # act()'s actor forward, for a per-step update
+        self._log_std = self.actor._acting_params[4].numpy()[:, 0] if self.continuous else None   # [K, d] view
 
     # ------------------------------------------------------------------ configuration
     def _check_beta(self) -> None:
@@ -286,6 +292,8 @@ class BatchedAgents:
                 "lr_actor": self.lr_actor.tolist(), "lr_critic": self.lr_critic.tolist(),
                 "seed": self.seed.tolist(), "num_agents": self.K, "variant": self.variant,
                 "lr_decay_episodes": self.lr_decay_episodes,
+                **({"action_low": self.policy.low.tolist(), "action_high": self.policy.high.tolist()}
+                   if self.continuous else {}),
                 **{name: getattr(self, name) for name in self.extra_parameters if name != "variant"}}
 
     def stop_learning(self, mask) -> None:
@@ -338,6 +346,16 @@ class BatchedAgents:
         self._last_grads = grads
         return grads
 
+    def _log_pi(self, out: torch.Tensor, actions: torch.Tensor, rows: Optional[torch.Tensor] = None):
+        """log pi(a|s; theta) and H(pi(.|s; theta)), both differentiable, from the actor's output
+        `out` [n, ..., A or d] at the taken actions [n, ...] (agents `rows`, None: all)."""
+        if not self.continuous:
+            return self.policy.log_prob_entropy(out, actions)
+        log_std = self.actor.log_std if rows is None else self.actor.log_std[rows]   # [n, 1, d]
+        if out.dim() == 2:
+            log_std = log_std.squeeze(1)
+        return self.policy.log_prob_entropy(out, actions, log_std)
+
     # ------------------------------------------------------------------ acting
     def _obs(self, obs):
         """obs [K, D] -> (numpy [K, D], torch [K, 1, D] on the same memory), checked finite."""
@@ -348,7 +366,9 @@ class BatchedAgents:
         return x, torch.from_numpy(x.reshape(self.K, 1, self.obs_size))
 
     def probs(self, obs) -> torch.Tensor:
-        """pi(.|s) [K, A] for obs [K, D]."""
+        """pi(.|s) [K, A] for obs [K, D] (a discrete policy)."""
+        if self.continuous:
+            raise TypeError("a Gaussian policy has no action probabilities: see mean_and_log_std()")
         return torch.softmax(self.actor.forward_acting(self._obs(obs)[1]), dim=-1).squeeze(1)
 
     def _next_uniforms(self) -> np.ndarray:
@@ -361,8 +381,15 @@ class BatchedAgents:
         self._rng_counter += 1
         return u
 
+    def mean_and_log_std(self, obs):
+        """A Gaussian policy's mu_theta(s) and log sigma, float64 [K, d] each, for obs [K, D]."""
+        return self.actor.forward_acting(self._obs(obs)[1]).squeeze(1).numpy(), self._log_std.copy()
+
     def act(self, obs) -> torch.Tensor:
-        """a_t ~ pi(.|s_t; theta) for every agent; obs [K, D] -> int64 [K]."""
+        """a_t ~ pi(.|s_t; theta) for every agent; obs [K, D] -> int64 [K] (continuous: the
+        action for the env, float64 [K, d] clipped to the bounds; last_action keeps the sample)."""
+        if self.continuous:
+            return self._act_continuous(obs)
         x_np, x = self._obs(obs)
         if self._train and self.updates_every_step:
             # the update at observe() needs log pi(.|s_t; theta_t): record this forward pass for it
@@ -376,6 +403,22 @@ class BatchedAgents:
         self._last_action = a
         self._pending[:] = True
         return torch.from_numpy(a)   # shares memory with last_action, as before
+
+    def _act_continuous(self, obs) -> torch.Tensor:
+        x_np, x = self._obs(obs)
+        if self._train and self.updates_every_step:
+            self._logits = self.actor(x)          # the mean, recorded for the per-step update
+            mean = self._logits.detach()
+        else:
+            mean = self.actor.forward_acting(x)
+        # one uniform per action dimension, drawn in greedy mode too (as for discrete actions)
+        u = np.stack([self._next_uniforms() for _ in range(self.policy.out_size)], axis=1)
+        a = self.policy.sample(mean.numpy().reshape(self.K, -1), self._log_std, u,
+                               greedy=self.greedy and not self._train)
+        self._last_obs, self._last_obs_t = x_np, x
+        self._last_action = a
+        self._pending[:] = True
+        return torch.from_numpy(self.policy.for_env(a))
 
     # ------------------------------------------------------------------ observing
     def observe(self, reward, next_obs, terminated, truncated) -> torch.Tensor:
@@ -464,9 +507,9 @@ class BatchedAgents:
 class _EpisodeBuffer:
     """Per-agent storage of one episode (s_t, a_t, r_t), padded to the longest; grows by doubling."""
 
-    def __init__(self, K: int, D: int, cap: int = 256):
+    def __init__(self, K: int, D: int, cap: int = 256, action_shape=(), action_dtype=np.int64):
         self.obs = np.zeros((K, cap, D))
-        self.act = np.zeros((K, cap), dtype=np.int64)
+        self.act = np.zeros((K, cap) + tuple(action_shape), dtype=action_dtype)
         self.rew = np.zeros((K, cap))
         self._k = np.arange(K)
 
@@ -494,10 +537,10 @@ class EpisodeBatch:
     """The finished episodes of n agents, padded to the longest (T steps): what an episodic update sees.
 
     rows:  int64 [n] (None when all K agents finished together); valid: bool [n, T] real steps;
-    obs [n, T, D], actions [n, T], rewards [n, T], R [n, T] the discounted reward-to-go,
-    beta [n, 1]; log_probs [n, T, A] = log pi(.|s_t; theta) and log_pi [n, T] = log pi(a_t|s_t)
-    (both differentiable in theta). The constants also as numpy arrays (valid_np, R_np, beta_np),
-    where per-step weights are cheaper to form.
+    obs [n, T, D], actions [n, T] (continuous: [n, T, d], the unclipped samples), rewards [n, T],
+    R [n, T] the discounted reward-to-go, beta [n, 1]; log_pi [n, T] = log pi(a_t|s_t) and
+    entropy [n, T] = H(pi(.|s_t)) (both differentiable in theta). The constants also as numpy
+    arrays (valid_np, R_np, beta_np), where per-step weights are cheaper to form.
     """
     rows: Optional[torch.Tensor]
     valid: torch.Tensor
@@ -506,8 +549,8 @@ class EpisodeBatch:
     rewards: torch.Tensor
     R: torch.Tensor
     beta: torch.Tensor
-    log_probs: torch.Tensor
     log_pi: torch.Tensor
+    entropy: torch.Tensor
     valid_np: np.ndarray
     R_np: np.ndarray
     beta_np: np.ndarray
@@ -535,7 +578,10 @@ class RReinforce(BatchedAgents):
             raise ValueError(f"weight_form must be one of {WEIGHT_FORMS}, got {weight_form!r}")
         self.weight_form = weight_form
         super().__init__(*args, **kwargs)
-        self.buffer = _EpisodeBuffer(self.K, self.obs_size)
+        self.buffer = self._new_buffer()
+
+    def _new_buffer(self, cap: int = 256) -> _EpisodeBuffer:
+        return _EpisodeBuffer(self.K, self.obs_size, cap, self.policy.action_shape, self.policy.action_dtype)
 
     def state_dict(self) -> Dict[str, Any]:
         sd = super().state_dict()
@@ -549,7 +595,7 @@ class RReinforce(BatchedAgents):
         super().load_state_dict(sd)
         buf = sd["buffer"]
         T = buf["obs"].shape[1]
-        self.buffer = _EpisodeBuffer(self.K, self.obs_size, cap=max(256, T))
+        self.buffer = self._new_buffer(cap=max(256, T))
         self.buffer.obs[:, :T] = np.asarray(buf["obs"])
         self.buffer.act[:, :T] = np.asarray(buf["act"])
         self.buffer.rew[:, :T] = np.asarray(buf["rew"])
@@ -574,11 +620,10 @@ class RReinforce(BatchedAgents):
         rows = None if idx.shape[0] == self.K else torch.from_numpy(idx)
         obs = torch.from_numpy(self.buffer.obs[idx, :T])
         actions = torch.from_numpy(self.buffer.act[idx, :T])
-        log_probs = torch.log_softmax(self.actor(obs, rows), dim=-1)                # log pi(.|s_t) [n, T, A]
-        log_pi = log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)            # log pi(a_t|s_t) [n, T]
+        log_pi, entropy = self._log_pi(self.actor(obs, rows), actions, rows)     # log pi(a_t|s_t), H [n, T]
         beta = self._beta_np[idx][:, None]
         return EpisodeBatch(rows, torch.from_numpy(valid), obs, actions, torch.from_numpy(rewards),
-                            torch.from_numpy(R), torch.from_numpy(beta), log_probs, log_pi, valid, R, beta)
+                            torch.from_numpy(R), torch.from_numpy(beta), log_pi, entropy, valid, R, beta)
 
     def actor_loss(self, ep: EpisodeBatch) -> torch.Tensor:
         """Alg. 1 per agent [n]: -sum_t gamma^t w(R_t) log pi(a_t|s_t), w(R) = (1/beta) e^{beta R}."""
@@ -599,7 +644,7 @@ class RReinforce(BatchedAgents):
         def compute() -> Dict[str, Any]:
             rows = slice(None) if ep.rows is None else ep.rows
             out: Dict[str, Any] = {name: loss.detach() for name, loss in losses.items()}
-            out["entropy"] = _masked_mean(_entropy(ep.log_probs.detach()), ep.valid)
+            out["entropy"] = _masked_mean(ep.entropy.detach(), ep.valid)
             lr_rows = slice(None) if ep.rows is None else ep.rows.numpy()
             out["lr_actor"] = lr_actor[lr_rows]
             out["actor_grad_norm"] = grads["actor"][rows].norm(dim=1)
@@ -671,17 +716,16 @@ class RActorCritic(BatchedAgents):
     discount_updates = True
 
     def _step_inputs(self, s1: torch.Tensor, term: np.ndarray):
-        """log pi(.|s_t) [K, A], log pi(a_t|s_t) [K], v(s_t) [K] (differentiable), v(s_{t+1}) [K] (detached)."""
+        """H(pi(.|s_t)) [K] and log pi(a_t|s_t) [K], v(s_t) [K] (differentiable), v(s_{t+1}) [K] (detached)."""
         logits = self._logits if self._logits is not None else self.actor(self._last_obs_t)   # act()'s forward
         self._logits = None
-        log_probs = torch.log_softmax(logits, dim=-1).squeeze(1)
-        log_pi = log_probs.gather(1, torch.from_numpy(self._last_action.reshape(-1, 1))).squeeze(1)
+        log_pi, entropy = self._log_pi(logits.squeeze(1), torch.from_numpy(self._last_action))
         v = self.critic(torch.cat([self._last_obs_t, s1], dim=1)).squeeze(-1)        # [K, 2]: s_t, s_{t+1}
-        return log_probs, log_pi, v[:, 0], v[:, 1].detach()
+        return entropy, log_pi, v[:, 0], v[:, 1].detach()
 
     def _learn(self, r, s1, term, done, any_done):
         beta, gamma = self._beta_np, self.gamma
-        log_probs, log_pi, v_s, v_next = self._step_inputs(s1, term)
+        entropy, log_pi, v_s, v_next = self._step_inputs(s1, term)
         # the step's constants, in numpy (cheaper than tensor ops on [K] vectors)
         v = v_s.detach().numpy()
         delta = r + gamma * np.where(term, 0.0, v_next.numpy()) - v             # TD error; Vbar(terminal) = 1
@@ -701,7 +745,7 @@ class RActorCritic(BatchedAgents):
 
         def compute() -> Dict[str, Any]:
             return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),
-                    "td_error_abs": np.abs(delta), "entropy": _entropy(log_probs.detach()),
+                    "td_error_abs": np.abs(delta), "entropy": entropy.detach(),
                     "actor_grad_norm": grads["actor"].norm(dim=1), "critic_grad_norm": grads["critic"].norm(dim=1),
                     "log_weight_min": log_weights.min(axis=0), "log_weight_max": log_weights.max(axis=0),
                     "lr_actor": lr_actor, "lr_critic": lr_critic}
@@ -738,7 +782,7 @@ class AuthorsActorCritic(RActorCritic):
 
     def _learn(self, r, s1, term, done, any_done):
         beta, gamma = self.beta, self.gamma
-        log_probs, log_pi, value, new_value = self._step_inputs(s1, term)
+        entropy, log_pi, value, new_value = self._step_inputs(s1, term)
         new_value = torch.where(torch.from_numpy(term), torch.full_like(new_value, self.terminal_value), new_value)
         reward = torch.from_numpy(r)
         risk_target = torch.exp(beta * reward + gamma * torch.log(AUTHORS_TERMINAL_FLOOR + torch.relu(new_value)))
@@ -755,7 +799,7 @@ class AuthorsActorCritic(RActorCritic):
 
         def compute() -> Dict[str, Any]:
             return {"actor_loss": actor_loss.detach(), "critic_loss": critic_loss.detach(),
-                    "td_error_abs": advantage.detach().abs(), "entropy": _entropy(log_probs.detach()),
+                    "td_error_abs": advantage.detach().abs(), "entropy": entropy.detach(),
                     "actor_grad_norm": grads["actor"].norm(dim=1), "critic_grad_norm": grads["critic"].norm(dim=1),
                     "lr_actor": lr_actor, "lr_critic": lr_critic}
 
@@ -786,6 +830,7 @@ def parameters_of(algorithm: str, variant: Optional[str] = None) -> Dict[str, An
 def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 16, *,
                 beta: ArrayLike = 0.0, gamma: float = 0.99, lr_actor: ArrayLike = 1e-3,
                 seed: ArrayLike = 0, num_agents: Optional[int] = None, lr_decay_episodes: float = 0.0,
+                action_low: Optional[Sequence[float]] = None, action_high: Optional[Sequence[float]] = None,
                 **options: Any) -> BatchedAgents:
     """K batched agents of one algorithm; per-agent arguments are scalars (broadcast) or length-K.
 
@@ -793,7 +838,8 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
     critic_hidden (algorithms with a critic), weight_form ("alg1" | "centred", r_reinforce; see
     weights.py), variant ("paper" | "authors", r_ac: Alg. 2 or the authors' released update) and
     reward_sign (+1 CartPole, -1 Acrobot; variant "authors" only), and a registered algorithm's
-    extra_parameters. A parameter the algorithm does not use is refused (a ValueError that says
+    extra_parameters. action_low / action_high (with num_actions 0): a continuous action space,
+    and a Gaussian policy (distributions.py). A parameter the algorithm does not use is refused (a ValueError that says
     why) unless it is None: a setting that would do nothing is an error, never silently ignored.
     """
     name = canonical_algorithm(algorithm)
@@ -812,4 +858,5 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
                          f"({name}'s own parameters: {', '.join(sorted(accepted)) or 'none'})")
     given = {key: value for key, value in options.items() if value is not None and key != "variant"}
     return cls(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor, seed=seed,
-               num_agents=num_agents, lr_decay_episodes=lr_decay_episodes, **given)
+               num_agents=num_agents, lr_decay_episodes=lr_decay_episodes, action_low=action_low,
+               action_high=action_high, **given)

@@ -43,7 +43,8 @@ def agents_from_state(sd: dict):
         options["variant"] = h.get("variant", "paper")
     agents = make_agents(h["algorithm"], h["obs_size"], h["num_actions"], h["hidden"], beta=h["beta"],
                          gamma=h["gamma"], lr_actor=h["lr_actor"], seed=h["seed"], num_agents=h["num_agents"],
-                         lr_decay_episodes=h.get("lr_decay_episodes", 0.0), **options)
+                         lr_decay_episodes=h.get("lr_decay_episodes", 0.0), action_low=h.get("action_low"),
+                         action_high=h.get("action_high"), **options)
     agents.load_state_dict(sd)
     return agents
 

@@ -8,6 +8,11 @@ that the exponential criterion produces (see weights.py).
 Initialisation: agent k is initialised exactly as a K = 1 agent with seed_k -- each agent draws
 from its own torch.Generator seeded with seed_k, using the nn.Linear default init
 (kaiming_uniform(a=sqrt(5)) for weights == U(-1/sqrt(fan_in), 1/sqrt(fan_in)), same bound for bias).
+
+A Gaussian policy's actor (distributions.DiagonalGaussian) is the same network, its output the
+mean, plus one more parameter block: the state-independent log standard deviation log_std [out],
+which starts at a constant (no draw, so the network's weights are those of the same seed's
+discrete-shaped net) and is learnt with the rest.
 """
 from __future__ import annotations
 
@@ -41,8 +46,10 @@ class BatchedMLP:
     agents' losses is every agent's own.
     """
 
-    def __init__(self, in_size: int, hidden: int, out_size: int, generators: Sequence[torch.Generator]):
+    def __init__(self, in_size: int, hidden: int, out_size: int, generators: Sequence[torch.Generator],
+                 log_std: Optional[float] = None):
         self.in_size, self.hidden, self.out_size = int(in_size), int(hidden), int(out_size)
+        self.has_log_std = log_std is not None
         w1, b1, w2, b2 = [], [], [], []
         for g in generators:  # one agent at a time, in layer order: identical to a K = 1 build
             a, b = _linear_init(in_size, hidden, g)
@@ -52,6 +59,8 @@ class BatchedMLP:
             w2.append(c)
             b2.append(d)
         layers = [torch.stack(t) for t in (w1, b1, w2, b2)]
+        if log_std is not None:   # a Gaussian policy's log standard deviation, one per action dimension
+            layers.append(torch.full((len(generators), out_size), float(log_std), dtype=DTYPE))
         self.shapes = [tuple(t.shape[1:]) for t in layers]
         self.flat = torch.cat([t.reshape(t.shape[0], -1) for t in layers], dim=1)
         self.num_params = self.flat.shape[1]
@@ -61,7 +70,8 @@ class BatchedMLP:
         self._acting_params = self._layers(self.flat)
 
     def unflatten(self, flat: torch.Tensor) -> List[torch.Tensor]:
-        """Views [W1, b1, W2, b2] ([n, in, h], [n, h], [n, h, out], [n, out]) of a [n, P] tensor."""
+        """Views [W1, b1, W2, b2] ([n, in, h], [n, h], [n, h, out], [n, out]) of a [n, P] tensor,
+        and log_std [n, out] after them when the net has one."""
         out, i = [], 0
         for shp in self.shapes:
             n = math.prod(shp)
@@ -70,8 +80,13 @@ class BatchedMLP:
         return out
 
     def _layers(self, flat: torch.Tensor) -> List[torch.Tensor]:
-        w1, b1, w2, b2 = self.unflatten(flat)
-        return [w1, b1.unsqueeze(1), w2, b2.unsqueeze(1)]
+        w1, b1, w2, b2, *log_std = self.unflatten(flat)
+        return [w1, b1.unsqueeze(1), w2, b2.unsqueeze(1)] + [v.unsqueeze(1) for v in log_std]
+
+    @property
+    def log_std(self) -> torch.Tensor:
+        """The Gaussian policy's log standard deviation [K, 1, out] (an autograd leaf)."""
+        return self.layers[4]
 
     def flat_grad(self, layer_grads: Sequence[torch.Tensor]) -> torch.Tensor:
         """Gradients of the four layers -> one [K, P] tensor laid out like flat."""
@@ -91,7 +106,7 @@ class BatchedMLP:
         With rows (int64 [n]) only those agents are evaluated (x then has n rows); autograd still
         reaches the full layers (zero gradient for the other agents).
         """
-        w1, b1, w2, b2 = self.layers if rows is None else [p[rows] for p in self.layers]
+        w1, b1, w2, b2 = self.layers[:4] if rows is None else [p[rows] for p in self.layers[:4]]
         squeeze = x.dim() == 2
         if squeeze:
             x = x.unsqueeze(1)
@@ -104,34 +119,42 @@ class BatchedMLP:
     @torch.no_grad()
     def forward_acting(self, x: torch.Tensor) -> torch.Tensor:
         """forward(x) for x [K, 1, D] without autograd (the acting path)."""
-        w1, b1, w2, b2 = self._acting_params
+        w1, b1, w2, b2 = self._acting_params[:4]
         h = torch.relu(torch.baddbmm(b1, x, w1))
         return torch.baddbmm(b2, h, w2)
 
     def numpy_copy(self, k: int = 0) -> NumpyMLP:
         """A frozen numpy copy of agent k's network (acting without torch's per-call overhead)."""
-        w1, b1, w2, b2 = (t[k].numpy().copy() for t in self.unflatten(self.flat.detach()))
-        return NumpyMLP(w1, b1, w2, b2)
+        w1, b1, w2, b2, *log_std = (t[k].numpy().copy() for t in self.unflatten(self.flat.detach()))
+        return NumpyMLP(w1, b1, w2, b2, log_std[0] if log_std else None)
 
 
 class NumpyMLP:
-    """One frozen MLP of a BatchedMLP in numpy: in -> h (ReLU) -> out, then softmax.
+    """One frozen MLP of a BatchedMLP in numpy: in -> h (ReLU) -> out (then softmax: probs).
 
     For acting in a lockstep loop, where one torch call per tiny op costs more than the maths.
     Its probabilities equal the torch kernels' to within a few ulps (numpy's matmul and exp
-    round differently from torch's); tests/test_frozen_policy.py checks 1e-12.
+    round differently from torch's); tests/test_frozen_policy.py checks 1e-12. A Gaussian
+    policy's net also holds log_std [out].
     """
 
-    def __init__(self, w1: np.ndarray, b1: np.ndarray, w2: np.ndarray, b2: np.ndarray):
+    def __init__(self, w1: np.ndarray, b1: np.ndarray, w2: np.ndarray, b2: np.ndarray,
+                 log_std: Optional[np.ndarray] = None):
         self.w1, self.b1, self.w2, self.b2 = w1, b1, w2, b2   # [in, h], [h], [h, out], [out]
+        self.log_std = log_std
 
-    def probs(self, x: np.ndarray) -> np.ndarray:
-        """x [n, in] -> softmax of the output [n, out]."""
+    def outputs(self, x: np.ndarray) -> np.ndarray:
+        """x [n, in] -> the network's output [n, out] (a Gaussian policy's mean)."""
         h = x @ self.w1
         h += self.b1
         np.maximum(h, 0.0, out=h)
         y = h @ self.w2
         y += self.b2
+        return y
+
+    def probs(self, x: np.ndarray) -> np.ndarray:
+        """x [n, in] -> softmax of the output [n, out]."""
+        y = self.outputs(x)
         y -= y.max(axis=-1, keepdims=True)
         np.exp(y, out=y)
         y /= y.sum(axis=-1, keepdims=True)

@@ -30,7 +30,6 @@ class RReinforceEntropy(RReinforce):
 
     def actor_loss(self, ep: EpisodeBatch) -> torch.Tensor:
         """Alg. 1's loss minus entropy_coef * sum_t gamma^t H(pi(.|s_t)), per agent [n]."""
-        entropy = -(ep.log_probs.exp() * ep.log_probs).sum(dim=-1)                # H(pi(.|s_t)) [n, T]
-        discount = gamma_powers(self.gamma, entropy.shape[1])                     # gamma^t
-        bonus = torch.where(ep.valid, discount * entropy, torch.zeros_like(entropy)).sum(dim=1)
+        discount = gamma_powers(self.gamma, ep.entropy.shape[1])                  # gamma^t
+        bonus = torch.where(ep.valid, discount * ep.entropy, torch.zeros_like(ep.entropy)).sum(dim=1)   # H(pi(.|s_t))
         return super().actor_loss(ep) - self.entropy_coef * bonus

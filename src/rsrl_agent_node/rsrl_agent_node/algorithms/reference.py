@@ -19,14 +19,22 @@ authors' released code instead, for comparison.
 
 Everything is float64; networks are in -> hidden (ReLU) -> out, initialised like nn.Linear from a
 torch.Generator seeded with `seed` (actor first, then critic), exactly as the batched core does.
+
+Actions: discrete (pi = softmax of the actor's output, num_actions of them), or continuous when
+`action_dim` > 0: pi(a|s) = N(mu(s), diag(sigma^2)) with the actor's output as the mean and a
+learnt state-independent log sigma (GaussianActor). The updates are the same formulas with that
+log pi; the batched core's action is the unclipped sample (distributions.py).
 """
 from __future__ import annotations
 
 import math
 from typing import Sequence
 
+import numpy as np
 import torch
 from torch import nn
+
+from .distributions import LOG_STD_INIT
 
 DTYPE = torch.float64
 
@@ -52,21 +60,43 @@ def reward_to_go(rewards: torch.Tensor, gamma: float) -> torch.Tensor:
     return R
 
 
+class GaussianActor(nn.Module):
+    """pi(a|s) = N(mu(s), diag(exp(log_std)^2)): mu an MLP, log_std a learnt vector (one per dimension)."""
+
+    def __init__(self, obs_size: int, hidden: int, action_dim: int, generator: torch.Generator):
+        super().__init__()
+        self.mean = make_mlp(obs_size, hidden, action_dim, generator)
+        self.log_std = nn.Parameter(torch.full((action_dim,), LOG_STD_INIT, dtype=DTYPE))
+
+    def log_prob(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        mean = self.mean(states)
+        dist = torch.distributions.Normal(mean, self.log_std.exp())
+        return dist.log_prob(actions.reshape(mean.shape)).sum(dim=-1)
+
+
 def log_pi(actor: nn.Module, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     """log pi(a_t | s_t; theta) for each row."""
+    if isinstance(actor, GaussianActor):
+        return actor.log_prob(states, actions)
     return torch.log_softmax(actor(states), dim=-1).gather(-1, actions.reshape(-1, 1)).reshape(-1)
 
 
 class _Agent:
     def __init__(self, obs_size: int, num_actions: int, hidden: int, *, beta: float, gamma: float,
-                 lr_actor: float, lr_critic: float, seed: int, critic: bool):
+                 lr_actor: float, lr_critic: float, seed: int, critic: bool, action_dim: int = 0):
         self.beta, self.gamma = float(beta), float(gamma)
         generator = torch.Generator().manual_seed(int(seed))
-        self.actor = make_mlp(obs_size, hidden, num_actions, generator)
+        self.continuous = action_dim > 0
+        self.actor = (GaussianActor(obs_size, hidden, action_dim, generator) if self.continuous
+                      else make_mlp(obs_size, hidden, num_actions, generator))
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=lr_actor)
         if critic:
             self.critic = make_mlp(obs_size, hidden, 1, generator)
             self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=lr_critic)
+
+    def _actions(self, actions) -> torch.Tensor:
+        """Taken actions as a tensor: int64 (discrete) or float64 rows of action_dim (continuous)."""
+        return torch.as_tensor(np.asarray(actions), dtype=DTYPE if self.continuous else torch.int64)
 
     @staticmethod
     def _descend(opt: torch.optim.Optimizer, loss: torch.Tensor) -> None:
@@ -79,14 +109,14 @@ class RReinforce(_Agent):
     """Alg. 1 (R-REINFORCE); beta = 0 is REINFORCE. One Adam step per finished episode."""
 
     def __init__(self, obs_size, num_actions, hidden=16, *, beta=0.0, gamma=0.99, lr_actor=1e-3,
-                 seed=0, weight_form="alg1", lr_critic=None):
+                 seed=0, weight_form="alg1", lr_critic=None, action_dim=0):
         super().__init__(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
-                         lr_critic=0.0, seed=seed, critic=False)
+                         lr_critic=0.0, seed=seed, critic=False, action_dim=action_dim)
         self.weight_form = weight_form
 
     def update(self, states: Sequence, actions: Sequence[int], rewards: Sequence[float]) -> None:
         s = torch.as_tensor(states, dtype=DTYPE)
-        a = torch.as_tensor(actions, dtype=torch.int64)
+        a = self._actions(actions)
         R = reward_to_go(torch.as_tensor(rewards, dtype=DTYPE), self.gamma)
         discount = self.gamma ** torch.arange(len(R), dtype=DTYPE)           # gamma^t
         if self.beta == 0.0:
@@ -104,15 +134,15 @@ class ReinforceBaseline(_Agent):
     """REINFORCE with a learned state-value baseline V(s) (risk-neutral), one step per episode."""
 
     def __init__(self, obs_size, num_actions, hidden=16, *, beta=0.0, gamma=0.99, lr_actor=1e-3,
-                 lr_critic=1e-3, seed=0):
+                 lr_critic=1e-3, seed=0, action_dim=0):
         if beta != 0.0:
             raise ValueError("reinforce_baseline is risk-neutral: beta must be 0")
         super().__init__(obs_size, num_actions, hidden, beta=0.0, gamma=gamma, lr_actor=lr_actor,
-                         lr_critic=lr_critic, seed=seed, critic=True)
+                         lr_critic=lr_critic, seed=seed, critic=True, action_dim=action_dim)
 
     def update(self, states, actions, rewards) -> None:
         s = torch.as_tensor(states, dtype=DTYPE)
-        a = torch.as_tensor(actions, dtype=torch.int64)
+        a = self._actions(actions)
         R = reward_to_go(torch.as_tensor(rewards, dtype=DTYPE), self.gamma)
         discount = self.gamma ** torch.arange(len(R), dtype=DTYPE)
         V = self.critic(s).reshape(-1)
@@ -130,9 +160,9 @@ class RActorCritic(_Agent):
     """
 
     def __init__(self, obs_size, num_actions, hidden=16, *, beta=0.0, gamma=0.99, lr_actor=1e-3,
-                 lr_critic=1e-3, seed=0):
+                 lr_critic=1e-3, seed=0, action_dim=0):
         super().__init__(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
-                         lr_critic=lr_critic, seed=seed, critic=True)
+                         lr_critic=lr_critic, seed=seed, critic=True, action_dim=action_dim)
 
     def Vbar(self, s: torch.Tensor) -> torch.Tensor:
         return torch.exp(self.beta * self.critic(s).reshape(-1))
@@ -141,7 +171,7 @@ class RActorCritic(_Agent):
         beta, gamma = self.beta, self.gamma
         s = torch.as_tensor(state, dtype=DTYPE).reshape(1, -1)
         s1 = torch.as_tensor(next_state, dtype=DTYPE).reshape(1, -1)
-        a = torch.as_tensor([action])
+        a = self._actions([action])
         discount = gamma ** t                                                 # gamma^t
         v_s = self.critic(s).reshape(-1)
         with torch.no_grad():
@@ -183,16 +213,16 @@ class AuthorsActorCritic(_Agent):
     TERMINAL_FLOOR = 1e-15
 
     def __init__(self, obs_size, num_actions, hidden=16, *, beta=0.0, gamma=0.99, lr_actor=1e-3,
-                 lr_critic=1e-3, seed=0, reward_sign=1.0):
+                 lr_critic=1e-3, seed=0, reward_sign=1.0, action_dim=0):
         super().__init__(obs_size, num_actions, hidden, beta=beta, gamma=gamma, lr_actor=lr_actor,
-                         lr_critic=lr_critic, seed=seed, critic=True)
+                         lr_critic=lr_critic, seed=seed, critic=True, action_dim=action_dim)
         self.reward_sign = float(reward_sign)
 
     def update(self, state, action: int, reward: float, next_state, terminated: bool, t: int) -> None:
         beta, gamma = self.beta, self.gamma
         s = torch.as_tensor(state, dtype=DTYPE).reshape(1, -1)
         s1 = torch.as_tensor(next_state, dtype=DTYPE).reshape(1, -1)
-        a = torch.as_tensor([action])
+        a = self._actions([action])
         values = self.critic(s).reshape(-1)
         new_value = self.critic(s1).reshape(-1).detach()
         if terminated:
