@@ -23,13 +23,18 @@ Measures, on this machine and at this moment (2 shared cores: compare the ratios
      and SB3 PPO's training steps/s through rsrl_gym (one process) next to PPO on
      gymnasium.make("CartPole-v1"), same seed and settings, measured one after the other;
      targets: one process >= 0.8 x ping-pong, PPO through rsrl_gym >= 0.5 x PPO on gymnasium;
+  6. MuJoCo (--mujoco runs only this part): the eval-mode loop of part 2 on InvertedPendulum-v5
+     (env node + agent node with a Gaussian policy, one process, EventsExecutor) at num_envs 1 and 8,
+     next to gymnasium's own step() rate of gymnasium.make("InvertedPendulum-v5") with random
+     actions (resets included), measured in the same run;
+     targets: num_envs 1 >= 0.5 x gymnasium's rate, num_envs 8 env-steps >= 2 x it;
   5. probes (informative, no target): the num_envs 64 loop timed by a listener of every
      EpisodeSummary (what observing costs it); the agent's eval answer to one message
      back to back and after a 0.3 / 1 ms pause (what waiting does to the code that runs next),
      and the ping-pong and the num_envs 1 loop with every CPU kept awake by a nice-19 busy loop
      (how much of a round trip is the waking of idle virtual CPUs).
 Usage: source env.sh; python bench/bench_ros_loop.py [--seconds 6] [--episodes 100] [--executors single events]
-       [--layouts processes one_process] [--no-probes] [--gym] [--json bench/out/ros_loop.json]
+       [--layouts processes one_process] [--no-probes] [--gym] [--mujoco] [--json bench/out/ros_loop.json]
 DDS stays on localhost with ROS_DOMAIN_ID from RSRL_BENCH_DOMAIN_ID, else a free domain it claims.
 """
 from __future__ import annotations
@@ -475,6 +480,87 @@ def ppo_steps(env_id: str, steps: int, **make_kwargs) -> float:
 KEY_ONE, KEY_PPO = "one_process_ratio", "ppo_ratio"
 
 
+def _env_steps_after(n: int, seconds: float, env: str) -> tuple:
+    """(env steps, seconds) of one env+agent process (eval, EventsExecutor) stopped by SIGINT
+    `seconds` after its start, the steps as its shutdown line says."""
+    import re
+    import tempfile
+    with tempfile.TemporaryFile("w+") as env_log:
+        process, _ = _start(f"/bench_diff_{n}", {"max_episode_steps": 1000, "num_envs": n, "seed": 0, "executor": "events",
+                                                "env": env},
+                            {"mode": "eval", "seed": 0, "log_every": 1000000, "executor": "events", "env": env},
+                            "one_process", env_output=env_log)
+        start = time.perf_counter()
+        try:
+            time.sleep(seconds)
+            process.send_signal(signal.SIGINT)
+            elapsed = time.perf_counter() - start
+            process.wait(30)
+        finally:
+            _stop(process)
+        env_log.seek(0)
+        found = re.search(r"rsrl_env\]: shutting down after (\d+) steps", env_log.read())
+    if found is None:
+        raise RuntimeError(f"{env} num_envs {n}: the env did not report its steps")
+    return int(found.group(1)), elapsed
+
+
+def ros_inference_by_difference(n: int, seconds: float, env: str) -> dict:
+    """The eval loop's env-steps/s, from two runs stopped `seconds` and 2 x `seconds` after their
+    start: (steps_2 - steps_1) / (t_2 - t_1), so start-up and discovery cancel. (The listener of
+    ros_inference cannot time a task whose first episodes end within milliseconds: InvertedPendulum
+    with fresh weights falls in ~5 steps, before any listener is matched.)"""
+    steps_1, t_1 = _env_steps_after(n, seconds, env)
+    steps_2, t_2 = _env_steps_after(n, 2 * seconds, env)
+    round_trips = steps_2 - steps_1
+    return {"num_envs": n, "env": env, "seconds": t_2 - t_1, "round_trips": round_trips,
+            "env_steps_per_s": round_trips * n / (t_2 - t_1), "round_trips_per_s": round_trips / (t_2 - t_1)}
+
+
+def gymnasium_steps(env_id: str, seconds: float) -> float:
+    """gymnasium.make(env_id).step() with random actions (resets included), steps/s over `seconds`."""
+    import gymnasium as gym
+    env = gym.make(env_id)
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(100):
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                env.reset()
+        steps += 100
+    rate = steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def mujoco_section(args, result) -> None:
+    """Part 6: the eval loop over topics on InvertedPendulum next to gymnasium's own step rate
+    (each measured right after the other, --repeats times; the medians count)."""
+    goals = {1: 0.5, 8: 2.0}
+    repeats = []
+    for _ in range(args.repeats):
+        reference = gymnasium_steps("InvertedPendulum-v5", args.seconds)
+        ceiling = ping_pong(1, args.round_trips, "events", "one_process", raw=True)   # any lockstep loop's
+        loops = {n: ros_inference_by_difference(n, args.seconds, "InvertedPendulum") for n in goals}
+        repeats.append({"gymnasium_steps_per_s": reference, "ping_pong_round_trips_per_s": ceiling,
+                        **{f"num_envs_{n}_env_steps_per_s": loop["env_steps_per_s"] for n, loop in loops.items()},
+                        **{f"num_envs_{n}_ratio": loop["env_steps_per_s"] / reference for n, loop in loops.items()}})
+    summary = {key: median(r[key] for r in repeats) for key in repeats[0]}
+    result["mujoco"] = {"repeats": repeats, **summary}
+    for n, goal in goals.items():
+        result["targets"].append(target(f"ros_loop: InvertedPendulum eval num_envs {n} env-steps/s (one process) vs "
+                                        "gymnasium.make('InvertedPendulum-v5').step()", summary[f"num_envs_{n}_ratio"], goal))
+        print(f"InvertedPendulum, env+agent in one process (eval, Gaussian policy), num_envs {n}: "
+              f"{summary[f'num_envs_{n}_env_steps_per_s']:.0f} env-steps/s = {summary[f'num_envs_{n}_ratio']:.2f} x "
+              f"gymnasium's step() ({summary['gymnasium_steps_per_s']:.0f} steps/s; target {goal:g}; each repeat: "
+              f"{_listed(r[f'num_envs_{n}_ratio'] for r in repeats)}; medians of {args.repeats})", flush=True)
+    print(f"  the ceiling of a lockstep loop over DDS here: an EventsExecutor ping-pong of CDR bytes in one process, "
+          f"{summary['ping_pong_round_trips_per_s']:.0f} round trips/s = "
+          f"{summary['ping_pong_round_trips_per_s'] / summary['gymnasium_steps_per_s']:.2f} x gymnasium's step()", flush=True)
+
+
 def _listed(values) -> str:
     return ", ".join(f"{v:.2f}" for v in values)
 
@@ -529,6 +615,7 @@ def main() -> int:
     parser.add_argument("--json", default=str(REPO / "bench" / "out" / "ros_loop.json"))
     parser.add_argument("--no-probes", action="store_true", help="skip the cold-start and awake-CPU probes")
     parser.add_argument("--gym", action="store_true", help="measure only part 4 (rsrl_gym and SB3 PPO over it)")
+    parser.add_argument("--mujoco", action="store_true", help="measure only part 6 (InvertedPendulum over topics)")
     parser.add_argument("--ppo-steps", type=int, default=4096, help="PPO training steps per measurement (--gym)")
     parser.add_argument("--pong", choices=EXECUTORS, help=argparse.SUPPRESS)
     parser.add_argument("--raw", action="store_true", help=argparse.SUPPRESS)
@@ -540,6 +627,9 @@ def main() -> int:
               "ping_pong": {}, "inference": {}, "targets": []}
     if args.gym:
         gym_section(args, result)
+        args.sizes, args.no_training, args.no_probes = [], True, True
+    if args.mujoco:
+        mujoco_section(args, result)
         args.sizes, args.no_training, args.no_probes = [], True, True
     goals = {1: 1.0, 8: 6.0, 64: 40.0}
     # The speed of these virtual CPUs drifts by tens of percent within minutes, so a figure and its
