@@ -105,7 +105,13 @@ class RecordedEpisode:
     truncated: bool = False
     pole_length: Optional[float] = None
     action_steps: List[int] = field(default_factory=list)  # Action.step for each action
-    actions: List[int] = field(default_factory=list)
+    actions: List[int] = field(default_factory=list)  # discrete kinds: Action.action
+    # continuous kinds: Action.action_values, one [action size] row per entry of action_steps
+    # (then ``actions`` stays empty)
+    action_values: List[List[float]] = field(default_factory=list)
+    # the physical parameters in force (EnvStep.parameter_names/values of the episode's first
+    # recorded step, else its EpisodeSummary's); empty in bags recorded before they existed
+    parameters: Dict[str, float] = field(default_factory=dict)
     summary: Optional[Dict[str, Any]] = None  # the EpisodeSummary as a dict
 
     @property
@@ -239,14 +245,37 @@ def _add_env_step(contents: BagContents, msg: Dict[str, Any], log_time: int) -> 
         ep.truncated = ep.truncated or bool(msg["truncated"][i])
         if ep.pole_length is None:
             ep.pole_length = float(msg["pole_length"][i])
+        if not ep.parameters:
+            ep.parameters = _parameter_row(msg, i, len(msg["env_id"]))
+
+
+def _parameter_row(msg: Dict[str, Any], i: int, n: int) -> Dict[str, float]:
+    """Entry i's {name: value} of a message with parameter_names and row-major parameter_values
+    [n x names] ({} when the message has none or the sizes do not fit)."""
+    names = list(msg.get("parameter_names") or [])
+    values = list(msg.get("parameter_values") or [])
+    if not names or len(values) != n * len(names):
+        return {}
+    return {str(k): float(v) for k, v in zip(names, values[i * len(names):(i + 1) * len(names)])}
 
 
 def _add_action(contents: BagContents, msg: Dict[str, Any]) -> None:
     run_id = _run_id(msg)
-    for i, env_id in enumerate(msg.get("env_id") or []):
+    env_ids = list(msg.get("env_id") or [])
+    discrete = list(msg.get("action") or [])
+    values = list(msg.get("action_values") or [])
+    size = len(values) // len(env_ids) if env_ids and not discrete else 0
+    if env_ids and not discrete and (not values or len(values) != size * len(env_ids)):
+        contents.problems.append(f"an Action with {len(env_ids)} entries and neither `action` nor "
+                                 f"whole rows of `action_values` ({len(values)} values); not read")
+        return
+    for i, env_id in enumerate(env_ids):
         ep = _episode(contents, run_id, env_id, msg["episode"][i])
         ep.action_steps.append(int(msg["step"][i]))
-        ep.actions.append(int(msg["action"][i]))
+        if discrete:
+            ep.actions.append(int(discrete[i]))
+        else:  # a continuous kind (Pendulum, the MuJoCo tasks)
+            ep.action_values.append([float(v) for v in values[i * size:(i + 1) * size]])
 
 
 def _add_summary(contents: BagContents, msg: Dict[str, Any]) -> None:
@@ -254,6 +283,8 @@ def _add_summary(contents: BagContents, msg: Dict[str, Any]) -> None:
     ep.summary = msg
     if ep.pole_length is None:
         ep.pole_length = float(msg["pole_length"])
+    if not ep.parameters:
+        ep.parameters = _parameter_row(msg, 0, 1)
 
 
 def read_bag(path: PathLike, *, strict: bool = False,
