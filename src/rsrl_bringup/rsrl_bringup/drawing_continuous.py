@@ -218,3 +218,105 @@ def log_mujoco(rec, rr, path: str, geoms: Geoms, xpos, xquat, plane_half_size: f
             half_sizes=np.tile([plane_half_size, plane_half_size, 0.002], (n, 1)),
             centers=floor_centres - [0.0, 0.0, 0.002], quaternions=_xyzw(quats[plane]),
             colors=colours[plane], fill_mode="solid"))
+
+
+# --- from a recorded observation back to the pose ---------------------------------------------
+MUJOCO_STEP_SECONDS = {"InvertedPendulum": 0.04, "InvertedDoublePendulum": 0.05, "Hopper": 0.008}
+
+
+def qpos_from_observation(kind: str, observations, steps=None) -> np.ndarray:
+    """The joint positions qpos [T, nq] of a MuJoCo task from its recorded (gymnasium v5)
+    observations [T, D], to draw the bodies where they were.
+
+    InvertedPendulum's observation starts with qpos itself (slider, hinge);
+    InvertedDoublePendulum's is (slider, sin, sin, cos, cos, ...): the hinges are atan2 of
+    them. Hopper's leaves out rootx (gymnasium's exclude_current_positions_from_observation):
+    it is integrated from the recorded x velocity (observation[5], qvel[0]) over the 0.008 s
+    steps, starting at 0 at every step 0 in ``steps`` (an episode's reset), so the x drawn is
+    an estimate: gymnasium's reset noise on rootx (up to 5 mm) is not observed, and the
+    rectangle rule drifts by millimetres over an episode that falls (qvel is clipped at +-10 m/s).
+    """
+    obs = np.asarray(observations, dtype=np.float64)
+    if kind == "InvertedPendulum":
+        return obs[:, :2].copy()
+    if kind == "InvertedDoublePendulum":
+        return np.stack([obs[:, 0], np.arctan2(obs[:, 1], obs[:, 3]), np.arctan2(obs[:, 2], obs[:, 4])], axis=1)
+    if kind == "Hopper":
+        steps = np.zeros(len(obs), dtype=np.int64) if steps is None else np.asarray(steps)
+        x = np.zeros(len(obs))
+        for i in range(1, len(obs)):
+            x[i] = 0.0 if steps[i] == 0 else x[i - 1] + obs[i, 5] * MUJOCO_STEP_SECONDS["Hopper"]
+        return np.concatenate([x[:, None], obs[:, :5]], axis=1)
+    raise ValueError(f"{kind!r} is not a MuJoCo task")
+
+
+def pendulum_extent(max_length: float) -> float:
+    """Half the side of the square the Pendulum view frames: gymnasium's 2.2 m, or more for a
+    longer rod (the caption sits just below the rod's reach)."""
+    return max(PENDULUM_BOUND, float(max_length) + 0.5)
+
+
+def _groups(geoms: Geoms) -> dict:
+    """Which geoms each entity of log_mujoco_static / log_mujoco_columns draws."""
+    kinds = geoms.types
+    return {"capsules": kinds == GEOM_CAPSULE, "boxes": kinds == GEOM_BOX,
+            "ellipsoids": (kinds == GEOM_SPHERE) | (kinds == GEOM_ELLIPSOID),
+            "cylinders": kinds == GEOM_CYLINDER}
+
+
+def log_mujoco_static(rec, rr, path: str, geoms: Geoms, floor_centre=(0.0, 0.0), floor_half_size: float = 1.5) -> None:
+    """For a replay (many poses, log_mujoco_columns): z up, what never changes of every geom
+    (sizes, colours) and the floor planes as one static thin box around ``floor_centre``."""
+    log_mujoco_scene(rec, rr, path)
+    colours = np.clip(np.round(geoms.rgba * 255), 0, 255).astype(np.uint8)
+    g = _groups(geoms)
+    if g["capsules"].any():
+        m = g["capsules"]
+        rec.log(f"{path}/capsules", rr.Capsules3D.from_fields(
+            lengths=2.0 * geoms.sizes[m, 1], radii=geoms.sizes[m, 0], colors=colours[m], fill_mode="solid"),
+            static=True)
+    if g["boxes"].any():
+        m = g["boxes"]
+        rec.log(f"{path}/boxes", rr.Boxes3D.from_fields(half_sizes=geoms.sizes[m], colors=colours[m],
+                                                        fill_mode="solid"), static=True)
+    if g["ellipsoids"].any():
+        m = g["ellipsoids"]
+        half = np.where((geoms.types[m] == GEOM_SPHERE)[:, None], geoms.sizes[m, :1], geoms.sizes[m])
+        rec.log(f"{path}/ellipsoids", rr.Ellipsoids3D.from_fields(half_sizes=half, colors=colours[m],
+                                                                  fill_mode="solid"), static=True)
+    if g["cylinders"].any():
+        m = g["cylinders"]
+        rec.log(f"{path}/cylinders", rr.Cylinders3D.from_fields(
+            lengths=2 * geoms.sizes[m, 1], radii=geoms.sizes[m, 0], colors=colours[m], fill_mode="solid"),
+            static=True)
+    plane = geoms.types == GEOM_PLANE
+    if plane.any():
+        n = int(plane.sum())
+        centres = np.tile([float(floor_centre[0]), float(floor_centre[1]), -0.002], (n, 1))
+        rec.log(f"{path}/planes", rr.Boxes3D(half_sizes=np.tile([floor_half_size, floor_half_size, 0.002], (n, 1)),
+                                             centers=centres, colors=colours[plane], fill_mode="solid"),
+                static=True)
+
+
+def log_mujoco_columns(rec, rr, path: str, geoms: Geoms, xpos, xquat, indexes) -> None:
+    """Every moving geom at R recorded poses at once (``xpos`` [R, B, 3], ``xquat`` [R, B, 4],
+    ``indexes`` the R rows' rr.TimeColumns): one send per entity, G instances per row, the
+    sizes and colours from log_mujoco_static."""
+    xpos, xquat = np.asarray(xpos, dtype=np.float64), np.asarray(xquat, dtype=np.float64)
+    rows = len(xpos)
+    poses = [geom_poses(geoms, p, q) for p, q in zip(xpos, xquat)]
+    centres = np.stack([c for c, _ in poses]) if poses else np.zeros((0, len(geoms.types), 3))
+    quats = np.stack([q for _, q in poses]) if poses else np.zeros((0, len(geoms.types), 4))
+    for name, m in _groups(geoms).items():
+        n = int(m.sum())
+        if not n:
+            continue
+        c, q = centres[:, m].reshape(-1, 3), quats[:, m].reshape(-1, 4)
+        if name == "capsules":
+            axis = quat_to_matrix(q)[..., :, 2]
+            half = np.tile(geoms.sizes[m, 1], rows)
+            columns = rr.Capsules3D.columns(translations=c - axis * half[:, None], quaternions=_xyzw(q))
+        else:
+            archetype = {"boxes": rr.Boxes3D, "ellipsoids": rr.Ellipsoids3D, "cylinders": rr.Cylinders3D}[name]
+            columns = archetype.columns(centers=c, quaternions=_xyzw(q))
+        rec.send_columns(f"{path}/{name}", indexes=indexes, columns=columns.partition([n] * rows))

@@ -164,18 +164,19 @@ def _write_recording(out: Path, bag: Path, args: argparse.Namespace, selection: 
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{bag.stem}")
     rec.save(str(out))
     rec.send_recording_name(f"rsrl replay {bag.name}")
-    rows_by_env = {e: step_rows([t for t in drawn if t.env_id == e]) for e in selection.env_ids}
-    for e in rows_by_env:
-        log_static_scene(rec, rr, e, kind)
+    parameter = (table.parameter, table.unit)
+    rows_by_env = {e: step_rows([t for t in drawn if t.env_id == e], parameter) for e in selection.env_ids}
+    for e, rows in rows_by_env.items():
+        log_static_scene(rec, rr, e, kind, rows)
     with_reward = any(rewards_vary(rows) for rows in rows_by_env.values())
     state = ("pole_angle", "pole angle [deg]")
     for rows in rows_by_env.values():
         log_system(rec, rr, rows)
         log_plots(rec, rr, rows, selection.have_actions, with_reward)
         state = state_signal(rows)[:2]
-    return_entities = log_returns(rec, rr, curve, with_frames=not selection.indexed)
+    return_entities = log_returns(rec, rr, curve, with_frames=not selection.indexed, parameter=parameter)
     # the charts take matplotlib (~2 s); --episode is for looking at one episode quickly
-    risk_entities = log_risk(rec, rr, contents, table, risk_text, trained_length(curve),
+    risk_entities = log_risk(rec, rr, contents, table, risk_text, trained_length(curve, table.parameter),
                              charts=not args.episode)
     metrics_tab, metrics_note = replay_metrics.replay(rec, rr, rrb, bag, table.algorithm,
                                                       None if selection.indexed else selection.frame_times())
@@ -184,9 +185,9 @@ def _write_recording(out: Path, bag: Path, args: argparse.Namespace, selection: 
                                      media_type=rr.MediaType.MARKDOWN), static=True)
     have = {"system": bool(drawn), "plots": bool(drawn), "actions": selection.have_actions,
             "reward": with_reward, "state": state, "returns": return_entities, "risk": risk_entities,
-            "curve_name": curve_name(curve), "risk_tab": getattr(args, "risk_tab", "table"), "metrics": metrics_tab}
+            "curve_name": curve_name(curve, parameter), "parameter": table.label, "risk_tab": getattr(args, "risk_tab", "table"), "metrics": metrics_tab}
     max_length = max([t.pole_length for t in drawn if not math.isnan(t.pole_length)],
-                     default=drawing.ACROBOT_LINK_LENGTH_2 if kind == "Acrobot" else 0.5)
+                     default=drawing.ACROBOT_LINK_LENGTH_2 if kind in ("Acrobot", "Pendulum") else 0.5)
     rec.send_blueprint(blueprint(rrb, selection.env_ids, kind or "CartPole", max_length, have,
                                  timeline="bag_time" if selection.indexed else "frame"))
     rec.flush()
@@ -202,12 +203,15 @@ def _print_summary(selection: Selection, table: RiskTable, return_entities: List
     print(f"replayed {len(selection.tracks)} episode(s), {steps} steps in {selection.n_frames} frames"
           f"{'' if selection.have_actions or not drawn else ' (no actions recorded)'}; "
           f"{len(return_entities)} return series; risk table: "
-          + (f"{len(table.rows)} pole length(s) from the "
+          + (f"{len(table.rows)} " + ("pole length(s)" if table.parameter == "pole_length"
+                                        else f"{table.label} value(s)") + " from the "
              + ("evaluator's RiskReport" if table.source == "report" else "replayed eval episodes")
              if table.rows else "no eval episodes"))
-    for length, (key, ret) in sorted(worst.items()):
+    for value, (key, ret) in sorted(worst.items()):
         where = f"frame {first_frames[key]}" if key in first_frames else "not drawn"
-        print(f"  worst counted eval episode at {length:g} m: episode {key[2]}"
+        at = (f"{value:g} {table.unit}".rstrip() if table.parameter == "pole_length"
+              else f"{table.parameter} = {value:g} {table.unit}".rstrip())
+        print(f"  worst counted eval episode at {at}: episode {key[2]}"
               f"{f' (env {key[1]})' if key[1] else ''}, return {ret:g} ({where})")
 
 

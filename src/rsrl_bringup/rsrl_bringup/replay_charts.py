@@ -40,10 +40,12 @@ def _png(fig) -> bytes:
 
 
 def risk_chart_png(rows: Sequence[dict], alphas: Sequence[float], title: str,
-                   trained_at: Optional[float] = None) -> bytes:
-    """Mean and CVaR_a (RiskRow dicts: pole_length, mean, cvar[i] per alpha) vs pole length."""
+                   trained_at: Optional[float] = None, values: Optional[Sequence[float]] = None,
+                   label: Optional[str] = None, unit: str = "m") -> bytes:
+    """Mean and CVaR_a (RiskRow dicts: pole_length, mean, cvar[i] per alpha) vs pole length,
+    or vs ``values`` (the rows' values of the swept parameter, axis ``label`` in ``unit``)."""
     plt = _pyplot()
-    lengths = [r["pole_length"] for r in rows]
+    lengths = list(values) if values is not None else [r["pole_length"] for r in rows]
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
     ax.plot(lengths, [r["mean"] for r in rows], "o-", color=MEAN_COLOUR, label="mean")
     for i, a in enumerate(alphas):
@@ -51,13 +53,14 @@ def risk_chart_png(rows: Sequence[dict], alphas: Sequence[float], title: str,
                 label=f"CVaR$_{{{a:g}}}$ (mean of the worst {a:.0%})")
     if trained_at is not None and not math.isnan(trained_at):
         ax.axvline(trained_at, color="grey", linestyle=":", linewidth=1)
-        ax.annotate(f"trained at {trained_at:g} m", (trained_at, 0.02), xycoords=("data", "axes fraction"),
+        ax.annotate(f"trained at {trained_at:g} {unit}".rstrip(), (trained_at, 0.02), xycoords=("data", "axes fraction"),
                     xytext=(3, 0), textcoords="offset points", color="grey", fontsize=8)
     ax.set_xticks(lengths)
     ax.set_xticklabels([f"{v:g}" for v in lengths])
-    ax.set_xlabel("pole half length [m] (evaluation, frozen policy)")
+    ax.set_xlabel(f"{label or 'pole half length [m]'} (evaluation, frozen policy)")
     ax.set_ylabel("return")
-    ax.set_ylim(bottom=0)
+    if min([r["mean"] for r in rows] + [c for r in rows for c in r["cvar"]], default=0.0) >= 0:
+        ax.set_ylim(bottom=0)  # returns that can be negative (Pendulum's) keep their range
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8, framealpha=0.8)
     ax.set_title(title, fontsize=10)
@@ -67,7 +70,7 @@ def risk_chart_png(rows: Sequence[dict], alphas: Sequence[float], title: str,
 
 def distribution_png(returns_by_length: Dict[float, List[float]], alpha: float,
                      cvar_by_length: Dict[float, float], var_by_length: Dict[float, float],
-                     title: str) -> bytes:
+                     title: str, label: str = "pole half length [m]", unit: str = "m") -> bytes:
     """The return histogram of each pole length side by side (one column per length, on a
     shared return axis, like a violin plot), the alpha-tail red and CVaR_alpha marked."""
     plt = _pyplot()
@@ -97,13 +100,13 @@ def distribution_png(returns_by_length: Dict[float, List[float]], alpha: float,
                         textcoords="offset points", ha="right", va="bottom", fontsize=8,
                         color=TAIL_COLOURS[0])
         ax.axhline(float(values.mean()), color=MEAN_COLOUR, linewidth=1, linestyle="--")
-        ax.set_xlabel(f"{length:g} m\n(n={len(values)})", fontsize=9)
+        ax.set_xlabel(f"{length:g}{' ' + unit if unit else ''}\n(n={len(values)})", fontsize=9)
         ax.set_xticks([])
         for side in ("top", "right"):
             ax.spines[side].set_visible(False)
     axes[0, 0].set_ylabel("return")
     fig.suptitle(f"{title}\nred: episodes below VaR$_{{{alpha:g}}}$ (the worst {alpha:.0%}, "
                  f"ties at VaR in blue); red line CVaR$_{{{alpha:g}}}$ (value at right); dashed blue: the mean", fontsize=9)
-    fig.supxlabel("pole half length [m]; bars: number of episodes", fontsize=9)
+    fig.supxlabel(f"{label}; bars: number of episodes", fontsize=9)
     fig.tight_layout()
     return _png(fig)

@@ -110,13 +110,17 @@ def read_episodes_indexed(path: Path, episodes: Sequence[int], env_ids: Optional
                 if schema.name == schemas.ENV_STEP:
                     d = int(msg["observation_size"])
                     msg["observation"] = [v for i in keep for v in msg["observation"][i * d:(i + 1) * d]]
+                    msg["parameter_values"] = _rows(msg.get("parameter_values"), len(msg["env_id"]), keep)
                     for name in ("env_id", "episode", "step", "reward", "terminated", "truncated",
                                  "pole_length"):
                         msg[name] = [msg[name][i] for i in keep]
                     bag_reader._add_env_step(contents, msg, message.log_time)
                 else:
-                    for name in ("env_id", "episode", "step", "action"):
+                    msg["action_values"] = _rows(msg.get("action_values"), len(msg["env_id"]), keep)
+                    for name in ("env_id", "episode", "step"):
                         msg[name] = [msg[name][i] for i in keep]
+                    if msg.get("action"):
+                        msg["action"] = [msg["action"][i] for i in keep]
                     bag_reader._add_action(contents, msg)
     except (McapError, OSError, ValueError, KeyError):
         return None
@@ -125,6 +129,15 @@ def read_episodes_indexed(path: Path, episodes: Sequence[int], env_ids: Optional
         if not ep.steps or min(ep.steps) != 0 or len(set(ep.steps)) != int(ep.summary["length"]) + 1:
             return None
     return contents
+
+
+def _rows(values, n: int, keep: Sequence[int]) -> list:
+    """The rows ``keep`` of a row-major [n x k] array given flat (empty stays empty)."""
+    values = list(values or [])
+    if not values or not n or len(values) % n:
+        return values if not values else []
+    k = len(values) // n
+    return [v for i in keep for v in values[i * k:(i + 1) * k]]
 
 
 @dataclass
@@ -140,16 +153,33 @@ class EpisodeTrack:
     observations: np.ndarray  # float64 [T, D]
     rewards: np.ndarray  # float64 [T]
     log_times_ns: np.ndarray  # int64 [T]
-    actions: np.ndarray  # float64 [T], NaN where no (applied) action was recorded
+    # float64 [T] (discrete kinds: the action index) or [T, A] (continuous kinds:
+    # Action.action_values), NaN where no (applied) action was recorded
+    actions: np.ndarray
     finished: bool
     episode_return: float
     end_time_ns: int = 0  # log time of the last recorded step (else the summary's stamp)
     frames: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     run_id: int = 0  # the env node's run (rsrl_common.run_id); episode counters restart per run
+    parameters: Dict[str, float] = field(default_factory=dict)  # EnvStep.parameter_names/values
 
     @property
     def key(self) -> Tuple[int, int, int]:
         return self.run_id, self.env_id, self.episode
+
+    def value(self, parameter: str) -> float:
+        """The episode's value of a physical parameter (NaN when the bag does not say)."""
+        if parameter in self.parameters:
+            return float(self.parameters[parameter])
+        return self.pole_length if parameter == "pole_length" else math.nan
+
+
+def action_size(kind: str) -> int:
+    """Action.action_values per entry of a continuous kind; 0 for discrete kinds."""
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
+    spec = ALL_ENV_SPECS.get(kind)
+    return spec.action_size if spec is not None and spec.continuous_actions else 0
 
 
 def episode_track(ep) -> EpisodeTrack:
@@ -169,14 +199,22 @@ def episode_track(ep) -> EpisodeTrack:
     obs = np.array([ep.observations[i] for i in order], dtype=np.float64).reshape(len(order), dim)
     rewards = np.array([ep.rewards[i] for i in order], dtype=np.float64)
     times = np.array([ep.step_log_times_ns[i] for i in order], dtype=np.int64)
-    applied: Dict[int, int] = {}
-    for s, a in zip(ep.action_steps, ep.actions):
-        applied.setdefault(int(s), int(a))
-    last = int(steps[-1]) if len(steps) else -1
-    actions = np.array([applied.get(int(s), math.nan) if not (ep.finished and s == last)
-                        else math.nan for s in steps], dtype=np.float64)
     summary = ep.summary or {}
     kind = ep.env_kind or {4: "CartPole", 6: "Acrobot"}.get(dim, "")
+    last = int(steps[-1]) if len(steps) else -1
+    size = max([len(a) for a in ep.action_values] or [action_size(kind)])
+    applied: Dict[int, object] = {}
+    if ep.action_values:  # continuous: a row of action_values per step
+        for s, a in zip(ep.action_steps, ep.action_values):
+            applied.setdefault(int(s), a if len(a) == size else [math.nan] * size)
+    else:
+        for s, a in zip(ep.action_steps, ep.actions):
+            applied.setdefault(int(s), int(a))
+    missing = [math.nan] * size if size else math.nan
+    actions = np.array([applied.get(int(s), missing) if not (ep.finished and s == last)
+                        else missing for s in steps], dtype=np.float64)
+    if size:
+        actions = actions.reshape(len(steps), size)
     length = ep.pole_length if ep.pole_length is not None else summary.get("pole_length", math.nan)
     ret = float(summary["episode_return"]) if "episode_return" in summary else float(rewards.sum())
     stamp = summary.get("header", {}).get("stamp", {})
@@ -185,7 +223,7 @@ def episode_track(ep) -> EpisodeTrack:
         env_id=ep.env_id, episode=ep.episode, kind=kind, pole_length=float(length),
         mode=str(summary.get("mode", "")), steps=steps, observations=obs, rewards=rewards,
         log_times_ns=times, actions=actions, finished=ep.finished or bool(summary) and not len(steps),
-        episode_return=ret, end_time_ns=end, run_id=ep.run_id)
+        episode_return=ret, end_time_ns=end, run_id=ep.run_id, parameters=dict(ep.parameters or {}))
 
 
 def select_episodes(contents, episodes: Optional[Sequence[int]], env_ids: Optional[Sequence[int]],
@@ -249,7 +287,7 @@ class Selection:
     indexed: bool  # read through the MCAP index: the unselected episodes are summaries only
     tracks: List[EpisodeTrack]  # the selected episodes
     drawn: List[EpisodeTrack]  # those of them with steps in the bag
-    kind: str  # "CartPole", "Acrobot", or "" when nothing is drawn
+    kind: str  # EnvStep.header.frame_id ("CartPole", "Pendulum", "Hopper", ...), "" when nothing is drawn
     n_frames: int
 
     @property
@@ -284,8 +322,12 @@ def select(bag: Path, episodes: Optional[Sequence[int]], env_ids: Optional[Seque
         raise ReplayError(f"the selection mixes environments {kinds}; pick one with --env-id")
     kind = kinds[0] if kinds else ""
     if drawn and not kind:
-        raise ReplayError("cannot tell the environment (EnvStep.header.frame_id is neither "
-                          "CartPole nor Acrobot and the observation size is unknown)")
+        raise ReplayError("cannot tell the environment (EnvStep.header.frame_id names no kind "
+                          "and the observation size is neither CartPole's 4 nor Acrobot's 6)")
+    from .replay_rerun import DRAWN_KINDS
+    if kind and kind not in DRAWN_KINDS:
+        raise ReplayError(f"cannot draw environment kind {kind!r} (EnvStep.header.frame_id); "
+                          f"the replay draws {', '.join(DRAWN_KINDS)}")
     return Selection(contents=contents, indexed=indexed, tracks=tracks, drawn=drawn, kind=kind,
                      n_frames=assign_frames(drawn))
 
@@ -304,7 +346,9 @@ def learning_curve(selection: Selection) -> List[EpisodeTrack]:
     return curve
 
 
-def trained_length(curve: Sequence[EpisodeTrack]) -> float:
-    """The pole length of the training episodes, NaN unless they all share one."""
-    train_lengths = {round(t.pole_length, 6) for t in curve if t.mode == "train"}
-    return train_lengths.pop() if len(train_lengths) == 1 else math.nan
+def trained_length(curve: Sequence[EpisodeTrack], parameter: str = "pole_length") -> float:
+    """The value of ``parameter`` (the pole length) in the training episodes, NaN unless they
+    all share one."""
+    values = {round(t.value(parameter), 6) for t in curve if t.mode == "train"}
+    values = {v for v in values if not math.isnan(v)}
+    return values.pop() if len(values) == 1 else math.nan
