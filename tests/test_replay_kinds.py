@@ -184,3 +184,36 @@ def test_mujoco_bodies_are_where_mujoco_puts_them(tmp_path, kind, parameter, val
     blueprint_views = set(rrd.blueprint_values("ViewBlueprint:class_identifier"))
     assert "3D" in blueprint_views
 
+
+def test_live_view_draws_pendulum_and_names_the_swept_mass(tmp_path):
+    """`rsrl watch` (its LiveView, no DDS): a Pendulum step is drawn right way up, the caption
+    and the learning curve name the swept parameter once the evaluator's report says which."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    from rsrl_bringup.watch import LiveView
+
+    rec = rr.RecordingStream("rsrl_watch_kinds_test")
+    rec.save(str(tmp_path / "live.rrd"))
+    view = LiveView(rec, rr, rrb)
+    report = {"algorithm": "scripted", "beta": 0.0, "alphas": [0.1], "parameter_name": "m",
+              "parameter_unit": "kg", "rows": [dict(risk_summary([-200.0, -250.0], (0.1,)).as_risk_row(math.nan),
+                                                    parameter_value=0.8, counted_env_id=[0, 0],
+                                                    counted_episode=[0, 1])]}
+    view.risk_report(report)
+    theta = 0.3
+    view.offer_step({"frame_id": "Pendulum", "env_id": [0], "episode": [2], "step": [4], "observation_size": 3,
+                     "observation": [math.cos(theta), math.sin(theta), 0.0], "reward": [-1.0],
+                     "pole_length": [1.0], "parameter_names": ["m", "l", "g"],
+                     "parameter_values": [0.8, 1.0, 10.0]}, now_ns=1_000_000_000)
+    assert view.draw()
+    view.episode({"mode": "eval", "pole_length": 1.0, "episode": 2, "episode_return": -210.0,
+                  "parameter_names": ["m", "l", "g"], "parameter_values": [0.8, 1.0, 10.0]}, 2_000_000_000)
+    rec.flush()
+    rec.disconnect()
+    rrd = Rrd(tmp_path / "live.rrd")
+    (pivot, tip), = rrd.rows("/system/env_0/rod")[0]["LineStrips2D:strips"]
+    assert tip == pytest.approx([-math.sin(theta), -math.cos(theta)], abs=1e-6)
+    assert rrd.rows("/system/env_0/caption")[0]["Points2D:labels"] == ["episode 2 · step 4 · m 0.800 kg · live"]
+    assert rrd.rows("/returns/eval/m_0.800")[0]["Scalars:scalars"] == [-210.0]
+    assert "| m [kg] |" in rrd.static_value("/risk/table", "TextDocument:text")

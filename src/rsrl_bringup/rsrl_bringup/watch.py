@@ -62,6 +62,8 @@ class LiveView:
         self.curve_entities: List[str] = []
         self.max_length = 0.5
         self.reports = 0
+        self.parameter = ""  # the swept parameter (the latest RiskReport's), "" until one came
+        self.unit = ""
 
     # --- input (cheap: called from the subscription callbacks)
     def offer_step(self, fields: dict, now_ns: int) -> None:
@@ -86,16 +88,22 @@ class LiveView:
         kind = msg["frame_id"] or {4: "CartPole", 6: "Acrobot"}.get(int(msg["observation_size"]), "")
         env_ids = [int(e) for e in msg["env_id"]]
         lengths = [float(v) for v in msg["pole_length"]]
+        finite = [v for v in lengths if not math.isnan(v)]
         if kind != self.kind or sorted(set(env_ids) | set(self.env_ids)) != self.env_ids \
-                or max(lengths, default=0.0) > self.max_length:
-            self.kind = kind or "CartPole"
+                or max(finite, default=0.0) > self.max_length:
+            self.kind = kind if kind in replay_rerun.DRAWN_KINDS else "CartPole"
             self.env_ids = sorted(set(env_ids) | set(self.env_ids))
-            self.max_length = max([self.max_length] + lengths)
+            self.max_length = max([self.max_length] + finite)
             for e in self.env_ids:
                 replay_rerun.log_static_scene(self.rec, rr, e, self.kind)
             self.send_layout()
         d = int(msg["observation_size"])
         obs = np.asarray(msg["observation"], dtype=np.float64).reshape(len(env_ids), d)
+        names = list(msg.get("parameter_names") or [])
+        values = list(msg.get("parameter_values") or [])
+        table = (np.asarray(values, np.float64).reshape(len(env_ids), len(names))
+                 if names and len(values) == len(names) * len(env_ids) else None)
+        parameter = self._parameter(names, lengths)
         for i, e in enumerate(env_ids):
             step, episode = int(msg["step"][i]), int(msg["episode"][i])
             self.returns_so_far[e] = (0.0 if step == 0 else self.returns_so_far.get(e, 0.0)) \
@@ -109,17 +117,35 @@ class LiveView:
                 observations=obs[i:i + 1], rewards=np.array([float(msg["reward"][i])]),
                 returns_so_far=np.array([self.returns_so_far[e]]), actions=np.array([math.nan]),
                 pole_lengths=np.array([lengths[i]]),
-                captions=[f"episode {episode} · step {step} · "
-                          f"{'half length' if self.kind == 'CartPole' else 'link 1'} {lengths[i]:.3f} m"
-                          f" · live"])
-            self._log_state(rows)
+                captions=[f"episode {episode} · step {step} · " + replay_rerun.parameter_caption(
+                    self.kind, parameter, self._value(parameter[0], names, table, i, lengths[i])) + " · live"])
+            self._log_state(rows, now_ns)
         self.drawn += 1
         return True
 
-    def _log_state(self, rows: replay_rerun.StepRows) -> None:
+    def _parameter(self, names: List[str], lengths: List[float]) -> tuple:
+        """(name, unit) the caption names: the latest RiskReport's parameter, else the pole
+        length if the env has one, else the kind's first parameter (EnvStep.parameter_names)."""
+        if self.parameter:
+            return self.parameter, self.unit
+        if any(not math.isnan(v) for v in lengths) or not names:
+            return replay_risk.POLE_LENGTH, "m"
+        return names[0], replay_risk.parameter_unit(self.kind, names[0])
+
+    @staticmethod
+    def _value(name: str, names: List[str], table, i: int, length: float) -> float:
+        if table is not None and name in names:
+            return float(table[i, names.index(name)])
+        return length if name == replay_risk.POLE_LENGTH else math.nan
+
+    def _log_state(self, rows: replay_rerun.StepRows, now_ns: int = 0) -> None:
         rr, rec = self.rr, self.rec
         root = f"/system/env_{rows.env_id}"
-        if rows.kind == "CartPole":
+        if rows.kind not in ("CartPole", "Acrobot"):  # Pendulum, MuJoCo: the replay's drawing
+            replay_rerun.log_system(rec, rr, rows, times=[
+                rr.TimeColumn("wall_time", timestamp=np.array([now_ns], dtype="datetime64[ns]")),
+                rr.TimeColumn("episode", sequence=rows.episodes), rr.TimeColumn("step", sequence=rows.steps)])
+        elif rows.kind == "CartPole":
             x, theta = drawing.cartpole_state(rows.observations)
             centre, pivot, tip = drawing.cartpole_points(x, theta, rows.pole_lengths)
             half = drawing.CART_WIDTH / 2 - drawing.CART_HEIGHT / 2
@@ -132,7 +158,8 @@ class LiveView:
             base, elbow, tip = drawing.acrobot_points(t1, t2, rows.pole_lengths)
             rec.log(f"{root}/links", rr.LineStrips2D(drawing.to_view(np.stack([base, elbow, tip], axis=1))))
             rec.log(f"{root}/joints", rr.Points2D(drawing.to_view(np.concatenate([base, elbow]))))
-        rec.log(f"{root}/caption", rr.Points2D([replay_rerun.caption_position(rows.kind)], labels=rows.captions))
+        if rows.kind in ("CartPole", "Acrobot"):
+            rec.log(f"{root}/caption", rr.Points2D([replay_rerun.caption_position(rows.kind)], labels=rows.captions))
         leaf, _, values = replay_rerun.state_signal(rows)
         rec.log(f"/plots/env_{rows.env_id}/{leaf}", rr.Scalars(float(values[0])))
         rec.log(f"/plots/env_{rows.env_id}/return", rr.Scalars(float(rows.returns_so_far[0])))
@@ -140,12 +167,18 @@ class LiveView:
     def episode(self, fields: dict, now_ns: int) -> None:
         """One learning-curve point per finished episode (series per mode and pole length)."""
         mode = str(fields["mode"]) or "unknown"
-        length = round(float(fields["pole_length"]), 3)
-        entity = f"/returns/{mode}/l_{length:.3f}"
+        names = list(fields.get("parameter_names") or [])
+        values = list(fields.get("parameter_values") or [])
+        name, unit = self._parameter(names, [float(fields.get("pole_length", math.nan))])
+        value = (float(values[names.index(name)]) if name in names and len(values) == len(names)
+                 else float(fields.get("pole_length", math.nan)))
+        (leaf, legend), = replay_rerun.length_groups([value], (name, unit)).values()
+        length = round(value, 3) if not math.isnan(value) else 0.5
+        entity = f"/returns/{mode}/{leaf}"
         if entity not in self.curve_entities:
             self.curve_entities.append(entity)
             self.rec.log(entity, self.rr.SeriesPoints(
-                names=[f"{mode} l = {length:.3f} m"], markers=["circle" if mode == "eval" else "diamond"],
+                names=[f"{mode} {legend}"], markers=["circle" if mode == "eval" else "diamond"],
                 marker_sizes=[2.5], colors=[replay_rerun.length_colour((length - 0.2) / 0.6) if mode == "eval"
                                             else replay_rerun.TRAIN_COLOUR]), static=True)
             self.send_layout()
@@ -160,6 +193,7 @@ class LiveView:
         from rsrl_eval_node.bag_reader import BagContents
 
         table = replay_risk.risk_table(BagContents(path="live", risk_reports=[fields]))
+        self.parameter, self.unit = table.parameter, table.unit
         table.check = f"live: report {self.reports} received from the evaluator"
         self.rec.log("/risk/table", self.rr.TextDocument(
             replay_risk.risk_markdown(table, {}, {}, live=True), media_type=self.rr.MediaType.MARKDOWN), static=True)
@@ -170,15 +204,10 @@ class LiveView:
         rrb = self.rrb
         if not self.env_ids:
             return
-        (x0, x1), y = (drawing.cartpole_extent(self.max_length) if self.kind == "CartPole"
-                       else drawing.acrobot_extent(self.max_length))
-        leaf, state_name = ("pole_angle", "pole angle [deg] (falls at +-12)") if self.kind == "CartPole" \
-            else ("tip_height", "tip height [m] (goal 1 m)")
+        leaf, state_name = replay_rerun.STATE_SIGNALS.get(self.kind, replay_rerun.STATE_SIGNALS["CartPole"])
         recent = [rrb.VisibleTimeRange("wall_time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-20.0),
                                        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.5))]
-        left = [rrb.Spatial2DView(name=f"{self.kind} env {e} (live)", origin=f"/system/env_{e}",
-                                  visual_bounds=rrb.VisualBounds2D(x_range=[x0, x1],
-                                                                   y_range=list(drawing.view_range(y))))
+        left = [replay_layout.system_view(rrb, self.kind, e, self.max_length, " (live)")
                 for e in self.env_ids[:replay_layout.MAX_SYSTEM_VIEWS]]
         left.append(rrb.Horizontal(
             rrb.TimeSeriesView(name=state_name, origin="/plots", time_ranges=recent,
@@ -249,7 +278,9 @@ def make_node(view: LiveView, max_rate: float):
                                   "episode": list(msg.episode), "step": list(msg.step),
                                   "observation_size": msg.observation_size,
                                   "observation": msg.observation.tolist(),
-                                  "reward": msg.reward.tolist(), "pole_length": msg.pole_length.tolist()},
+                                  "reward": msg.reward.tolist(), "pole_length": msg.pole_length.tolist(),
+                                  "parameter_names": list(msg.parameter_names),
+                                  "parameter_values": msg.parameter_values.tolist()},
                                  time.time_ns())
 
         def on_episode(self, msg):
