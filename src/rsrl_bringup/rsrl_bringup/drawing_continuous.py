@@ -265,30 +265,17 @@ def _groups(geoms: Geoms) -> dict:
 
 
 def log_mujoco_static(rec, rr, path: str, geoms: Geoms, floor_centre=(0.0, 0.0), floor_half_size: float = 1.5) -> None:
-    """For a replay (many poses, log_mujoco_columns): z up, what never changes of every geom
-    (sizes, colours) and the floor planes as one static thin box around ``floor_centre``."""
+    """For a replay (many poses, log_mujoco_columns): z up, the fill mode of the moving geoms
+    and the floor planes as one static thin box around ``floor_centre``. The sizes and colours
+    go with every pose (log_mujoco_columns): logged static, they would draw every geom at the
+    origin before the first recorded step."""
     log_mujoco_scene(rec, rr, path)
+    archetypes = {"capsules": rr.Capsules3D, "boxes": rr.Boxes3D, "ellipsoids": rr.Ellipsoids3D,
+                  "cylinders": rr.Cylinders3D}
+    for name, m in _groups(geoms).items():
+        if m.any():
+            rec.log(f"{path}/{name}", archetypes[name].from_fields(fill_mode="solid"), static=True)
     colours = np.clip(np.round(geoms.rgba * 255), 0, 255).astype(np.uint8)
-    g = _groups(geoms)
-    if g["capsules"].any():
-        m = g["capsules"]
-        rec.log(f"{path}/capsules", rr.Capsules3D.from_fields(
-            lengths=2.0 * geoms.sizes[m, 1], radii=geoms.sizes[m, 0], colors=colours[m], fill_mode="solid"),
-            static=True)
-    if g["boxes"].any():
-        m = g["boxes"]
-        rec.log(f"{path}/boxes", rr.Boxes3D.from_fields(half_sizes=geoms.sizes[m], colors=colours[m],
-                                                        fill_mode="solid"), static=True)
-    if g["ellipsoids"].any():
-        m = g["ellipsoids"]
-        half = np.where((geoms.types[m] == GEOM_SPHERE)[:, None], geoms.sizes[m, :1], geoms.sizes[m])
-        rec.log(f"{path}/ellipsoids", rr.Ellipsoids3D.from_fields(half_sizes=half, colors=colours[m],
-                                                                  fill_mode="solid"), static=True)
-    if g["cylinders"].any():
-        m = g["cylinders"]
-        rec.log(f"{path}/cylinders", rr.Cylinders3D.from_fields(
-            lengths=2 * geoms.sizes[m, 1], radii=geoms.sizes[m, 0], colors=colours[m], fill_mode="solid"),
-            static=True)
     plane = geoms.types == GEOM_PLANE
     if plane.any():
         n = int(plane.sum())
@@ -300,8 +287,8 @@ def log_mujoco_static(rec, rr, path: str, geoms: Geoms, floor_centre=(0.0, 0.0),
 
 def log_mujoco_columns(rec, rr, path: str, geoms: Geoms, xpos, xquat, indexes) -> None:
     """Every moving geom at R recorded poses at once (``xpos`` [R, B, 3], ``xquat`` [R, B, 4],
-    ``indexes`` the R rows' rr.TimeColumns): one send per entity, G instances per row, the
-    sizes and colours from log_mujoco_static."""
+    ``indexes`` the R rows' rr.TimeColumns): one send per entity, G instances per row with
+    their sizes and colours (the fill mode: log_mujoco_static)."""
     xpos, xquat = np.asarray(xpos, dtype=np.float64), np.asarray(xquat, dtype=np.float64)
     rows = len(xpos)
     poses = [geom_poses(geoms, p, q) for p, q in zip(xpos, xquat)]
@@ -312,11 +299,19 @@ def log_mujoco_columns(rec, rr, path: str, geoms: Geoms, xpos, xquat, indexes) -
         if not n:
             continue
         c, q = centres[:, m].reshape(-1, 3), quats[:, m].reshape(-1, 4)
+        sizes = np.tile(geoms.sizes[m], (rows, 1))
+        colours = np.tile(np.clip(np.round(geoms.rgba[m] * 255), 0, 255).astype(np.uint8), (rows, 1))
         if name == "capsules":
             axis = quat_to_matrix(q)[..., :, 2]
-            half = np.tile(geoms.sizes[m, 1], rows)
-            columns = rr.Capsules3D.columns(translations=c - axis * half[:, None], quaternions=_xyzw(q))
+            columns = rr.Capsules3D.columns(translations=c - axis * sizes[:, 1:2], quaternions=_xyzw(q),
+                                            lengths=2.0 * sizes[:, 1], radii=sizes[:, 0], colors=colours)
+        elif name == "boxes":
+            columns = rr.Boxes3D.columns(centers=c, quaternions=_xyzw(q), half_sizes=sizes, colors=colours)
+        elif name == "ellipsoids":
+            sphere = np.tile(geoms.types[m] == GEOM_SPHERE, rows)[:, None]
+            columns = rr.Ellipsoids3D.columns(centers=c, quaternions=_xyzw(q), colors=colours,
+                                              half_sizes=np.where(sphere, sizes[:, :1], sizes))
         else:
-            archetype = {"boxes": rr.Boxes3D, "ellipsoids": rr.Ellipsoids3D, "cylinders": rr.Cylinders3D}[name]
-            columns = archetype.columns(centers=c, quaternions=_xyzw(q))
+            columns = rr.Cylinders3D.columns(centers=c, quaternions=_xyzw(q), lengths=2 * sizes[:, 1],
+                                             radii=sizes[:, 0], colors=colours)
         rec.send_columns(f"{path}/{name}", indexes=indexes, columns=columns.partition([n] * rows))

@@ -199,10 +199,10 @@ def log_system(rec, rr, rows: StepRows, times: Optional[list] = None) -> None:
     if rows.kind in MUJOCO_KINDS:
         xpos, xquat = mujoco_poses(rows.kind, rows.observations, rows.steps)
         dc.log_mujoco_columns(rec, rr, root, mujoco_geoms(rows.kind), xpos, xquat, times)
-        # the caption: under the pendulums' rail, above Hopper's torso (it walks away)
-        spot = np.tile([0.0, 0.0, -0.35], (len(rows.steps), 1))
-        if rows.kind == "Hopper":
-            spot = np.stack([xpos[:, 1, 0], np.zeros(len(xpos)), np.full(len(xpos), 2.0)], axis=1)
+        # the caption: above the bodies' reach (a floor would hide it below), over the cart's
+        # or Hopper's torso's x (they move)
+        top = {"InvertedPendulum": 0.9, "InvertedDoublePendulum": 1.5, "Hopper": 1.9}[rows.kind]
+        spot = np.stack([xpos[:, 1, 0], np.zeros(len(xpos)), np.full(len(xpos), top)], axis=1)
         rec.send_columns(f"{root}/caption", indexes=times,
                          columns=rr.Points3D.columns(positions=spot, labels=rows.captions))
         return
