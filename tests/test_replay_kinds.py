@@ -216,4 +216,5 @@ def test_live_view_draws_pendulum_and_names_the_swept_mass(tmp_path):
     assert tip == pytest.approx([-math.sin(theta), -math.cos(theta)], abs=1e-6)
     assert rrd.rows("/system/env_0/caption")[0]["Points2D:labels"] == ["episode 2 · step 4 · m 0.800 kg · live"]
     assert rrd.rows("/returns/eval/m_0.800")[0]["Scalars:scalars"] == [-210.0]
+    assert view._colour_fraction("m", 0.8) == pytest.approx(0.5 + math.log2(0.8) / 2)
     assert "| m [kg] |" in rrd.static_value("/risk/table", "TextDocument:text")

@@ -173,19 +173,33 @@ class LiveView:
         value = (float(values[names.index(name)]) if name in names and len(values) == len(names)
                  else float(fields.get("pole_length", math.nan)))
         (leaf, legend), = replay_rerun.length_groups([value], (name, unit)).values()
-        length = round(value, 3) if not math.isnan(value) else 0.5
         entity = f"/returns/{mode}/{leaf}"
         if entity not in self.curve_entities:
             self.curve_entities.append(entity)
             self.rec.log(entity, self.rr.SeriesPoints(
                 names=[f"{mode} {legend}"], markers=["circle" if mode == "eval" else "diamond"],
-                marker_sizes=[2.5], colors=[replay_rerun.length_colour((length - 0.2) / 0.6) if mode == "eval"
-                                            else replay_rerun.TRAIN_COLOUR]), static=True)
+                marker_sizes=[2.5], colors=[replay_rerun.length_colour(self._colour_fraction(name, value))
+                                            if mode == "eval" else replay_rerun.TRAIN_COLOUR]), static=True)
             self.send_layout()
         self.rec.reset_time()  # no step timeline left over from the last drawing
         self.rec.set_time("wall_time", timestamp=np.datetime64(now_ns, "ns"))
         self.rec.set_time("episode", sequence=int(fields["episode"]))
         self.rec.log(entity, self.rr.Scalars(float(fields["episode_return"])))
+
+    def _colour_fraction(self, name: str, value: float) -> float:
+        """Where a value sits on the colour ramp: the pole length from 0.2 m (blue) to 0.8 m
+        (red), as before; another parameter from half (blue) to twice (red) its nominal value."""
+        if math.isnan(value):
+            return 0.5
+        if name == replay_risk.POLE_LENGTH:
+            return (value - 0.2) / 0.6
+        from rsrl_common.env_spec import ALL_ENV_SPECS
+
+        spec = ALL_ENV_SPECS.get(self.kind)
+        nominal = spec.nominal_parameters().get(name) if spec is not None else None
+        if not nominal or value <= 0:
+            return 0.5
+        return 0.5 + math.log2(value / nominal) / 2
 
     def risk_report(self, fields: dict) -> None:
         """The evaluator's latest RiskReport as the risk table."""
@@ -199,6 +213,12 @@ class LiveView:
             replay_risk.risk_markdown(table, {}, {}, live=True), media_type=self.rr.MediaType.MARKDOWN), static=True)
         if self.reports == 1:
             self.send_layout()
+
+    def _curve_name(self) -> str:
+        if not self.parameter or self.parameter == replay_risk.POLE_LENGTH:
+            return "return per episode: train ◆ grey, eval ● blue 0.2 m → red 0.8 m"
+        return (f"return per episode: train ◆ grey, eval ● by {self.parameter}, blue half → red twice "
+                "its nominal value")
 
     def send_layout(self) -> None:
         rrb = self.rrb
@@ -219,7 +239,7 @@ class LiveView:
         right = []
         if self.curve_entities:
             right.append(rrb.TimeSeriesView(
-                name="return per episode: train ◆ grey, eval ● blue 0.2 m → red 0.8 m", origin="/returns",
+                name=self._curve_name(), origin="/returns",
                 contents=list(self.curve_entities),
                 time_ranges=[rrb.VisibleTimeRange(t, start=rrb.TimeRangeBoundary.infinite(),
                                                   end=rrb.TimeRangeBoundary.infinite())
