@@ -102,22 +102,41 @@ def test_mujoco_task_equals_gymnasium(kind, steps, max_steps):
     assert counts["terminated"] > 0, counts
 
 
+CLASSIC_SETUPS = [   # what the env node can run CartPole/Acrobot with, besides the other parameters
+    {},
+    {"seed_every_episode": True},   # the env node's seeding
+    {"seed_every_episode": True, "length_convention": "paper", "pole_length": 0.7},
+    {"seed_every_episode": True, "length_range": (0.3, 0.9)},   # pole_length_range
+]
+
+
 @pytest.mark.parametrize("kind", ENV_KINDS)
 @pytest.mark.parametrize("num_envs", [1, 3])
-def test_classic_kinds_through_make_env_are_vector_env_bit_for_bit(kind, num_envs):
-    """CartPole/Acrobot keep vector_env's numbers (and so gymnasium's) with every parameter nominal."""
-    ours = make_env(kind, num_envs, 60, seed=2)
-    reference = make_vector_env(kind, num_envs, 60, seed=2)
+@pytest.mark.parametrize("setup", CLASSIC_SETUPS, ids=["plain", "episode_seeds", "paper_0.7", "randomised"])
+def test_classic_kinds_through_make_env_are_vector_env_bit_for_bit(kind, num_envs, setup):
+    """CartPole/Acrobot keep vector_env's numbers (and so gymnasium's) with every other parameter
+    nominal, whatever pole_length, its convention, its randomisation and the seeding (the env node
+    ran vector_env before it ran make_env)."""
+    setup = dict(setup)
+    length = setup.pop("pole_length", None)
+    parameters = {} if length is None else {"pole_length": length}
+    ours = make_env(kind, num_envs, 60, seed=2, parameters=parameters, **setup)
+    reference = make_vector_env(kind, num_envs, 60, pole_length=length, seed=2, **setup)
     np.testing.assert_array_equal(ours.reset(), reference.reset())
     rng = np.random.default_rng(1)
-    for _ in range(1500):
+    for t in range(1500):
         actions = rng.integers(0, ours.num_actions, size=num_envs)
         for a, b in zip(ours.step(actions), reference.step(actions)):
             np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(ours.state, reference.state)
         done = ours.episode_steps >= 60
         if done.any():
-            np.testing.assert_array_equal(ours.reset(mask=done), reference.reset(mask=done))
+            seed = 5 if t == 700 else None   # once: a seeded reset (the env node's Reset service)
+            np.testing.assert_array_equal(ours.reset(seed=seed, mask=done), reference.reset(seed=seed, mask=done))
+            np.testing.assert_array_equal(ours.pole_length, reference.pole_length)
+            np.testing.assert_array_equal(ours.parameter_values()["pole_length"], reference.pole_length)
+            if setup.get("seed_every_episode"):
+                np.testing.assert_array_equal(ours.episode_seed, reference.episode_seed)
 
 
 def test_cartpole_masses_force_gravity_equal_gymnasium_with_the_same_attributes():

@@ -105,7 +105,7 @@ class ClassicControlEnv(VectorEnv):
     """
 
     def __init__(self, kind="CartPole", num_envs=1, max_episode_steps=None, seed=None,
-                 parameters=None, length_convention="consistent", length_range=None):
+                 parameters=None, length_convention="consistent", length_range=None, seed_every_episode=False):
         if kind not in CLASSIC_KINDS:
             raise ValueError(f"{kind!r} is not a classic-control kind; expected one of {list(CLASSIC_KINDS)}")
         spec = ALL_ENV_SPECS[kind]
@@ -115,7 +115,8 @@ class ClassicControlEnv(VectorEnv):
             if reason is not None:
                 raise ValueError(reason)
         super().__init__(kind, num_envs, spec.max_episode_steps if max_episode_steps is None else max_episode_steps,
-                         parameters.pop("pole_length", None), length_convention, seed, length_range)
+                         parameters.pop("pole_length", None), length_convention, seed, length_range,
+                         seed_every_episode)
         self.spec = spec
         self._table = ParameterTable(spec, [n for n in spec.parameter_names if n != "pole_length"], self.num_envs)
         for name, value in parameters.items():
@@ -372,14 +373,12 @@ def make_env(kind="CartPole", num_envs=1, max_episode_steps=None, seed=None, par
     MuJoCo tasks 1000). parameters: {name: value} in force from the start (spec.parameters).
     length_convention, length_range: CartPole/Acrobot only (see vector_env).
     seed_every_episode: each episode seeded from its environment's seed stream (module docstring),
-    as the env node runs; then ``seed`` is the streams' seed. Pendulum and MuJoCo tasks only: the
-    env node runs CartPole/Acrobot through ``vector_env.make_vector_env(..., seed_every_episode=True)``.
+    as the env node runs every kind; then ``seed`` is the streams' seed.
     """
     spec = _spec(kind)
     if kind in CLASSIC_KINDS:
-        if seed_every_episode:
-            raise ValueError("seed_every_episode for CartPole/Acrobot: use vector_env.make_vector_env")
-        return ClassicControlEnv(kind, num_envs, max_episode_steps, seed, parameters, length_convention, length_range)
+        return ClassicControlEnv(kind, num_envs, max_episode_steps, seed, parameters, length_convention,
+                                 length_range, seed_every_episode)
     if length_range is not None:
         raise ValueError(f"length_range (pole length randomisation) applies to {list(CLASSIC_KINDS)} only")
     if length_convention not in LENGTH_CONVENTIONS:
