@@ -218,6 +218,122 @@ def test_pole_length_parameter_refused_or_applied_at_next_episode(tmp_path):
     assert all(m.pole_length[0] in (0.5, 1.0) for m in steps.values())  # 0.7 was overtaken
 
 
+def _describe(client_node, target, name):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(client_node, target)
+    assert client.wait_for_services(timeout_sec=20)
+    future = client.describe_parameters([name])
+    wait_for(future.done, 10, f"describe {name}")
+    return future.result().descriptors[0]
+
+
+def _replay_episode(kind, steps, episode, parameters, choose):
+    """Compare one episode of the node's messages with the core's (make_env, the same physical
+    parameters, gymnasium's reset(seed=the episode's seed), the same actions)."""
+    from rsrl_env_node.env_kinds import make_env
+
+    first = steps[(episode, 0)]
+    core = make_env(kind, 1, int(first.step[0]) + 10_000, parameters=parameters)
+    obs = core.reset(seed=int(first.episode_seed[0]))
+    step = 0
+    while (episode, step + 1) in steps:
+        np.testing.assert_array_equal(np.asarray(steps[(episode, step)].observation), obs[0].astype(np.float64))
+        obs, reward, terminated, _ = core.step(np.array([choose(episode, step)]))
+        step += 1
+        nxt = steps[(episode, step)]
+        assert (nxt.reward[0], nxt.terminated[0]) == (reward[0], terminated[0]), (episode, step)
+    np.testing.assert_array_equal(np.asarray(steps[(episode, step)].observation), obs[0].astype(np.float64))
+    return step
+
+
+def test_cartpole_masspole_set_mid_run_is_stamped_and_applied_from_the_next_episode(tmp_path):
+    """`ros2 param set /rsrl_env masspole 0.3` mid-episode: declared with unit and range, a bad
+    value refused with the reason and the old one kept, a good one (and masscart as an INTEGER)
+    in force from the next episode on: in every step message's parameter_values and in the
+    physics (the core with the same parameters gives the same numbers)."""
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
+    spec = ALL_ENV_SPECS["CartPole"]
+
+    def script(episode, step):   # pushes three steps each way
+        return (episode + step // 3) % 2
+
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
+        "-p", "max_episode_steps:=40", "-p", "seed:=4"])
+    try:
+        with spinning_node("masspole_client") as node:
+            agent = ScriptedAgent(node, choose=script)
+            wait_for(lambda: agent.unique_steps().get((1, 2)), 30, "episode 1 running", process=env_proc)
+            agent.paused.set()   # hold the env mid-episode while the parameters change
+            descriptor = _describe(node, "/rsrl_env", "masspole")
+            assert "kg" in descriptor.description and "next reset" in descriptor.description
+            assert (descriptor.floating_point_range[0].from_value,
+                    descriptor.floating_point_range[0].to_value) == spec.parameter("masspole").valid_range == (0.01, 1.0)
+            for bad, why in [(5.0, "range"), (0.0, "range"), (-0.1, "range"), (float("nan"), ""),
+                             (float("inf"), ""), ("heavy", "type"), (True, "type")]:
+                result = _set(node, "/rsrl_env", "masspole", bad)
+                assert not result.successful and result.reason, bad
+                assert why in result.reason.lower(), (bad, result.reason)
+                assert _get(node, "/rsrl_env", "masspole") == 0.1
+            assert _set(node, "/rsrl_env", "masspole", 0.3).successful
+            result = _set(node, "/rsrl_env", "masscart", 2)   # an INTEGER, as `ros2 param set` sends
+            assert result.successful, result.reason
+            assert (_get(node, "/rsrl_env", "masspole"), _get(node, "/rsrl_env", "masscart")) == (0.3, 2.0)
+            assert _get(node, "/rsrl_env", "pole_length") == 0.5   # the others untouched
+            held = max(agent.unique_steps())
+            agent.paused.clear()
+            agent.send(*held, script(*held))
+            wait_for(lambda: agent.unique_steps().get((held[0] + 2, 0)), 30, "two more episodes",
+                     process=env_proc)
+    finally:
+        env_proc.interrupt()
+    assert "masspole 0.3 kg from each environment's next episode on" in env_proc.output
+    steps = agent.unique_steps()
+    assert all(list(m.parameter_names) == list(spec.parameter_names) for m in steps.values())
+    nominal = spec.nominal_parameters()
+    changed = {**nominal, "masspole": 0.3, "masscart": 2.0}
+    for (episode, step), msg in steps.items():
+        expected = changed if episode > held[0] else nominal   # never mid-episode
+        assert list(msg.parameter_values) == list(expected.values()), (episode, step)
+        assert list(msg.pole_length) == [0.5]
+    # the episode running during the change ran nominal physics to its end, the next one the new
+    assert _replay_episode("CartPole", steps, held[0], {}, script) >= held[1]
+    assert _replay_episode("CartPole", steps, held[0] + 1, {"masspole": 0.3, "masscart": 2.0}, script) > 5
+
+
+def test_acrobot_link_parameters_at_start_up_are_in_force_and_stamped(tmp_path):
+    """-p link_mass_2:=2 (an INTEGER) -p link_length_2:=1.5: the Acrobot node runs them from its
+    first episode, logs them, and stamps every step message with them."""
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
+    spec = ALL_ENV_SPECS["Acrobot"]
+
+    def script(episode, step):   # swing: torque -1 / +1, four steps each
+        return 2 * ((step // 4) % 2)
+
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
+        "-p", "env:=Acrobot", "-p", "max_episode_steps:=15", "-p", "seed:=6",
+        "-p", "link_mass_2:=2", "-p", "link_length_2:=1.5"])
+    try:
+        with spinning_node("acrobot_agent") as node:
+            agent = ScriptedAgent(node, choose=script)
+            wait_for(lambda: agent.unique_steps().get((1, 0)), 30, "episode 1", process=env_proc)
+            assert _get(node, "/rsrl_env", "link_mass_2") == 2.0
+            assert not _set(node, "/rsrl_env", "link_mass_1", 11.0).successful   # range [0.1, 10] kg
+            assert _get(node, "/rsrl_env", "link_mass_1") == 1.0
+    finally:
+        env_proc.interrupt()
+    assert "pole_length 1 m (consistent), link_length_2 1.5 m, link_mass_2 2 kg" in env_proc.output
+    steps = agent.unique_steps()
+    parameters = {**spec.nominal_parameters(), "link_length_2": 1.5, "link_mass_2": 2.0}
+    for msg in steps.values():
+        assert list(msg.parameter_names) == list(spec.parameter_names)
+        assert list(msg.parameter_values) == list(parameters.values())
+        assert list(msg.pole_length) == [1.0]
+    assert _replay_episode("Acrobot", steps, 0, {"link_length_2": 1.5, "link_mass_2": 2.0}, script) == 15
+
+
 def test_reset_service_with_seed_restarts_the_same_initial_state(tmp_path):
     from rsrl_env_node.vector_env import make_vector_env
     from rsrl_msgs.srv import Reset
@@ -296,6 +412,8 @@ def test_ctrl_c_shuts_down_cleanly(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["-p", "env:=MountainCar"], "parameter env must be one of"),
     (["-p", "env:=InvertedPendulum", "-p", "pole_mass:=-1.0"], "parameter pole_mass must be within [0.5, 50]"),
+    (["-p", "masspole:=5.0"], "parameter masspole must be within [0.01, 1"),
+    (["-p", "env:=Acrobot", "-p", "link_length_2:=0.0"], "parameter link_length_2 must be within [0.2, 3"),
 ])
 def test_bad_startup_parameter_exits_with_a_reason(tmp_path, args, message):
     env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=args)

@@ -1,10 +1,13 @@
 """env_node: CartPole, Acrobot, Pendulum or a MuJoCo task over topics (a thin rclpy adapter).
 
-CartPole and Acrobot run on vector_env (discrete actions, `pole_length`, as they always have);
-Pendulum, InvertedPendulum, InvertedDoublePendulum and Hopper on env_kinds.make_env (continuous
-actions in Action.action_values; every physical parameter of the kind's EnvSpec is a node
-parameter, applied at each environment's next reset; EnvStep.parameter_names/values carry the
-values in force).
+Every kind runs on env_kinds.make_env: CartPole and Acrobot (discrete actions; vector_env's
+physics, bit for bit what the node always ran at nominal parameters), Pendulum,
+InvertedPendulum, InvertedDoublePendulum and Hopper (continuous actions in Action.action_values).
+Every physical parameter of the kind's EnvSpec is a node parameter, applied at each environment's
+next reset; EnvStep.parameter_names/values carry the values in force. CartPole/Acrobot's
+`pole_length` keeps its own rules (length_convention, pole_length_range randomisation); the
+others (CartPole masspole, masscart, force_mag, gravity; Acrobot link_length_2, link_mass_1,
+link_mass_2) go the way of Pendulum's and the MuJoCo tasks'.
 
 Publishes `env/step` (rsrl_msgs/EnvStep) after every reset and step, and the state as
 sensor_msgs/JointState on `joint_states` (joint_states.py; `publish_joint_states:=false` turns it
@@ -51,7 +54,6 @@ from rsrl_env_node.vector_env import (
     DEFAULT_MAX_EPISODE_STEPS,
     LENGTH_CONVENTIONS,
     check_pole_length,
-    make_vector_env,
     pole_length_range,
 )
 from rsrl_msgs.msg import Action, EnvStep
@@ -73,18 +75,14 @@ class EnvNode(Node):
     def __init__(self, **kwargs):
         super().__init__("rsrl_env", **kwargs)
         self._declare_parameters()
-        if self.classic:   # bit for bit what the node always ran
-            self.env = make_vector_env(
-                self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps,
-                pole_length=self.get_parameter("pole_length").value,
-                length_convention=self.get_parameter("length_convention").value,
-                seed=self.seed, length_range=self._length_range(self.get_parameter("pole_length_range").value),
-                seed_every_episode=True)
-        else:
-            self.env = make_env(
-                self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps, seed=self.seed,
-                parameters={name: self.get_parameter(name).value for name in self.spec.parameter_names},
-                seed_every_episode=True)
+        # CartPole/Acrobot: at nominal parameters bit for bit what the node always ran (vector_env)
+        classic = {"length_convention": self.get_parameter("length_convention").value,
+                   "length_range": self._length_range(self.get_parameter("pole_length_range").value)
+                   } if self.classic else {}
+        self.env = make_env(
+            self.kind, num_envs=self.num_envs, max_episode_steps=self.max_episode_steps, seed=self.seed,
+            parameters={name: self.get_parameter(name).value for name in self.spec.parameter_names},
+            seed_every_episode=True, **classic)
         n = self.num_envs
         self.action_size = self.spec.action_size
         # Episode counters restart at 0 with every start of the node: the run id tells runs apart.
@@ -113,7 +111,7 @@ class EnvNode(Node):
         self.step_fields = {"header.frame_id": self.kind, "env_id": np.arange(n),
                             "observation_size": self.env.observation_size, "run_id": self.run_id,
                             "run_started.sec": self.run_started.sec, "run_started.nanosec": self.run_started.nanosec,
-                            "parameter_names": ["pole_length"] if self.classic else list(self.spec.parameter_names)}
+                            "parameter_names": list(self.spec.parameter_names)}
         self.step_publisher = self.create_publisher(EnvStep, ENV_STEP, STREAM_PUBLISH_QOS)
         expect_one_publisher(self, ENV_STEP)  # a second env node in this namespace: say so
         self.create_subscription(Action, ACTION, self.on_action, STREAM_QOS, raw=True)
@@ -129,12 +127,13 @@ class EnvNode(Node):
         self.publish_step(new_state=True)
         self.timer = None
         self._start_timer()
-        if self.classic:
-            physics = (f"pole_length {self.env.pole_length[0]:g} m "
-                       f"({self.get_parameter('length_convention').value})")
-        else:
-            physics = ", ".join(f"{p.name} {self.get_parameter(p.name).value:g}"
-                                + (f" {p.unit}" if p.unit else "") for p in self.spec.parameters)
+        # CartPole/Acrobot: the line they always logged, plus the parameters away from nominal
+        shown = [p for p in self.physical_parameters
+                 if not self.classic or self.get_parameter(p.name).value != p.nominal]
+        physics = ", ".join(
+            ([f"pole_length {self.env.pole_length[0]:g} m ({self.get_parameter('length_convention').value})"]
+             if self.classic else [])
+            + [f"{p.name} {self.get_parameter(p.name).value:g}" + (f" {p.unit}" if p.unit else "") for p in shown])
         self.get_logger().info(
             f"{self.kind} x{n}, {self.mode}, {physics}, max_episode_steps "
             f"{self.max_episode_steps}, seed {self.seed}; run id {run_id_text(self.run_id)}; "
@@ -150,25 +149,25 @@ class EnvNode(Node):
             read_only=True, choices=ALL_ENV_KINDS), check=check_choice(ALL_ENV_KINDS))
         self.spec = spec = ALL_ENV_SPECS[self.kind]
         self.classic = self.kind in CLASSIC_KINDS
-        doubles = ["rate_hz", "resend_period"]
+        # Every physical parameter of the spec, the one way; CartPole/Acrobot's pole_length has its own
+        self.physical_parameters = tuple(p for p in spec.parameters
+                                         if not (self.classic and p.name == "pole_length"))
+        doubles = ["rate_hz", "resend_period", *spec.parameter_names]
         if self.classic:
             self._declare_pole_length(spec)
-            doubles.append("pole_length")
-        else:
-            self._declare_physical_parameters(spec)
-            doubles.extend(spec.parameter_names)
+        self._declare_physical_parameters(self.physical_parameters)
         self._declare_common_parameters(spec)
         accept_integers_for_doubles(self, doubles, double_array_names=["pole_length_range"] if self.classic else [])
-        validators = {p.name: (lambda v, p=p: parameter_reason(p, v)) for p in spec.parameters
-                      if not self.classic}
+        validators = {p.name: (lambda v, p=p: parameter_reason(p, v)) for p in self.physical_parameters}
         if self.classic:
             validators.update({"pole_length": self._check_pole_length_change,
                                "pole_length_range": self._check_length_range})   # rate_hz, resend_period: their ranges
         validate_changes(self, validators=validators, on_changed=self.on_parameters_set)
 
-    def _declare_physical_parameters(self, spec):
-        """Pendulum and the MuJoCo tasks: one double parameter per physical parameter of the spec."""
-        for p in spec.parameters:
+    def _declare_physical_parameters(self, parameters):
+        """One double parameter per physical parameter of the spec (all of them but CartPole's and
+        Acrobot's pole_length, declared by _declare_pole_length)."""
+        for p in parameters:
             declare(self, p.name, float(p.nominal), describe(
                 p.summary() + " Changeable at any time; the values in force are stamped on every step "
                 "message (EnvStep.parameter_names / parameter_values).",
@@ -263,7 +262,7 @@ class EnvNode(Node):
                 self.get_logger().info(f"pole_length_range {list(p.value)} from the next episode on")
             elif p.name in ("rate_hz", "resend_period"):
                 self._start_timer()
-            elif not self.classic and p.name in self.spec.parameter_names:
+            elif p.name in self.spec.parameter_names:   # every other physical parameter
                 self.env.set_parameter(p.name, float(p.value))
                 unit = self.spec.parameter(p.name).unit
                 self.get_logger().info(f"{p.name} {float(p.value):g}{' ' + unit if unit else ''} "
@@ -311,14 +310,11 @@ class EnvNode(Node):
 
     def _note_parameters(self):
         """After a reset: the pole length and physical parameters in force, for the step messages."""
-        if self.classic:
-            self.pole_length = self.env.pole_length
-            self.parameter_values = self.pole_length
-            return
         values = self.env.parameter_values()
         table = np.stack([values[name] for name in self.spec.parameter_names], axis=1)   # [n, P]
         self.parameter_values = table.reshape(-1)
-        self.pole_length = values["l"] if self.kind == "Pendulum" else np.full(self.num_envs, np.nan)
+        length = "pole_length" if self.classic else "l" if self.kind == "Pendulum" else None
+        self.pole_length = values[length] if length else np.full(self.num_envs, np.nan)
 
     def publish_joint_states(self, stamp):
         fields = self.joint_fields
