@@ -98,6 +98,17 @@ def fuzz_parameters(node, target: str, names: list[str], accept, count: int, see
     return accepted, refused
 
 
+def list_parameters(node, target: str) -> set[str]:
+    """The names of every parameter `target` (fully qualified node name) has declared."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(node, target)
+    assert client.wait_for_services(timeout_sec=30), f"no parameter services on {target}"
+    future = client.list_parameters()
+    wait_for(future.done, 10, f"list the parameters of {target}")
+    return set(future.result().result.names)
+
+
 def is_number(value) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 

@@ -5,24 +5,35 @@ import random
 
 import numpy as np
 import pytest
-from fuzz_support import finite_in, fuzz_parameters, is_number
+from fuzz_support import finite_in, fuzz_parameters, is_number, list_parameters
 from ros_support import spinning_node, start_node, wait_for
 
 pytestmark = pytest.mark.ros
 
-READ_ONLY_ENV = ["env", "length_convention", "seed", "max_episode_steps", "num_envs", "mode"]
+READ_ONLY_ENV = ["env", "length_convention", "seed", "max_episode_steps", "num_envs", "mode",
+                 "publish_joint_states", "executor"]
+RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}   # rclpy's own
+# CartPole/Acrobot: pole length [m] (docs/nodes.md); every other physical parameter of the kind
+# is a double within its valid range (env_spec, the tables of docs/environments.md)
+POLE_LENGTHS = {"CartPole": (0.05, 5.0), "Acrobot": (0.2, 3.0)}
 
 
-def env_rules():
+def env_rules(kind="CartPole"):
     """The env node's rules; stateful: pole_length is refused while pole_length_range is active."""
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
     length_range = [0.0, 0.0]
+    lengths = POLE_LENGTHS[kind]
+    physical = {p.name: p.valid_range for p in ALL_ENV_SPECS[kind].parameters if p.name != "pole_length"}
 
     def rules(name, value, current):
         nonlocal length_range
         if name in READ_ONLY_ENV:
             return None
+        if name in physical:   # an integer is taken as that number (`ros2 param set` sends one)
+            return finite_in(value, *physical[name])
         if name == "pole_length":
-            length = finite_in(value, 0.05, 5.0)
+            length = finite_in(value, *lengths)
             if length is not None and length == current:
                 return length          # the value it has: a no-op, accepted
             return length if length_range == [0.0, 0.0] else None
@@ -37,7 +48,7 @@ def env_rules():
             value = [float(v) for v in value]
             low, high = value
             ok = value == [0.0, 0.0] or (
-                all(finite_in(v, 0.05, 5.0) is not None for v in value) and low <= high)
+                all(finite_in(v, *lengths) is not None for v in value) and low <= high)
             if ok:
                 length_range = value
             return value if ok else None
@@ -46,18 +57,23 @@ def env_rules():
     return rules
 
 
-def test_env_node_parameter_fuzz(tmp_path):
-    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "mode:=realtime"])
+@pytest.mark.parametrize("kind, count", [("CartPole", 300), ("Acrobot", 100)])
+def test_env_node_parameter_fuzz(tmp_path, kind, count):
+    """Every parameter the node declares, listed from the node itself: a new one is fuzzed too
+    (and fails the test until the rules here say what it accepts)."""
+    env_proc = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=["-p", "mode:=realtime",
+                                                                           "-p", f"env:={kind}"])
     try:
         with spinning_node("fuzzer") as node:
-            names = ["pole_length", "pole_length_range", "rate_hz", "resend_period", *READ_ONLY_ENV]
-            accepted, refused = fuzz_parameters(node, "/rsrl_env", names, env_rules(), count=300, seed=1)
+            names = sorted(list_parameters(node, "/rsrl_env") - RCLPY_PARAMETERS)
+            assert {"pole_length", "pole_length_range", "rate_hz", "resend_period", *READ_ONLY_ENV} < set(names)
+            accepted, refused = fuzz_parameters(node, "/rsrl_env", names, env_rules(kind), count=count, seed=1)
             assert env_proc.alive(), env_proc.output[-2000:]
     finally:
         env_proc.interrupt()
     # (few are accepted: random values rarely fit, and pole_length is refused while a random
     # pole_length_range is active)
-    assert accepted > 10 and refused > 150, (accepted, refused)
+    assert accepted > count // 30 and refused > count // 2, (accepted, refused)
     assert "Traceback" not in env_proc.output
 
 
