@@ -139,6 +139,32 @@ def test_classic_kinds_through_make_env_are_vector_env_bit_for_bit(kind, num_env
                 np.testing.assert_array_equal(ours.episode_seed, reference.episode_seed)
 
 
+@pytest.mark.parametrize("kind, name, value", [("CartPole", "masspole", 0.3), ("Acrobot", "link_mass_2", 2.0)])
+@pytest.mark.parametrize("num_envs", [1, 2])
+def test_classic_parameter_set_back_to_nominal_is_vector_env_again(kind, name, value, num_envs):
+    """The env node's run: a parameter changed for a while, then set back: from the reset that
+    restores it on, every number is vector_env's again (its own constants, not equal copies)."""
+    ours = make_env(kind, num_envs, 30, seed=3, seed_every_episode=True)
+    reference = make_vector_env(kind, num_envs, 30, seed=3, seed_every_episode=True)
+    nominal = ours.spec.parameter(name).nominal
+    np.testing.assert_array_equal(ours.reset(), reference.reset())
+    ours.set_parameter(name, value)
+    diverged = False
+    for t in range(200):
+        if t == 100:
+            ours.set_parameter(name, nominal)
+        actions = np.full(num_envs, (t // 3) % 2)
+        got, expected = ours.step(actions), reference.step(actions)
+        if t > 60 and (ours.parameter_values()[name] == nominal).all():   # restored in every env
+            for a, b in zip(got, expected):   # obs, reward, terminated, truncated
+                np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(ours.state, reference.state)
+        diverged |= bool((got[0] != expected[0]).any())
+        done = ours.episode_steps >= 30   # the time limit, the same for both
+        if done.any():   # the same seed streams: the same initial states again
+            np.testing.assert_array_equal(ours.reset(mask=done), reference.reset(mask=done))
+    assert diverged and (ours.parameter_values()[name] == nominal).all()
+
 def test_cartpole_masses_force_gravity_equal_gymnasium_with_the_same_attributes():
     parameters = {"masspole": 0.3, "masscart": 1.7, "force_mag": 14.0, "gravity": 11.5}
 

@@ -145,9 +145,20 @@ class ClassicControlEnv(VectorEnv):
             return self.state[:, [0, 2]].copy(), self.state[:, [1, 3]].copy()
         return self.state[:, :2].astype(np.float64), self.state[:, 2:].astype(np.float64)
 
+    # the constants _write_physics sets beside VectorEnv's (the physics' defaults when absent)
+    _OVERRIDES = {"CartPole": ("masspole", "total_mass", "force_mag", "gravity"),
+                  "Acrobot": ("link_mass_1", "link_mass_2", "link_com_pos_2", "link_moi_2")}
+
     def _write_physics(self):
         """Per-environment constants of the physics from the parameters in force."""
         p, t = self._params, self._table.in_force
+        if all((values == self.spec.parameter(name).nominal).all() for name, values in t.items()):
+            # all nominal: VectorEnv's own constants (the same numbers; Acrobot's RK4 ~15% faster
+            # on scalars than on arrays of them)
+            for key in self._OVERRIDES[self.kind]:
+                p.pop(key, None)
+            p.update(self._m.physics_for_length(self._length, self.length_convention))
+            return
         if self.kind == "CartPole":
             length = self._length if self.length_convention == "consistent" else cartpole.NOMINAL_LENGTH
             p["masspole"] = t["masspole"].copy()
@@ -171,9 +182,9 @@ class ClassicControlEnv(VectorEnv):
 
     def _step_one(self, action: int):
         """VectorEnv's one-environment fast path, fed the perturbable constants."""
-        if self.kind != "CartPole":
-            return super()._step_one(action)
         p = self._params
+        if self.kind != "CartPole" or "masspole" not in p:   # Acrobot; all nominal: VectorEnv's own
+            return super()._step_one(action)
         state, terminated = cartpole.step_one(
             self.state[0].tolist(), action, float(p["length"][0]), float(p["polemass_length"][0]),
             masspole=float(p["masspole"][0]), total_mass=float(p["total_mass"][0]),
