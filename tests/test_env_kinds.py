@@ -102,23 +102,68 @@ def test_mujoco_task_equals_gymnasium(kind, steps, max_steps):
     assert counts["terminated"] > 0, counts
 
 
+CLASSIC_SETUPS = [   # what the env node can run CartPole/Acrobot with, besides the other parameters
+    {},
+    {"seed_every_episode": True},   # the env node's seeding
+    {"seed_every_episode": True, "length_convention": "paper", "pole_length": 0.7},
+    {"seed_every_episode": True, "length_range": (0.3, 0.9)},   # pole_length_range
+]
+
+
 @pytest.mark.parametrize("kind", ENV_KINDS)
 @pytest.mark.parametrize("num_envs", [1, 3])
-def test_classic_kinds_through_make_env_are_vector_env_bit_for_bit(kind, num_envs):
-    """CartPole/Acrobot keep vector_env's numbers (and so gymnasium's) with every parameter nominal."""
-    ours = make_env(kind, num_envs, 60, seed=2)
-    reference = make_vector_env(kind, num_envs, 60, seed=2)
+@pytest.mark.parametrize("setup", CLASSIC_SETUPS, ids=["plain", "episode_seeds", "paper_0.7", "randomised"])
+def test_classic_kinds_through_make_env_are_vector_env_bit_for_bit(kind, num_envs, setup):
+    """CartPole/Acrobot keep vector_env's numbers (and so gymnasium's) with every other parameter
+    nominal, whatever pole_length, its convention, its randomisation and the seeding (the env node
+    ran vector_env before it ran make_env)."""
+    setup = dict(setup)
+    length = setup.pop("pole_length", None)
+    parameters = {} if length is None else {"pole_length": length}
+    ours = make_env(kind, num_envs, 60, seed=2, parameters=parameters, **setup)
+    reference = make_vector_env(kind, num_envs, 60, pole_length=length, seed=2, **setup)
     np.testing.assert_array_equal(ours.reset(), reference.reset())
     rng = np.random.default_rng(1)
-    for _ in range(1500):
+    for t in range(1500):
         actions = rng.integers(0, ours.num_actions, size=num_envs)
         for a, b in zip(ours.step(actions), reference.step(actions)):
             np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(ours.state, reference.state)
         done = ours.episode_steps >= 60
         if done.any():
-            np.testing.assert_array_equal(ours.reset(mask=done), reference.reset(mask=done))
+            seed = 5 if t == 700 else None   # once: a seeded reset (the env node's Reset service)
+            np.testing.assert_array_equal(ours.reset(seed=seed, mask=done), reference.reset(seed=seed, mask=done))
+            np.testing.assert_array_equal(ours.pole_length, reference.pole_length)
+            np.testing.assert_array_equal(ours.parameter_values()["pole_length"], reference.pole_length)
+            if setup.get("seed_every_episode"):
+                np.testing.assert_array_equal(ours.episode_seed, reference.episode_seed)
 
+
+@pytest.mark.parametrize("kind, name, value", [("CartPole", "masspole", 0.3), ("Acrobot", "link_mass_2", 2.0)])
+@pytest.mark.parametrize("num_envs", [1, 2])
+def test_classic_parameter_set_back_to_nominal_is_vector_env_again(kind, name, value, num_envs):
+    """The env node's run: a parameter changed for a while, then set back: from the reset that
+    restores it on, every number is vector_env's again (its own constants, not equal copies)."""
+    ours = make_env(kind, num_envs, 30, seed=3, seed_every_episode=True)
+    reference = make_vector_env(kind, num_envs, 30, seed=3, seed_every_episode=True)
+    nominal = ours.spec.parameter(name).nominal
+    np.testing.assert_array_equal(ours.reset(), reference.reset())
+    ours.set_parameter(name, value)
+    diverged = False
+    for t in range(200):
+        if t == 100:
+            ours.set_parameter(name, nominal)
+        actions = np.full(num_envs, (t // 3) % 2)
+        got, expected = ours.step(actions), reference.step(actions)
+        if t > 60 and (ours.parameter_values()[name] == nominal).all():   # restored in every env
+            for a, b in zip(got, expected):   # obs, reward, terminated, truncated
+                np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(ours.state, reference.state)
+        diverged |= bool((got[0] != expected[0]).any())
+        done = ours.episode_steps >= 30   # the time limit, the same for both
+        if done.any():   # the same seed streams: the same initial states again
+            np.testing.assert_array_equal(ours.reset(mask=done), reference.reset(mask=done))
+    assert diverged and (ours.parameter_values()[name] == nominal).all()
 
 def test_cartpole_masses_force_gravity_equal_gymnasium_with_the_same_attributes():
     parameters = {"masspole": 0.3, "masscart": 1.7, "force_mag": 14.0, "gravity": 11.5}

@@ -105,7 +105,7 @@ class ClassicControlEnv(VectorEnv):
     """
 
     def __init__(self, kind="CartPole", num_envs=1, max_episode_steps=None, seed=None,
-                 parameters=None, length_convention="consistent", length_range=None):
+                 parameters=None, length_convention="consistent", length_range=None, seed_every_episode=False):
         if kind not in CLASSIC_KINDS:
             raise ValueError(f"{kind!r} is not a classic-control kind; expected one of {list(CLASSIC_KINDS)}")
         spec = ALL_ENV_SPECS[kind]
@@ -115,7 +115,8 @@ class ClassicControlEnv(VectorEnv):
             if reason is not None:
                 raise ValueError(reason)
         super().__init__(kind, num_envs, spec.max_episode_steps if max_episode_steps is None else max_episode_steps,
-                         parameters.pop("pole_length", None), length_convention, seed, length_range)
+                         parameters.pop("pole_length", None), length_convention, seed, length_range,
+                         seed_every_episode)
         self.spec = spec
         self._table = ParameterTable(spec, [n for n in spec.parameter_names if n != "pole_length"], self.num_envs)
         for name, value in parameters.items():
@@ -144,9 +145,20 @@ class ClassicControlEnv(VectorEnv):
             return self.state[:, [0, 2]].copy(), self.state[:, [1, 3]].copy()
         return self.state[:, :2].astype(np.float64), self.state[:, 2:].astype(np.float64)
 
+    # the constants _write_physics sets beside VectorEnv's (the physics' defaults when absent)
+    _OVERRIDES = {"CartPole": ("masspole", "total_mass", "force_mag", "gravity"),
+                  "Acrobot": ("link_mass_1", "link_mass_2", "link_com_pos_2", "link_moi_2")}
+
     def _write_physics(self):
         """Per-environment constants of the physics from the parameters in force."""
         p, t = self._params, self._table.in_force
+        if all((values == self.spec.parameter(name).nominal).all() for name, values in t.items()):
+            # all nominal: VectorEnv's own constants (the same numbers; Acrobot's RK4 ~15% faster
+            # on scalars than on arrays of them)
+            for key in self._OVERRIDES[self.kind]:
+                p.pop(key, None)
+            p.update(self._m.physics_for_length(self._length, self.length_convention))
+            return
         if self.kind == "CartPole":
             length = self._length if self.length_convention == "consistent" else cartpole.NOMINAL_LENGTH
             p["masspole"] = t["masspole"].copy()
@@ -170,9 +182,9 @@ class ClassicControlEnv(VectorEnv):
 
     def _step_one(self, action: int):
         """VectorEnv's one-environment fast path, fed the perturbable constants."""
-        if self.kind != "CartPole":
-            return super()._step_one(action)
         p = self._params
+        if self.kind != "CartPole" or "masspole" not in p:   # Acrobot; all nominal: VectorEnv's own
+            return super()._step_one(action)
         state, terminated = cartpole.step_one(
             self.state[0].tolist(), action, float(p["length"][0]), float(p["polemass_length"][0]),
             masspole=float(p["masspole"][0]), total_mass=float(p["total_mass"][0]),
@@ -372,14 +384,12 @@ def make_env(kind="CartPole", num_envs=1, max_episode_steps=None, seed=None, par
     MuJoCo tasks 1000). parameters: {name: value} in force from the start (spec.parameters).
     length_convention, length_range: CartPole/Acrobot only (see vector_env).
     seed_every_episode: each episode seeded from its environment's seed stream (module docstring),
-    as the env node runs; then ``seed`` is the streams' seed. Pendulum and MuJoCo tasks only: the
-    env node runs CartPole/Acrobot through ``vector_env.make_vector_env(..., seed_every_episode=True)``.
+    as the env node runs every kind; then ``seed`` is the streams' seed.
     """
     spec = _spec(kind)
     if kind in CLASSIC_KINDS:
-        if seed_every_episode:
-            raise ValueError("seed_every_episode for CartPole/Acrobot: use vector_env.make_vector_env")
-        return ClassicControlEnv(kind, num_envs, max_episode_steps, seed, parameters, length_convention, length_range)
+        return ClassicControlEnv(kind, num_envs, max_episode_steps, seed, parameters, length_convention,
+                                 length_range, seed_every_episode)
     if length_range is not None:
         raise ValueError(f"length_range (pole length randomisation) applies to {list(CLASSIC_KINDS)} only")
     if length_convention not in LENGTH_CONVENTIONS:
