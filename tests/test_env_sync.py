@@ -128,3 +128,18 @@ def test_one_entry_answer_equals_the_table():
     action, record = online.answer(Entry(5, 0, 2, obs, 1.0, True, False, 0.4))
     assert action == 0 and record.length == 2 and record.episode_return == 2.0
     assert record.discounted_return == 1.0 + GAMMA and record.pole_length == 0.4
+
+
+def test_episode_parameters_are_those_of_the_episodes_step_0():
+    """The agent's summaries carry each episode's physical parameters: the row its step 0 had
+    (EnvStep.parameter_values, row-major), not the values a later step or another env shows."""
+    from rsrl_agent_node.episode_stats import EpisodeParameters
+    table = EpisodeParameters()
+    names = ["pole_length", "masspole"]
+    table.note([0, 1], [0, 0], [0.5, 0.6], names, [0.5, 0.1, 0.6, 0.3])
+    table.note([0, 1], [1, 0], [0.5, 0.7], names, [0.5, 0.9, 0.7, 0.2])   # env 0 mid-episode: ignored
+    assert table.of(0, 0.5) == (names, [0.5, 0.1])
+    assert table.of(1, 0.7) == (names, [0.7, 0.2])
+    table.note([2], [0], [0.4], [], [])                                    # a publisher without them
+    assert table.of(2, 0.4) == (["pole_length"], [0.4])
+    assert table.of(5, 0.8) == (["pole_length"], [0.8])                    # never seen from step 0

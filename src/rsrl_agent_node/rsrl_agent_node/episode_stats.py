@@ -10,6 +10,8 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class EpisodeRecord:
@@ -79,3 +81,29 @@ class Progress:
         rate = (self.steps - self._last_steps) / elapsed if elapsed > 0 else math.nan
         self._last_time, self._last_steps = now, self.steps
         return rate
+
+
+class EpisodeParameters:
+    """The physical parameters each environment's current episode runs with, for its summary
+    (EpisodeSummary.parameter_names / parameter_values). They change only at a reset, so the
+    step 0 of an episode carries them (EnvStep.parameter_names / parameter_values)."""
+
+    def __init__(self) -> None:
+        self.at_start: dict = {}   # env_id -> (names, values) of its episode, from its step 0
+
+    def note(self, env_ids, steps, pole_length, names, values) -> None:
+        """One EnvStep's arrays: the episodes that start in it take the values of their row."""
+        starts = np.flatnonzero(np.asarray(steps) == 0)
+        if len(starts) == 0:
+            return
+        names, values = list(names), np.asarray(values, dtype=np.float64)
+        n = len(env_ids)
+        if not names or len(values) != len(names) * n:   # a publisher that does not send them
+            names, values = ["pole_length"], np.asarray(pole_length, dtype=np.float64)
+        values = values.reshape(n, len(names))
+        for i in starts.tolist():
+            self.at_start[int(env_ids[i])] = (names, values[i].tolist())
+
+    def of(self, env_id: int, pole_length: float):
+        """(names, values) of env_id's episode (just its pole length if no step 0 carried more)."""
+        return self.at_start.get(int(env_id), (["pole_length"], [pole_length]))

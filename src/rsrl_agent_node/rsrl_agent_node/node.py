@@ -62,7 +62,7 @@ class AgentNode(Node):
         import torch  # heavy: imported when the node starts, not when the module is read
         torch.set_num_threads(1)
         from rsrl_agent_node import algorithms, protocol
-        from rsrl_agent_node.episode_stats import Progress
+        from rsrl_agent_node.episode_stats import EpisodeParameters, Progress
 
         self.algorithms, self.protocol = algorithms, protocol
         self._declare_parameters()
@@ -83,7 +83,7 @@ class AgentNode(Node):
         # discrete kinds fill Action.action, continuous ones Action.action_values (the other stays empty)
         self.continuous = self.agents.continuous
         self.action_fields = {"header.frame_id": "", ("action" if self.continuous else "action_values"): []}
-        self.parameters_at_start = {}   # env_id -> (names, values) of its episode, from its step 0
+        self.episode_parameters = EpisodeParameters()   # for the summaries
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.summary_msg = EpisodeSummary()
@@ -324,7 +324,8 @@ class AgentNode(Node):
                 "environments: dropped (start the env with -p num_envs:=1, or set mode:=eval here)",
                 throttle_duration_sec=5.0)
             return
-        self.note_episode_parameters(msg, step)
+        self.episode_parameters.note(step.env_id, step.step, step.pole_length, msg["parameter_names"],
+                                     msg["parameter_values"])
         mode = self.online.mode
         actions, records = self.online.answer_step(step)   # eval: every environment at once
         self.publish_actions(msg, actions)
@@ -337,20 +338,6 @@ class AgentNode(Node):
             self.publish_summary(record, mode, msg["run_id"], stamp)  # an episode ends in its run's last step
             if mode == "train":
                 self.after_training_episode(record)
-
-    def note_episode_parameters(self, msg: dict, step):
-        """The physical parameters of each episode that starts in this message (they change only
-        at a reset), for its summary (EpisodeSummary.parameter_names / parameter_values)."""
-        starts = np.flatnonzero(step.step == 0)
-        if len(starts) == 0:
-            return
-        names = list(msg["parameter_names"])
-        values = np.asarray(msg["parameter_values"], dtype=np.float64)
-        if not names or len(values) != len(names) * len(step):   # a publisher that does not send them
-            names, values = ["pole_length"], step.pole_length.reshape(-1, 1)
-        values = values.reshape(len(step), len(names))
-        for i in starts.tolist():
-            self.parameters_at_start[int(step.env_id[i])] = (names, values[i].tolist())
 
     def publish_actions(self, step: dict, actions):
         """Answer every entry of `step` (decoded EnvStep fields), in its order (so its
@@ -396,8 +383,7 @@ class AgentNode(Node):
         msg.episode_return, msg.discounted_return = record.episode_return, record.discounted_return
         msg.length, msg.terminated, msg.pole_length = record.length, record.terminated, record.pole_length
         # the physical parameters of the episode, as its step 0 carried them (EnvStep.parameter_names)
-        msg.parameter_names, msg.parameter_values = self.parameters_at_start.get(
-            record.env_id, (["pole_length"], [record.pole_length]))
+        msg.parameter_names, msg.parameter_values = self.episode_parameters.of(record.env_id, record.pole_length)
         msg.training_episodes = record.training_episodes
         self.summary_publisher.publish(msg)
         self.published["summaries"] += 1

@@ -18,6 +18,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from rsrl_agent_node.episode_stats import EpisodeParameters
 from rsrl_common.cdr import CdrError, MessageCodec, time_fields
 from rsrl_common.env_spec import ENV_SPECS
 from rsrl_common.parameters import accept_integers_for_doubles, check_choice, declare, describe, validate_changes
@@ -68,6 +69,7 @@ class PolicyNode(Node):
         self.step_codec, self.action_codec = MessageCodec(EnvStep), MessageCodec(Action)
         # discrete actions only: Action.action_values (continuous kinds) stays empty
         self.action_fields = {"header.frame_id": "", "action_values": []}
+        self.episode_parameters = EpisodeParameters()   # for the summaries (physical parameters of each episode)
         self.action_publisher = self.create_publisher(Action, ACTION, STREAM_PUBLISH_QOS)
         self.summary_publisher = self.create_publisher(EpisodeSummary, EPISODE_SUMMARY, STREAM_PUBLISH_QOS)
         self.summary_msg = EpisodeSummary()
@@ -140,6 +142,8 @@ class PolicyNode(Node):
             self.policy_errors += 1
             self.get_logger().error(f"the policy failed on a step, not answered: {e}", throttle_duration_sec=2.0)
             return
+        self.episode_parameters.note(step.env_id, step.step, step.pole_length, msg["parameter_names"],
+                                     msg["parameter_values"])
         fields = self.action_fields
         fields["header.stamp.sec"], fields["header.stamp.nanosec"] = time_fields(self.get_clock())
         fields["run_id"], fields["env_id"], fields["episode"], fields["step"] = (
@@ -155,7 +159,8 @@ class PolicyNode(Node):
             summary.env_id, summary.episode = record.env_id, record.episode
             summary.episode_return, summary.discounted_return = record.episode_return, record.discounted_return
             summary.length, summary.terminated, summary.pole_length = record.length, record.terminated, record.pole_length
-            summary.parameter_names, summary.parameter_values = ["pole_length"], [record.pole_length]
+            summary.parameter_names, summary.parameter_values = self.episode_parameters.of(record.env_id,
+                                                                                             record.pole_length)
             summary.training_episodes = 0
             self.summary_publisher.publish(summary)
             self.published["summaries"] += 1
