@@ -177,6 +177,7 @@ class FrozenPolicy:
         self._version: Optional[Tuple[int, int]] = None   # None: check whether the agent learnt (invalidate)
         self._checked: Optional[Tuple[int, int]] = None   # the (updates, episodes) the copy belongs to
         self._policy: Optional[NumpyMLP] = None           # the agent's actor at this version
+        self._agent_seed: Optional[int] = None
         self._rows = RowMap()
         self._seed = np.zeros(0, dtype=np.uint64)         # per row: the episode seed of its stream,
         self._has_stream = np.zeros(0, dtype=bool)        # whether it has one yet,
@@ -186,7 +187,9 @@ class FrozenPolicy:
 
     @property
     def agent_seed(self) -> int:
-        return int(self.agents.seed[0])
+        if self._agent_seed is None:   # read once: a tensor read per action cost 20 us
+            self._agent_seed = int(self.agents.seed[0])
+        return self._agent_seed
 
     def invalidate(self) -> None:
         """The agent may have learnt (an update or an episode end): check at the next action."""
@@ -219,17 +222,18 @@ class FrozenPolicy:
         at = np.zeros(n, dtype=np.int64) if steps is None else np.asarray(steps, dtype=np.int64)
         x = np.asarray(observations, dtype=np.float64).reshape(n, -1)
         if self.agents.continuous:
-            return self._act_gaussian(policy, x, seeds, at)
+            return self._act_gaussian(policy, env_ids, x, seeds, at)
         return choose_actions(policy.probs(x), self._uniforms(env_ids, seeds, at), greedy=self.greedy)
 
-    def _act_gaussian(self, policy: NumpyMLP, x: np.ndarray, seeds: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    def _act_gaussian(self, policy: NumpyMLP, env_ids, x: np.ndarray, seeds: np.ndarray,
+                      steps: np.ndarray) -> np.ndarray:
         """A Gaussian policy's actions [n, d] for the env (clipped): step t of an episode uses
         uniforms t d .. t d + d - 1 of its stream."""
         distribution, mean = self.agents.policy, policy.outputs(x)
         d = mean.shape[1]
         if self.greedy:
             return distribution.for_env(mean)
-        u = uniform_block(episode_stream(self.agent_seed, seeds), steps * d, d)
+        u = np.stack([self._uniforms(env_ids, seeds, steps * d + j) for j in range(d)], axis=1)
         assert policy.log_std is not None   # a Gaussian policy's net holds it
         log_std = np.broadcast_to(policy.log_std, mean.shape)
         return distribution.for_env(distribution.sample(mean, log_std, u, greedy=False))
