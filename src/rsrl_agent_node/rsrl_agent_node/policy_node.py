@@ -14,6 +14,7 @@ policies and the per-episode sampling stream are in external_policy.py.
 """
 from __future__ import annotations
 
+import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -36,6 +37,7 @@ def make_answerer(frozen, gamma: float):
         def __init__(self):   # no learning agent: only what the eval path uses
             from collections import Counter
             self.gamma, self.frozen, self.mode = float(gamma), frozen, "eval"
+            self.continuous, self.no_action = False, np.zeros((), dtype=np.int64)   # discrete kinds
             self.eval_table = EnvSyncTable(gamma)
             self.counts, self.abandoned, self.steps = Counter(), Counter(), 0
 

@@ -161,6 +161,21 @@ def _ros_args(namespace: str, params: Dict) -> List[str]:
     return args
 
 
+def _wait_for_the_evaluator(processes, names, log_path: Path, timeout: float = 1800.0) -> int:
+    """The evaluator's exit code, once it exits; an error as soon as the env or the agent exits
+    first (the sweep would wait for them until the timeout)."""
+    deadline = time.monotonic() + timeout
+    while (code := processes[2].poll()) is None:
+        for process, name in zip(processes[:2], names):
+            if process.poll() is not None:
+                raise RuntimeError(f"the {name} exited (code {process.returncode}) before the evaluator's "
+                                   f"sweep finished; see {log_path}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the evaluator's sweep did not finish in {timeout:.0f} s; see {log_path}")
+        time.sleep(0.5)
+    return code
+
+
 def evaluate(spec: AgentSpec, seed: int, model: Path, args, work: Path) -> List[Dict]:
     """The evaluator's sweep of this trained agent; one dict per counted episode."""
     from rsrl_eval_node.bag_reader import read_bag
@@ -186,7 +201,7 @@ def evaluate(spec: AgentSpec, seed: int, model: Path, args, work: Path) -> List[
                      for command in ([_executable("rsrl_env_node", "env_node")] + _ros_args(namespace, env_params),
                                      agent, evaluator)]
         try:
-            code = processes[2].wait(timeout=1800)
+            code = _wait_for_the_evaluator(processes, ("env node", spec.label, "evaluator"), log_path)
         finally:
             for process in processes[:2]:
                 process.send_signal(2)
