@@ -98,3 +98,8 @@ def test_rsrl_evaluate_prints_the_table(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "rsrl_bringup.cli", "evaluate", str(tmp_path / "nothing.pt")],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "rsrl evaluate:" in bad.stdout, bad.stdout + bad.stderr
+    from rsrl_agent_node.algorithms import make_agents, save  # a Gaussian policy (obs size 4, like CartPole)
+    save(make_agents("r_ac", 4, 0, 16, action_low=[-3.0], action_high=[3.0]), tmp_path / "gaussian.pt")
+    refused = subprocess.run([sys.executable, "-m", "rsrl_bringup.cli", "evaluate", str(tmp_path / "gaussian.pt")],
+                             capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2 and "continuous actions" in refused.stdout, refused.stdout + refused.stderr

@@ -92,6 +92,10 @@ def evaluate_checkpoint(checkpoint, lengths: Sequence[float], episodes: int, swe
     agents = load(checkpoint)
     if agents.K != 1:
         raise ValueError(f"{checkpoint} holds {agents.K} agents; the agent node (and this command) runs one")
+    if agents.continuous:   # evaluate_level steps CartPole/Acrobot (vector_env)
+        raise ValueError(f"{checkpoint} is an agent with continuous actions (a Gaussian policy); this command "
+                         "evaluates CartPole/Acrobot agents: sweep it with the evaluator node instead "
+                         "(eval_node -p sweep_parameter:=NAME -p sweep_values:=[...], docs/nodes.md#sweeps)")
     agents.train = False
     if kind is None:
         kinds = [k for k, spec in ENV_SPECS.items() if spec.observation_size == agents.obs_size]
