@@ -51,6 +51,7 @@ def test_metrics_topic_bag_replay_and_tensorboard(tmp_path):
     from rsrl_agent_node.training_metrics import SAMPLE_EVERY_STEP
     from rsrl_bringup import replay_metrics
     from rsrl_bringup.cli import main as rsrl
+    from rsrl_common.topics import AGENT_METRICS, EPISODE_SUMMARY
 
     assert METRIC_NAMES == METRIC_FIELDS   # the message has a field per key of the core's interface
     ns, episodes, bag_dir, tb = "/metrics", 4, tmp_path / "bags", tmp_path / "tb"
@@ -58,11 +59,17 @@ def test_metrics_topic_bag_replay_and_tensorboard(tmp_path):
         summaries, metrics = Summaries(node, ns), Metrics(node, ns)
         ev = start_node("rsrl_eval_node", "eval_node", tmp_path, name="eval",
                         ros_args=["-p", f"bag_dir:={bag_dir}", "-r", f"__ns:={ns}"])
-        env = start_env(tmp_path, ns, **dict(CARTPOLE, seed=RAC["seed"]))
+        env = agent = None
         try:
             wait_for(lambda: "recording to" in ev.output, 30, "the evaluator to start", process=ev)
-            agent = start_agent(tmp_path, ns, **RAC, metrics_every=1, max_episodes=episodes,
-                                tensorboard_dir=str(tb))
+            # The agent first, and the env only once this listener and the evaluator are seen on the
+            # agent's topics: its 4 episodes take well under a second, and summaries published before
+            # discovery are lost to a subscriber (CI: "timed out waiting for every episode summary").
+            agent = start_agent(tmp_path, ns, **RAC, metrics_every=1, max_episodes=episodes, tensorboard_dir=str(tb))
+            topics = [f"{ns}/{EPISODE_SUMMARY}", f"{ns}/{AGENT_METRICS}"]
+            wait_for(lambda: all(node.count_publishers(t) >= 1 and node.count_subscribers(t) >= 2 for t in topics),
+                     60, "the agent, this listener and the evaluator to discover each other", process=agent)
+            env = start_env(tmp_path, ns, **dict(CARTPOLE, seed=RAC["seed"]))
             wait_for(lambda: agent.popen.poll() is not None, 120, f"the agent to train {episodes} episodes",
                      poll=0.2, process=env)
             assert agent.popen.returncode == 0, agent.output[-3000:]
@@ -71,8 +78,9 @@ def test_metrics_topic_bag_replay_and_tensorboard(tmp_path):
             wait_for(lambda: len(metrics.snapshot()) >= updates, 30, f"{updates} metrics messages")
             assert f"{updates} metrics" in agent.output   # the node's own count at shutdown
         finally:
-            env.interrupt()
-            ev.interrupt()
+            for process in (env, agent, ev):
+                if process is not None:
+                    process.interrupt()
     got, items = metrics.snapshot(), summaries.snapshot()
     assert [m.updates for m in got] == list(range(1, updates + 1))
     assert all(m.algorithm == "r_ac" and m.beta == RAC["beta"] and m.seed == RAC["seed"] for m in got)
