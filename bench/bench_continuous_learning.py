@@ -25,6 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 for pkg in ("rsrl_common", "rsrl_agent_node", "rsrl_env_node"):
     sys.path.insert(0, str(REPO / "src" / pkg))
 
+from rsrl_agent_node import local_loop  # noqa: E402
 from rsrl_agent_node.algorithms import make_agents  # noqa: E402
 from rsrl_common.env_spec import ALL_ENV_SPECS  # noqa: E402
 from rsrl_env_node.env_kinds import make_env  # noqa: E402
@@ -61,9 +62,7 @@ def main() -> None:
     reached_at = np.full(K, -1)
     start = time.time()
     for step in range(1, budget + 1):
-        actions = agents.act(obs).numpy().astype(np.float32)
-        next_obs, reward, terminated, truncated = env.step(actions)
-        agents.observe(reward, next_obs, terminated, truncated)
+        obs, reward, terminated, truncated = local_loop.step(agents, env, obs)   # the project's one step
         running += reward
         done = terminated | truncated
         for k in np.flatnonzero(done):
@@ -71,7 +70,6 @@ def main() -> None:
             running[k] = 0.0
             if reached_at[k] < 0 and len(returns[k]) >= WINDOW and np.mean(returns[k][-WINDOW:]) >= target:
                 reached_at[k] = step
-        obs = env.reset(mask=done) if done.any() else next_obs
         if step % 25_000 == 0:
             recent = [np.mean(r[-WINDOW:]) if r else float("nan") for r in returns]
             print(f"step {step:,}/{budget:,} ({time.time() - start:.0f} s): 100-episode averages per beta "

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 import torch
 
+from rsrl_agent_node import local_loop
 from rsrl_agent_node.algorithms import load, make_agents, save
 from rsrl_agent_node.algorithms.distributions import LOG_STD_INIT
+from rsrl_agent_node.local_loop import run_episodes
 from rsrl_common.env_spec import ALL_ENV_SPECS
 from rsrl_env_node.env_kinds import make_env
 
@@ -79,10 +81,7 @@ def test_bad_action_spaces_are_refused():
 
 def run(agents, env, obs, steps):
     for _ in range(steps):
-        next_obs, reward, terminated, truncated = env.step(agents.act(obs).numpy())
-        agents.observe(reward, next_obs, terminated, truncated)
-        done = terminated | truncated
-        obs = env.reset(mask=done) if done.any() else next_obs
+        obs = local_loop.step(agents, env, obs)[0]   # the project's one training step
     return obs
 
 
@@ -124,17 +123,7 @@ def test_gaussian_agents_learn_inverted_pendulum(algorithm, hidden, lr_actor, op
     env = make_env("InvertedPendulum", 2, seed=10)
     agents = make_agents(algorithm, spec.observation_size, 0, hidden, beta=[0.0, -0.01], lr_actor=lr_actor,
                          seed=[0, 0], action_low=spec.action_low, action_high=spec.action_high, **options)
-    returns, running = [[], []], np.zeros(2)
-    obs = env.reset()
-    while min(len(r) for r in returns) < EPISODES:
-        next_obs, reward, terminated, truncated = env.step(agents.act(obs).numpy())
-        agents.observe(reward, next_obs, terminated, truncated)
-        running += reward
-        done = terminated | truncated
-        for k in np.flatnonzero(done):
-            returns[k].append(running[k])
-            running[k] = 0.0
-        obs = env.reset(mask=done) if done.any() else next_obs
+    returns = [[r.episode_return for r in records] for records in run_episodes(agents, env, EPISODES)]
     first = [float(np.mean(r[:20])) for r in returns]
     last = [float(np.mean(r[EPISODES - 20:EPISODES])) for r in returns]
     print(f"{algorithm}: mean return of the first 20 episodes {first}, of the last 20 {last}; "
