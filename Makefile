@@ -37,7 +37,7 @@ MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
 	src/rsrl_env_node/rsrl_env_node/cartpole.py src/rsrl_env_node/rsrl_env_node/acrobot.py \
 	src/rsrl_env_node/rsrl_env_node/lockstep.py src/rsrl_eval_node/rsrl_eval_node/stream_keys.py \
 	src/rsrl_common/rsrl_common/env_spec.py src/rsrl_common/rsrl_common/dds_domain.py src/rsrl_common/rsrl_common/cdr.py src/rsrl_research/rsrl_research/compare.py \
-	src/rsrl_research/rsrl_research/presets.py src/rsrl_research/rsrl_research/figures.py src/rsrl_research/rsrl_research/authors_plot.py src/rsrl_research/rsrl_research/inference.py src/rsrl_research/rsrl_research/survival.py src/rsrl_research/rsrl_research/run_data.py src/rsrl_agent_node/rsrl_agent_node/algorithms/reinforce_variants.py \
+	src/rsrl_research/rsrl_research/presets.py src/rsrl_research/rsrl_research/figures.py src/rsrl_research/rsrl_research/authors_plot.py src/rsrl_research/rsrl_research/inference.py src/rsrl_research/rsrl_research/survival.py src/rsrl_research/rsrl_research/run_data.py \
 	src/rsrl_agent_node/rsrl_agent_node/algorithms/agents.py src/rsrl_agent_node/rsrl_agent_node/algorithms/batched_adam.py \
 	src/rsrl_agent_node/rsrl_agent_node/local_loop.py src/rsrl_agent_node/rsrl_agent_node/algorithms/policy.py \
 	src/rsrl_agent_node/rsrl_agent_node/protocol.py src/rsrl_agent_node/rsrl_agent_node/algorithms/weights.py \

@@ -370,10 +370,14 @@ def test_abandon_episode_drops_partial_episode_and_eval_mode_freezes():
 
 
 # ----------------------------------------------------------------------------- checkpoints
-@pytest.mark.parametrize("algorithm", ["r_reinforce", "r_ac", "reinforce_baseline"])
-def test_checkpoint_roundtrip_continues_bit_identically(tmp_path, algorithm):
+@pytest.mark.parametrize("algorithm,options", [("r_reinforce", {}), ("r_ac", {}), ("reinforce_baseline", {}),
+                                               ("r_reinforce", {"weight_form": "exact"}),
+                                               ("r_reinforce", {"variant": "authors"}),
+                                               ("reinforce_baseline", {"variant": "authors"})], ids=str)
+def test_checkpoint_roundtrip_continues_bit_identically(tmp_path, algorithm, options):
     betas = [-0.1, 0.0] if algorithm != "reinforce_baseline" else [0.0, 0.0]
-    ag = make_agents(algorithm, 4, 2, 16, beta=betas, lr_actor=0.01, seed=[31, 32], **critic_lr(algorithm, 0.003))
+    ag = make_agents(algorithm, 4, 2, 16, beta=betas, lr_actor=0.01, seed=[31, 32], **critic_lr(algorithm, 0.003),
+                     **options)
     envs = [gym.make("CartPole-v1", max_episode_steps=200) for _ in range(2)]
     obs = np.stack([e.reset(seed=s)[0] for e, s in zip(envs, (31, 32))])
 
@@ -402,6 +406,7 @@ def test_checkpoint_roundtrip_continues_bit_identically(tmp_path, algorithm):
     assert all(torch.equal(p, q) for p, q in zip(nets, nets_b))
     assert torch.equal(ag.rng_counter, ag_b.rng_counter) and torch.equal(ag.updates_done, ag_b.updates_done)
     assert torch.equal(ag.actor_opt.m[0], ag_b.actor_opt.m[0])
+    assert type(ag_b) is type(ag) and ag_b.hyperparameters() == ag.hyperparameters()
 
 
 def test_checkpoint_corrupt_truncated_and_weights_only(tmp_path, monkeypatch):

@@ -12,8 +12,8 @@ state, reward r_t = a_t, two steps, gamma = 1, beta = -1, theta = 0. Each of the
 * The exact gradient of the objective J(theta) = (1/beta) E[e^{beta R_0}] is 0.2162: a central finite
   difference of the enumerated J (plain numpy; the reference has no objective to differentiate).
 * Weighting every step by the whole episode's (1/beta) e^{beta R_0} (the score-function estimator of
-  that gradient) gives 0.2162 in expectation. reference.py has no such weight form (it is item 4's
-  `--weight-form exact`, not written yet), so this one is plain torch in the test.
+  that gradient) gives 0.2162 in expectation: plain torch here, and the reference's weight forms
+  "exact_whole" and "exact" (causal), the ablation `--weight-form exact`, give it too.
 
 Alg. 1 treats the factor e^{beta * (rewards before t)} as a constant; here it drops e^{-a_0} from the
 second step's weight, and the expectation moves from 0.2162 to 0.2661.
@@ -107,48 +107,68 @@ def test_the_bias_is_the_dropped_factor_of_the_past_rewards():
         assert reference_update_direction(acts, THETA) == pytest.approx(by_hand, rel=1e-12)
 
 
-def variant_direction(loss_fn, actions, theta, **kwargs):
-    """-d loss / d theta of one of reinforce_variants' losses on this episode of the example."""
-    th = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
-    log_probs = torch.stack([torch.nn.functional.logsigmoid(th if a == 1 else -th) for a in actions])
-    rewards = torch.tensor([float(a) for a in actions], dtype=torch.float64)
-    loss_fn(log_probs, rewards, beta=kwargs.pop("beta", BETA), gamma=1.0, **kwargs).backward()
-    return -float(th.grad)
-
-
-def test_the_variants_specification_gives_the_same_numbers():
-    """reinforce_variants.py (the spec of --weight-form exact and --variant authors, not wired in yet)
-    on the same example: its Alg. 1 is the reference's episode by episode, its exact forms have the
-    expectation of the exact gradient, and the authors' loss is Alg. 1 times beta^2 / T here (their
-    weight beta e^{beta R_t} = beta^2 (1/beta) e^{beta R_t}, averaged over T = 2 steps, gamma = 1)."""
-    from rsrl_agent_node.algorithms import reinforce_variants as rv
-
+def test_the_exact_weight_forms_have_the_exact_gradient_in_expectation():
+    """The reference's --weight-form exact (causal) and exact_whole on the same example: each
+    episode's update is the formula by hand, and their expectation is the exact gradient 0.2162."""
     for acts in EPISODES:
-        assert variant_direction(rv.alg1_loss, acts, THETA) == pytest.approx(
-            reference_update_direction(acts, THETA), rel=1e-12)
-
-    def expected(loss_fn, **kwargs):
-        return sum(probability(acts, THETA) * variant_direction(loss_fn, acts, THETA, **kwargs) for acts in EPISODES)
-
-    assert round(expected(rv.alg1_loss), 4) == 0.2661
-    assert round(expected(rv.exact_loss, form="whole"), 4) == 0.2162
-    assert round(expected(rv.exact_loss, form="causal"), 4) == 0.2162
-    assert expected(rv.authors_loss) == pytest.approx(expected(rv.alg1_loss) / 2, rel=1e-12)
-    assert expected(rv.authors_loss, beta=-0.5) == pytest.approx(0.25 * expected(rv.alg1_loss, beta=-0.5) / 2, rel=1e-12)
-    with pytest.raises(ValueError, match="form"):
-        expected(rv.exact_loss, form="other")
+        score = [a - 0.5 for a in acts]                                       # d/dtheta log pi(a) at theta = 0
+        R0, past = sum(acts), [sum(acts[:t]) for t in range(2)]
+        causal = sum((math.exp(BETA * R0) - math.exp(BETA * past[t])) / BETA * score[t] for t in range(2))
+        whole = math.exp(BETA * R0) / BETA * sum(score)
+        assert reference_update_direction(acts, THETA, "exact") == pytest.approx(causal, rel=1e-12)
+        assert reference_update_direction(acts, THETA, "exact_whole") == pytest.approx(whole, rel=1e-12)
+    assert round(expectation(lambda a, th: reference_update_direction(a, th, "exact")), 4) == 0.2162
+    assert round(expectation(lambda a, th: reference_update_direction(a, th, "exact_whole")), 4) == 0.2162
+    assert round(expectation(lambda a, th: reference_update_direction(a, th, "alg1")), 4) == 0.2661
 
 
-def test_the_authors_baseline_losses_by_hand():
-    """r = [1, 1], gamma 0.5: R = [1.5, 1]; V(s_t) = [0.2, 0.3], V(state after the last step) = 0.4,
-    so the advantage R_t + gamma V(s_T) - V(s_t) = [1.5, 0.9]; actor -mean(A log pi), critic mean(A^2)."""
-    from rsrl_agent_node.algorithms import reinforce_variants as rv
+def authors_update_direction(actions, theta, beta=BETA):
+    """The change of theta when the reference's AuthorsReinforce updates on this episode with SGD, lr 1."""
+    agent = ref.AuthorsReinforce(1, 2, hidden=1, beta=beta, gamma=1.0, lr_actor=1.0, seed=0)
+    agent.actor = OneParameterPolicy(theta)
+    agent.actor_opt = torch.optim.SGD(agent.actor.parameters(), lr=1.0)
+    agent.update(np.zeros((len(actions), 1)), list(actions), [float(a) for a in actions])
+    return float(agent.actor.theta.detach()[0]) - theta
 
-    values = torch.tensor([0.2, 0.3], dtype=torch.float64, requires_grad=True)
-    actor, critic = rv.authors_baseline_losses(torch.tensor([-0.1, -0.2], dtype=torch.float64),
-                                               torch.tensor([1.0, 1.0], dtype=torch.float64), values,
-                                               torch.tensor(0.4, dtype=torch.float64), gamma=0.5)
-    assert float(actor) == pytest.approx(-(1.5 * -0.1 + 0.9 * -0.2) / 2)
-    assert float(critic.detach()) == pytest.approx((1.5 ** 2 + 0.9 ** 2) / 2)
-    critic.backward()
-    np.testing.assert_allclose(values.grad.numpy(), [-1.5, -0.9])      # d mean(A^2)/dV = -A
+
+def test_the_authors_reinforce_is_alg1_times_beta_squared_over_T_here():
+    """Their weight beta e^{beta R_t} = beta^2 (1/beta) e^{beta R_t}, averaged over T = 2 steps, gamma = 1:
+    on this example their expected update is Alg. 1's times beta^2 / 2, so the same biased direction."""
+    for beta in (BETA, -0.5):
+        alg1 = sum(probability(a, THETA) * alg1_direction(a, beta) for a in EPISODES)
+        authors = sum(probability(a, THETA) * authors_update_direction(a, THETA, beta) for a in EPISODES)
+        assert authors == pytest.approx(beta ** 2 * alg1 / 2, rel=1e-12)
+
+
+def alg1_direction(actions, beta):
+    agent = ref.RReinforce(1, 2, hidden=1, beta=beta, gamma=1.0, lr_actor=1.0, seed=0)
+    agent.actor = OneParameterPolicy(THETA)
+    agent.actor_opt = torch.optim.SGD(agent.actor.parameters(), lr=1.0)
+    agent.update(np.zeros((len(actions), 1)), list(actions), [float(a) for a in actions])
+    return float(agent.actor.theta.detach()[0]) - THETA
+
+
+class TableCritic(torch.nn.Module):
+    """V(s) = w . s without a bias: with one-hot states, V(s_i) = w_i."""
+
+    def __init__(self, values):
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.tensor(values, dtype=ref.DTYPE))
+
+    def forward(self, states):
+        return states @ self.w
+
+
+def test_the_authors_baseline_update_by_hand():
+    """r = [1, 1], gamma 0.5: R = [1.5, 1]; V(s_0), V(s_1) = 0.2, 0.3 and V(s_T) = 0.4 (the state after
+    the last step), so A_t = R_t + gamma V(s_T) - V(s_t) = [1.5, 0.9]. With SGD at lr 1 the critic
+    moves V(s_t) by -d mean(A^2)/dV(s_t) = +A_t and leaves V(s_T) alone (it is detached in the
+    target); the actor moves by mean_t A_t d log pi(a_t)/d theta = (1.5 (1 - 1/2) + 0.9 (0 - 1/2)) / 2."""
+    agent = ref.AuthorsReinforceBaseline(3, 2, hidden=1, beta=0.0, gamma=0.5, lr_actor=1.0, lr_critic=1.0, seed=0)
+    agent.actor = OneParameterPolicy(0.0)
+    agent.actor_opt = torch.optim.SGD(agent.actor.parameters(), lr=1.0)
+    agent.critic = TableCritic([0.2, 0.3, 0.4])
+    agent.critic_opt = torch.optim.SGD(agent.critic.parameters(), lr=1.0)
+    agent.update(np.eye(3)[:2], [1, 0], [1.0, 1.0], final_state=np.eye(3)[2])
+    np.testing.assert_allclose(agent.critic.w.detach().numpy(), [0.2 + 1.5, 0.3 + 0.9, 0.4], rtol=1e-12)
+    assert float(agent.actor.theta.detach()[0]) == pytest.approx((1.5 * 0.5 + 0.9 * -0.5) / 2, rel=1e-12)

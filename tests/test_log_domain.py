@@ -89,6 +89,52 @@ def test_alg1_step_is_finite_and_in_the_literal_direction(rewards, beta):
     assert np.isfinite(m["actor_grad_norm"][0]) and m["actor_grad_norm"][0] > 0
 
 
+def literal_weights(form, rewards, beta):
+    """The literal per-step weights of an R-REINFORCE form (gamma = 1) times e^{-c}, c the largest
+    log-weight exponent, computed here from the formulas in logs (numpy); and c."""
+    r = np.asarray(rewards)
+    R = np.cumsum(r[::-1])[::-1]                                           # R_t (gamma = 1)
+    P = R[0] - R                                                           # rewards before t
+    with np.errstate(divide="ignore"):
+        if form == "exact":        # (1/beta)(e^{beta R_0} - e^{beta P_t}) = e^{beta P_t} expm1(beta R_t) / beta
+            bR = beta * R
+            exponent = beta * P + np.where(bR > 30, bR, np.log(np.abs(np.expm1(np.minimum(bR, 30.0)))))
+            c = float(exponent.max())
+            return np.sign(bR) * np.exp(exponent - c) / beta, c
+        if form == "exact_whole":  # (1/beta) e^{beta R_0} at every step
+            c = float(beta * R[0])
+            return np.full(len(R), 1.0 / beta), c
+    c = float((beta * R).max())    # the authors': beta e^{beta R_t}, averaged over the T steps
+    return beta * np.exp(beta * R - c) / len(R), c
+
+
+@pytest.mark.parametrize("rewards,beta", CASES, ids=["acrobot-500", "acrobot-1000", "seeking-1000", "all-minus-1000"])
+@pytest.mark.parametrize("options", [dict(weight_form="exact"), dict(weight_form="exact_whole"), dict(variant="authors")],
+                         ids=["exact", "exact_whole", "authors"])
+def test_other_reinforce_weights_step_finite_in_the_literal_direction(rewards, beta, options):
+    """The unbiased forms of Alg. 1 and the authors' REINFORCE in the same four episodes: a finite
+    first step against the sign of the literal gradient (up to the positive factor e^{-c})."""
+    states = np.random.default_rng(0).normal(size=(T, D))
+    agent = make_agents("r_reinforce", D, A, H, beta=beta, gamma=1.0, lr_actor=LR, seed=4, **options)
+    before = agent.actor.flat.detach()[0].clone()
+    actions: list = []
+    play(agent, states, actions, rewards)
+    step = agent.actor.flat.detach()[0] - before
+    assert torch.isfinite(agent.actor.flat).all() and int(agent.updates[0]) == 1
+    weights, _ = literal_weights(options.get("weight_form", "authors"), rewards, beta)
+    net = ref.make_mlp(D, H, A, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        w1, b1, w2, b2 = agent_at(before, beta).actor.unflatten(before[None])
+        net[0].weight.copy_(w1[0].t()); net[0].bias.copy_(b1[0]); net[2].weight.copy_(w2[0].t()); net[2].bias.copy_(b2[0])
+    log_pi = ref.log_pi(net, torch.as_tensor(states), torch.as_tensor(actions))
+    (-(torch.as_tensor(weights) * log_pi).sum()).backward()
+    direction = layout_grad(net)
+    big = direction.abs() > 1e-6 * direction.abs().max()
+    assert big.sum() > 10
+    assert torch.equal(torch.sign(step[big]), -torch.sign(direction[big]))
+    assert float(step.abs().max()) <= LR * (1 + 1e-12) and float(step.abs().max()) > 0.5 * LR
+
+
 def agent_at(flat_row, beta):
     """A K = 1 agent whose actor holds the given parameters (to recompute the literal gradient)."""
     agent = make_agents("r_reinforce", D, A, H, beta=beta, gamma=1.0, lr_actor=0.0, seed=4)

@@ -54,7 +54,7 @@ def drive(batched, references, per_step: bool, updates: int = 50, reward_sign: f
                 for buf, x in zip(buffers[k], (s[k], action_of(a, k), float(r[k]))):
                     buf.append(x)
                 if end[k]:
-                    references[k].update(np.array(buffers[k][0]), buffers[k][1], buffers[k][2])
+                    references[k].update(np.array(buffers[k][0]), buffers[k][1], buffers[k][2], final_state=s1[k])
                     buffers[k] = ([], [], [])
         t = np.where(end, 0, t + 1)
         episodes += end
@@ -75,7 +75,13 @@ CASES = [
     ("r_reinforce", dict(weight_form="alg1"), False, (-0.5, -0.1, 0.0, 0.1, 0.5), 1.0),
     ("r_reinforce", dict(weight_form="centred"), False, (-0.5, -0.1, 0.0, 0.1, 0.5), 1.0),
     ("r_reinforce", dict(weight_form="alg1"), False, (-0.3, 0.0, 0.3), -1.0),
+    ("r_reinforce", dict(weight_form="exact"), False, (-0.5, -0.1, 0.0, 0.1, 0.5), 1.0),
+    ("r_reinforce", dict(weight_form="exact_whole"), False, (-0.5, -0.1, 0.0, 0.1, 0.5), 1.0),
+    ("r_reinforce", dict(weight_form="exact"), False, (-0.3, 0.0, 0.3), -1.0),
+    ("r_reinforce", dict(variant="authors"), False, (-0.5, -0.1, 0.0, 0.1, 0.5), 1.0),
+    ("r_reinforce", dict(variant="authors"), False, (-0.3, 0.0, 0.3), -1.0),
     ("reinforce_baseline", dict(), False, (0.0,), 1.0),
+    ("reinforce_baseline", dict(variant="authors"), False, (0.0,), 1.0),
     ("r_ac", dict(), True, (-0.5, -0.01, 0.0, 0.01, 0.1, 0.5), 1.0),
     ("r_ac", dict(), True, (-0.1, 0.0, 0.05), -1.0),
     ("r_ac", dict(variant="authors", reward_sign=1.0), True, (-0.01, 0.0, 0.01, 0.05), 1.0),
@@ -87,7 +93,12 @@ REFERENCE = {"r_reinforce": ref.RReinforce, "reinforce_baseline": ref.ReinforceB
 
 
 def _reference_for(algorithm, options, num_actions=ACTIONS, **common):
+    no_critic = {k: v for k, v in common.items() if k != "lr_critic"}
     if options.get("variant") == "authors":
+        if algorithm == "r_reinforce":
+            return ref.AuthorsReinforce(OBS, num_actions, HIDDEN, **no_critic)
+        if algorithm == "reinforce_baseline":
+            return ref.AuthorsReinforceBaseline(OBS, num_actions, HIDDEN, **common)
         return ref.AuthorsActorCritic(OBS, num_actions, HIDDEN, reward_sign=options["reward_sign"], **common)
     if algorithm == "r_reinforce":
         return ref.RReinforce(OBS, num_actions, HIDDEN, weight_form=options["weight_form"],

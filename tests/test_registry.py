@@ -30,7 +30,8 @@ def test_the_new_file_is_registered_and_listed_without_torch():
     ("r_reinforce", {"lr_critic": 0.01}, "lr_critic"),
     ("r_reinforce", {"critic_hidden": 64}, "critic_hidden"),
     ("r_reinforce_entropy", {"lr_critic": 0.01}, "lr_critic"),
-    ("r_reinforce", {"variant": "authors"}, "variant"),
+    ("r_reinforce_entropy", {"variant": "authors"}, "variant"),    # a registered subclass has no variants
+    ("r_reinforce", {"variant": "authors", "weight_form": "exact"}, "weight_form"),   # the authors' own weight
     ("r_ac", {"reward_sign": -1.0}, "reward_sign"),
     ("r_ac", {"entropy_coef": 0.1}, "entropy_coef"),
     ("r_reinforce", {"entropy_coef": 0.1}, "entropy_coef"),
@@ -43,6 +44,13 @@ def test_a_parameter_the_algorithm_does_not_use_is_refused(algorithm, options, r
 def test_the_parameters_an_algorithm_uses_are_accepted():
     make_agents("r_reinforce", 4, 2, weight_form="centred", lr_critic=None)     # None: not given
     make_agents("r_ac", 4, 2, variant="authors", reward_sign=-1.0, lr_critic=0.01, critic_hidden=32)
+    assert type(make_agents("r_reinforce", 4, 2, variant="authors")).__name__ == "AuthorsReinforce"
+    assert type(make_agents("reinforce_baseline", 4, 2, variant="authors", lr_critic=0.01)).__name__ \
+        == "AuthorsReinforceBaseline"
+    for form in ("exact", "exact_whole"):
+        make_agents("r_reinforce", 4, 2, weight_form=form, variant="paper")
+    with pytest.raises(ValueError, match="variant must be one of"):
+        make_agents("r_reinforce", 4, 2, variant="other")
     make_agents("r_reinforce_entropy", 4, 2, weight_form="centred", entropy_coef=0.1)
     with pytest.raises(ValueError, match="entropy_coef must be finite and >= 0"):
         make_agents("r_reinforce_entropy", 4, 2, entropy_coef=-1.0)

@@ -138,11 +138,14 @@ class AgentNode(Node):
             "Critic Adam learning rate alpha_bar (r_ac, reinforce_baseline). Default per algorithm: "
             + describe_defaults("lr_critic") + "." + fixed, read_only=True,
             float_range=(0.0, 10.0)))
+        from rsrl_agent_node.algorithms.weights import WEIGHT_FORMS
         self.weight_form = declare(self, "weight_form", "alg1", describe(
             "r_reinforce's weight: 'alg1' = (1/beta) e^{beta R_t}, the paper's Alg. 1 (its constant "
             "1/beta acts as a natural baseline for beta < 0); 'centred' = (e^{beta R_t} - 1)/beta, "
-            "continuous at beta = 0 (use it for |beta| << 1/R)." + fixed, read_only=True,
-            choices=("alg1", "centred")), check=check_choice(("alg1", "centred")))
+            "continuous at beta = 0 (use it for |beta| << 1/R); 'exact' = (e^{beta R_0} - e^{beta P_t})/beta "
+            "and 'exact_whole' = e^{beta R_0}/beta, unbiased for Alg. 1's objective (an ablation; "
+            "docs/maths.md)." + fixed, read_only=True,
+            choices=WEIGHT_FORMS), check=check_choice(WEIGHT_FORMS))
         self.hidden = declare(self, "hidden", 16, describe(
             "Hidden units of the one-hidden-layer actor/critic networks (paper: 16 CartPole, 64 Acrobot)."
             + fixed, read_only=True, int_range=(1, 4096)))

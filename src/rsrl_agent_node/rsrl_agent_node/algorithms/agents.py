@@ -46,6 +46,8 @@ from .registry import algorithm_class, canonical_algorithm, register
 from .rng import choose_actions, mixed_seeds, uniform_block
 from .weights import (
     WEIGHT_FORMS,
+    authors_reinforce_log_weights,
+    authors_reinforce_weights,
     gamma_powers,
     log_abs_phi,
     log_domain_shift,
@@ -197,7 +199,10 @@ class BatchedAgents:
     def optional_parameters(cls) -> Dict[str, Any]:
         """The optional make_agents parameters this algorithm uses, with their defaults."""
         critic = {"lr_critic": 1e-3, "critic_hidden": None} if cls.has_critic else {}
-        return {**critic, **cls.extra_parameters}
+        # "variant" for an algorithm with variants (its class, or one of its variant classes) only:
+        # a subclass registered as an algorithm of its own does not inherit it
+        variant = {"variant": "paper"} if "variants" in cls.__dict__ or cls.variant != "paper" else {}
+        return {**critic, **variant, **cls.extra_parameters}
 
     def __init__(self, obs_size: int, num_actions: int, hidden: int = 16, beta: ArrayLike = 0.0,
                  gamma: float = 0.99, lr_actor: ArrayLike = 1e-3, lr_critic: ArrayLike = 1e-3,
@@ -538,7 +543,8 @@ class EpisodeBatch:
 
     rows:  int64 [n] (None when all K agents finished together); valid: bool [n, T] real steps;
     obs [n, T, D], actions [n, T] (continuous: [n, T, d], the unclipped samples), rewards [n, T],
-    R [n, T] the discounted reward-to-go, beta [n, 1]; log_pi [n, T] = log pi(a_t|s_t) and
+    R [n, T] the discounted reward-to-go, beta [n, 1], final_obs [n, D] the state after the last
+    step; log_pi [n, T] = log pi(a_t|s_t) and
     entropy [n, T] = H(pi(.|s_t)) (both differentiable in theta). The constants also as numpy
     arrays (valid_np, R_np, beta_np), where per-step weights are cheaper to form.
     """
@@ -554,6 +560,7 @@ class EpisodeBatch:
     valid_np: np.ndarray
     R_np: np.ndarray
     beta_np: np.ndarray
+    final_obs: Optional[torch.Tensor] = None    # [n, D]: s_T, the observation after the last step
 
 
 @register("r_reinforce", aliases=("r-reinforce", "rreinforce", "reinforce"))
@@ -607,10 +614,11 @@ class RReinforce(BatchedAgents):
         self.buffer.put(self._t, self._last_obs, self._last_action, r)
         if not any_done:
             return None
-        self._update(self._episode_batch(np.flatnonzero(done)), torch.from_numpy(done.copy()))
+        idx = np.flatnonzero(done)
+        self._update(self._episode_batch(idx, s1[torch.from_numpy(idx), 0]), torch.from_numpy(done.copy()))
         return done.copy()
 
-    def _episode_batch(self, idx: np.ndarray) -> EpisodeBatch:
+    def _episode_batch(self, idx: np.ndarray, final_obs: Optional[torch.Tensor] = None) -> EpisodeBatch:
         """The finished episodes of agents idx (t was not yet incremented: length t + 1)."""
         length = self._t[idx] + 1
         T = int(length.max())
@@ -623,12 +631,16 @@ class RReinforce(BatchedAgents):
         log_pi, entropy = self._log_pi(self.actor(obs, rows), actions, rows)     # log pi(a_t|s_t), H [n, T]
         beta = self._beta_np[idx][:, None]
         return EpisodeBatch(rows, torch.from_numpy(valid), obs, actions, torch.from_numpy(rewards),
-                            torch.from_numpy(R), torch.from_numpy(beta), log_pi, entropy, valid, R, beta)
+                            torch.from_numpy(R), torch.from_numpy(beta), log_pi, entropy, valid, R, beta, final_obs)
 
     def actor_loss(self, ep: EpisodeBatch) -> torch.Tensor:
         """Alg. 1 per agent [n]: -sum_t gamma^t w(R_t) log pi(a_t|s_t), w(R) = (1/beta) e^{beta R}."""
         weight = r_reinforce_weights(ep.R_np, ep.valid_np, ep.beta_np, self.gamma, self.weight_form)
         return -(torch.from_numpy(weight) * ep.log_pi).sum(dim=1)
+
+    def log_weights(self, ep: EpisodeBatch) -> torch.Tensor:
+        """log|weight_t| of the literal weights [n, T] (the metrics' log_weight_min / max)."""
+        return r_reinforce_log_weights(ep.R, ep.beta, self.gamma, self.weight_form)
 
     def _update(self, ep: EpisodeBatch, mask: torch.Tensor) -> None:
         actor_loss = self.actor_loss(ep)
@@ -652,7 +664,7 @@ class RReinforce(BatchedAgents):
                 out["critic_grad_norm"] = grads["critic"][rows].norm(dim=1)
                 out["lr_critic"] = lr_critic[lr_rows]
             if exponential:
-                log_weight = r_reinforce_log_weights(ep.R, ep.beta, self.gamma, self.weight_form)
+                log_weight = self.log_weights(ep)
                 out["log_weight_min"], out["log_weight_max"] = _log_weight_range(log_weight, ep.valid)
             if extra is not None:
                 out.update(extra())
@@ -710,7 +722,6 @@ class RActorCritic(BatchedAgents):
 
     has_critic = True
     updates_every_step = True
-    extra_parameters = {"variant": "paper"}
     # Alg. 2 weighs the step at time t by gamma^t (both networks). False drops that factor, as most
     # actor-critic code does: an ablation only (scripts/rac_ablation.py "no_gamma_t"), not Alg. 2.
     discount_updates = True
@@ -771,7 +782,7 @@ class AuthorsActorCritic(RActorCritic):
     """
 
     variant = "authors"
-    extra_parameters = {"variant": "paper", "reward_sign": 1.0}
+    extra_parameters = {"reward_sign": 1.0}
     # Vbar stored for a terminal s_{t+1}: their code multiplies by 0, so log Vbar(terminal) = log 1e-15.
     # Set it to 1.0 (log Vbar = 0, the value of a return of 0) to ablate exactly that choice.
     terminal_value = 0.0
@@ -808,20 +819,71 @@ class AuthorsActorCritic(RActorCritic):
 
 
 AUTHORS_TERMINAL_FLOOR = 1e-15   # their log(1e-15 + relu(Vbar)): log Vbar(terminal) = -34.5
+
+
+class AuthorsReinforce(RReinforce):
+    """The REINFORCE update of the authors' released code (reference.AuthorsReinforce, batched).
+
+    Their risk objective 'BETA': at the end of an episode of T steps
+        loss = -(1/T) sum_t w_t log pi(a_t|s_t),   w_t = beta e^{beta R_t}   (R_t at beta = 0)
+    so beta, not Alg. 1's 1/beta, and no gamma^t; the loss is averaged over the steps, not summed.
+    Computed in the log domain like Alg. 1 (weights.py).
+    """
+
+    variant = "authors"
+    extra_parameters: Dict[str, Any] = {}
+
+    def actor_loss(self, ep: EpisodeBatch) -> torch.Tensor:
+        weight = authors_reinforce_weights(ep.R_np, ep.valid_np, ep.beta_np)                # beta e^{beta R_t}
+        return -(torch.from_numpy(weight) * ep.log_pi).sum(dim=1) / ep.valid.sum(dim=1)     # mean over t
+
+    def log_weights(self, ep: EpisodeBatch) -> torch.Tensor:
+        return authors_reinforce_log_weights(ep.R, ep.beta)
+
+
+class AuthorsReinforceBaseline(ReinforceBaseline):
+    """The authors' REINFORCE with a baseline (reference.AuthorsReinforceBaseline, batched), beta = 0:
+        A_t = R_t + gamma V(s_T) - V(s_t)     (V(s_T): the state after the last step, detached,
+                                               also at a terminal state, as their code has it)
+        actor:  loss -(1/T) sum_t A_t log pi(a_t|s_t)      (A_t detached, no gamma^t)
+        critic: loss  (1/T) sum_t A_t^2
+    """
+
+    variant = "authors"
+    extra_parameters: Dict[str, Any] = {}
+
+    def _update(self, ep: EpisodeBatch, mask: torch.Tensor) -> None:
+        assert ep.final_obs is not None, "the authors' baseline needs the state after the last step"
+        V = self.critic(ep.obs, ep.rows).squeeze(-1)                                    # V(s_t) [n, T]
+        V_after = self.critic(ep.final_obs[:, None, :], ep.rows).reshape(-1, 1).detach()  # V(s_T) [n, 1]
+        advantage = torch.where(ep.valid, ep.R + self.gamma * V_after - V, torch.zeros_like(V))
+        steps = ep.valid.sum(dim=1)
+        actor_loss = -(advantage.detach() * ep.log_pi).sum(dim=1) / steps
+        critic_loss = (advantage ** 2).sum(dim=1) / steps
+        grads = self._descend({"actor": actor_loss, "critic": critic_loss}, None if ep.rows is None else mask)
+        self._record_episode_metrics(
+            ep, {"actor_loss": actor_loss, "critic_loss": critic_loss}, grads,
+            extra=lambda: {"td_error_abs": _masked_mean(advantage.detach().abs(), ep.valid)})
+
+
+# variant "paper" is the algorithm as the paper prints it; "authors" the update of their released code
 RActorCritic.variants = {"paper": RActorCritic, "authors": AuthorsActorCritic}   # type: ignore[attr-defined]
-VARIANTS = tuple(RActorCritic.variants)   # type: ignore[attr-defined]
+RReinforce.variants = {"paper": RReinforce, "authors": AuthorsReinforce}   # type: ignore[attr-defined]
+ReinforceBaseline.variants = {"paper": ReinforceBaseline, "authors": AuthorsReinforceBaseline}   # type: ignore[attr-defined]
+VARIANTS = ("paper", "authors")
 
 # why a parameter does nothing for an algorithm that does not list it
 _UNUSED_REASON = {"lr_critic": "it has no critic", "critic_hidden": "it has no critic",
-                  "weight_form": "R-REINFORCE's weight, r_reinforce only",
-                  "variant": "it chooses r_ac's update, r_ac only",
+                  "weight_form": "Alg. 1's weight, r_reinforce (variant 'paper') only",
+                  "variant": "it chooses between the paper's and the authors' update: r_ac, r_reinforce, "
+                             "reinforce_baseline only",
                   "reward_sign": "used by r_ac's variant 'authors' only"}
 
 
 def parameters_of(algorithm: str, variant: Optional[str] = None) -> Dict[str, Any]:
     """The optional make_agents parameters `algorithm` uses (name -> default)."""
     cls = algorithm_class(algorithm)
-    variants = getattr(cls, "variants", None)
+    variants = cls.__dict__.get("variants")
     if variant is not None and variants and variant in variants:
         cls = variants[variant]
     return cls.optional_parameters()
@@ -845,7 +907,7 @@ def make_agents(algorithm: str, obs_size: int, num_actions: int, hidden: int = 1
     name = canonical_algorithm(algorithm)
     cls = algorithm_class(name)
     variant = options.get("variant")
-    variants = getattr(cls, "variants", None)
+    variants = cls.__dict__.get("variants")
     if variant is not None and variants:
         if variant not in variants:
             raise ValueError(f"variant must be one of {tuple(variants)}, got {variant!r}")

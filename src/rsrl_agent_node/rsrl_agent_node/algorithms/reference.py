@@ -14,8 +14,10 @@ Notation as in the paper (Noorani, Mavridis, Baras, "Risk-Sensitive RL with Expo
 
 Where this file departs from the printed text, it says so at the line (three places, all in
 Alg. 2): the actor's 1/beta instead of 1/|beta|, the critic's constant beta^2 dropped, and the
-critic parametrised positive as Vbar = exp(beta v). `AuthorsActorCritic` is the update of the
-authors' released code instead, for comparison.
+critic parametrised positive as Vbar = exp(beta v). `AuthorsReinforce`, `AuthorsReinforceBaseline`
+and `AuthorsActorCritic` are the updates of the authors' released code instead (variant "authors"),
+written from their description, for comparison. RReinforce's weight forms "exact" and
+"exact_whole" are the unbiased gradient of Alg. 1's objective (an ablation; weights.py says why).
 
 Everything is float64; networks are in -> hidden (ReLU) -> out, initialised like nn.Linear from a
 torch.Generator seeded with `seed` (actor first, then critic), exactly as the batched core does.
@@ -114,19 +116,47 @@ class RReinforce(_Agent):
                          lr_critic=0.0, seed=seed, critic=False, action_dim=action_dim)
         self.weight_form = weight_form
 
-    def update(self, states: Sequence, actions: Sequence[int], rewards: Sequence[float]) -> None:
+    def update(self, states: Sequence, actions: Sequence[int], rewards: Sequence[float], final_state=None) -> None:
+        s = torch.as_tensor(states, dtype=DTYPE)
+        a = self._actions(actions)
+        r = torch.as_tensor(rewards, dtype=DTYPE)
+        R = reward_to_go(r, self.gamma)
+        discount = self.gamma ** torch.arange(len(R), dtype=DTYPE)           # gamma^t
+        beta = self.beta
+        if self.weight_form in ("exact", "exact_whole"):
+            # the score-function gradient of (1/beta) E[e^{beta R_0}]; P_t: discounted rewards before t
+            P = torch.cumsum(discount * r, 0) - discount * r
+            if beta == 0.0:
+                weight = discount * R                                         # gamma^t R_t
+            elif self.weight_form == "exact":
+                weight = (torch.exp(beta * R[0]) - torch.exp(beta * P)) / beta   # causal
+            else:
+                weight = torch.exp(beta * R[0]).expand_as(R) / beta            # whole episode
+            loss = -(weight * log_pi(self.actor, s, a)).sum()
+            self._descend(self.actor_opt, loss)
+            return
+        if beta == 0.0:
+            weight = R                                                        # REINFORCE: R_t
+        elif self.weight_form == "alg1":
+            weight = torch.exp(beta * R) / beta                               # Alg. 1: (1/beta) e^{beta R_t}
+        else:
+            weight = torch.expm1(beta * R) / beta                             # minus the constant 1/beta
+        # Alg. 1's T steps theta += alpha gamma^t w_t grad log pi on the episode, summed into one step
+        loss = -(discount * weight * log_pi(self.actor, s, a)).sum()
+        self._descend(self.actor_opt, loss)
+
+
+class AuthorsReinforce(RReinforce):
+    """The REINFORCE of the authors' released code (rsrl.py, risk objective 'BETA', no baseline):
+    weight beta e^{beta R_t} (beta, not 1/beta; R_t at beta = 0), no gamma^t, and the loss
+    AVERAGED over the episode's steps."""
+
+    def update(self, states: Sequence, actions: Sequence[int], rewards: Sequence[float], final_state=None) -> None:
         s = torch.as_tensor(states, dtype=DTYPE)
         a = self._actions(actions)
         R = reward_to_go(torch.as_tensor(rewards, dtype=DTYPE), self.gamma)
-        discount = self.gamma ** torch.arange(len(R), dtype=DTYPE)           # gamma^t
-        if self.beta == 0.0:
-            weight = R                                                        # REINFORCE: R_t
-        elif self.weight_form == "alg1":
-            weight = torch.exp(self.beta * R) / self.beta                     # Alg. 1: (1/beta) e^{beta R_t}
-        else:
-            weight = torch.expm1(self.beta * R) / self.beta                   # minus the constant 1/beta
-        # Alg. 1's T steps theta += alpha gamma^t w_t grad log pi on the episode, summed into one step
-        loss = -(discount * weight * log_pi(self.actor, s, a)).sum()
+        weight = R if self.beta == 0.0 else self.beta * torch.exp(self.beta * R)
+        loss = -(weight * log_pi(self.actor, s, a)).mean()
         self._descend(self.actor_opt, loss)
 
 
@@ -140,7 +170,7 @@ class ReinforceBaseline(_Agent):
         super().__init__(obs_size, num_actions, hidden, beta=0.0, gamma=gamma, lr_actor=lr_actor,
                          lr_critic=lr_critic, seed=seed, critic=True, action_dim=action_dim)
 
-    def update(self, states, actions, rewards) -> None:
+    def update(self, states, actions, rewards, final_state=None) -> None:
         s = torch.as_tensor(states, dtype=DTYPE)
         a = self._actions(actions)
         R = reward_to_go(torch.as_tensor(rewards, dtype=DTYPE), self.gamma)
@@ -148,6 +178,24 @@ class ReinforceBaseline(_Agent):
         V = self.critic(s).reshape(-1)
         actor_loss = -(discount * (R - V.detach()) * log_pi(self.actor, s, a)).sum()
         critic_loss = ((V - R) ** 2).mean()
+        self._descend(self.actor_opt, actor_loss)
+        self._descend(self.critic_opt, critic_loss)
+
+
+class AuthorsReinforceBaseline(ReinforceBaseline):
+    """The authors' REINFORCE with a baseline (risk-neutral): advantage A_t = R_t + gamma V(s_T) - V(s_t),
+    V(s_T) the critic's (detached) value of the state after the last step, also at a terminal
+    state; actor loss -mean_t A_t log pi (no gamma^t), critic loss mean_t A_t^2."""
+
+    def update(self, states, actions, rewards, final_state=None) -> None:
+        s = torch.as_tensor(states, dtype=DTYPE)
+        a = self._actions(actions)
+        R = reward_to_go(torch.as_tensor(rewards, dtype=DTYPE), self.gamma)
+        V = self.critic(s).reshape(-1)
+        V_after = self.critic(torch.as_tensor(final_state, dtype=DTYPE).reshape(1, -1)).reshape(()).detach()
+        advantage = R + self.gamma * V_after - V
+        actor_loss = -(advantage.detach() * log_pi(self.actor, s, a)).mean()
+        critic_loss = advantage.pow(2).mean()
         self._descend(self.actor_opt, actor_loss)
         self._descend(self.critic_opt, critic_loss)
 

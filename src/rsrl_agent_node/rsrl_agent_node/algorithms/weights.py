@@ -27,6 +27,19 @@ baseline) but not the same variance:
     at beta = 1e-6 the sample gradient is 1e6 sum grad log pi, noise). Use it for |beta| << 1/R.
 beta = 0 is plain REINFORCE (weight R_t) in both forms, chosen exactly.
 
+Alg. 1 is not the gradient of its own objective J = (1/beta) E[e^{beta R_0}]: step t's weight lacks
+the factor e^{beta P_t} of the discounted rewards before t, P_t = sum_{t' < t} gamma^{t'} r_{t'},
+which Alg. 1 treats as a constant (tests/test_claims_alg1_gradient.py: in a two-step example its
+expected update is 0.2661, the exact gradient 0.2162). Two unbiased forms, the ablation of issue 34:
+    "exact":       w_t = (1/beta)(e^{beta R_0} - e^{beta P_t}) = e^{beta P_t} phi_beta(gamma^t R_t)
+                   (causal: subtracting a function of the past keeps the estimator unbiased and
+                   removes what a_t cannot have caused; beta -> 0 gives gamma^t R_t, REINFORCE)
+    "exact_whole": w_t = (1/beta) e^{beta R_0} for every t (the plain score-function estimator)
+Both carry their discount inside (no separate gamma^t factor); beta = 0 is gamma^t R_t in both.
+
+The authors' released REINFORCE (variant "authors", risk objective 'BETA'): weight
+beta e^{beta R_t} (beta, not 1/beta), no gamma^t, the loss averaged over the episode's steps.
+
 R-AC (Alg. 2)
 -------------
 The critic outputs v_w(s) in reward units and Vbar(s) = exp(beta v(s)) > 0 for every beta
@@ -60,6 +73,8 @@ outside it (the largest weight then has exponent 0). Exponents m per update:
     R-REINFORCE "alg1":    m = max_t beta R_t over the episode
     R-REINFORCE "centred": m = max_t beta R_t, shifted only above the range (its weights tend to
                            -1/beta, not 0, as beta R -> -inf: nothing is lost below)
+    R-REINFORCE "exact":   m = max_t beta P_t + log|e^{beta gamma^t R_t} - 1|
+    R-REINFORCE "exact_whole", and the authors' REINFORCE: m = beta R_0, m = max_t beta R_t
     R-AC actor:            m = beta v(s_t) + t log gamma      (weight gamma^t e^{beta v} phi(delta))
     R-AC critic:           m = 2 beta v(s_t) + t log gamma    (weight gamma^t e^{2 beta v} phi(delta))
 What the factor e^{-c} does: it scales one update's loss by a positive constant, so that update's
@@ -70,6 +85,7 @@ could not have held. docs/maths.md says more.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import torch
@@ -157,7 +173,12 @@ def log_abs_expm1(x: torch.Tensor) -> torch.Tensor:
     return torch.where(x > 30, x, torch.log(torch.abs(torch.expm1(torch.clamp(x, max=30.0)))))
 
 
-WEIGHT_FORMS = ("alg1", "centred")
+WEIGHT_FORMS = ("alg1", "centred", "exact", "exact_whole")
+
+
+def _past_rewards(R: Any, discount: Any) -> Any:
+    """P_t = sum_{t' < t} gamma^{t'} r_{t'} = R_0 - gamma^t R_t, [n, T] (numpy or torch)."""
+    return R[:, :1] - discount * R
 
 
 def r_reinforce_weights(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamma: float,
@@ -167,7 +188,10 @@ def r_reinforce_weights(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamm
     R, valid [n, T] (reward-to-go, mask of real steps), beta [n, 1]:
         "alg1":    w(R) = (1/beta) e^{beta R}          "centred": w(R) = (e^{beta R} - 1) / beta
     and w(R) = R where beta == 0 (both forms). c per episode: log_domain_shift of max_t beta R_t.
+    The exact forms (see the top of this file) carry their discount inside.
     """
+    if weight_form in ("exact", "exact_whole"):
+        return exact_weights(R, valid, beta, gamma, weight_form)
     discount = gamma_powers(gamma, R.shape[1]).numpy()                      # gamma^t
     zero = beta == 0
     safe_beta = np.where(zero, 1.0, beta)
@@ -185,11 +209,67 @@ def r_reinforce_weights(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamm
     return np.where(valid, discount * w, 0.0)
 
 
+def exact_weights(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamma: float,
+                  weight_form: str) -> np.ndarray:
+    """The unbiased weights w_t e^{-c} of (1/beta) E[e^{beta R_0}]'s gradient, numpy [n, T]:
+        "exact":       e^{beta P_t} (e^{beta gamma^t R_t} - 1) / beta     (causal)
+        "exact_whole": e^{beta R_0} / beta                                 (every step alike)
+    gamma^t R_t where beta == 0; c per episode: log_domain_shift of the largest exponent."""
+    discount = gamma_powers(gamma, R.shape[1]).numpy()                      # gamma^t
+    zero = beta == 0
+    safe_beta = np.where(zero, 1.0, beta)
+    own = discount * R                                                      # gamma^t R_t
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        if weight_form == "exact_whole":
+            bR0 = beta * R[:, :1]                                           # beta R_0
+            c = np.where(zero, 0.0, log_domain_shift(bR0))
+            w = np.broadcast_to(np.exp(bR0 - c) / safe_beta, R.shape)
+        else:
+            b_past = beta * _past_rewards(R, discount)                      # beta P_t
+            b_own = beta * own
+            exponent = b_past + np.where(b_own > 30, b_own, np.log(np.abs(np.expm1(np.minimum(b_own, 30.0)))))
+            largest = np.where(valid, exponent, -np.inf).max(axis=1, keepdims=True)
+            c = np.where(zero | ~np.isfinite(largest), 0.0, log_domain_shift(largest))
+            literal = np.exp(b_past) * np.expm1(b_own)
+            shifted = np.sign(b_own) * np.exp(exponent - c)
+            w = np.where(c == 0, literal, shifted) / safe_beta
+    w = np.where(zero, own, w)
+    return np.where(valid, w, 0.0)
+
+
 def r_reinforce_log_weights(R: torch.Tensor, beta: torch.Tensor, gamma: float, weight_form: str) -> torch.Tensor:
     """log|gamma^t w(R_t)| of the literal weights (before any shift), [n, T] (for the metrics)."""
     zero = beta == 0
     safe_beta = torch.where(zero, torch.ones_like(beta), beta)
+    log_discount = torch.arange(R.shape[1], dtype=torch.float64) * math.log(gamma)
+    if weight_form in ("exact", "exact_whole"):
+        discount = torch.exp(log_discount)
+        own = discount * R
+        if weight_form == "exact_whole":
+            log_w = (beta * R[:, :1]).expand_as(R)
+        else:
+            log_w = beta * _past_rewards(R, discount) + log_abs_expm1(beta * own)
+        return torch.where(zero, torch.log(torch.abs(own)), log_w - torch.log(torch.abs(safe_beta)))
     bR = beta * R
     log_w = bR if weight_form == "alg1" else log_abs_expm1(bR)
     log_w = torch.where(zero, torch.log(torch.abs(R)), log_w - torch.log(torch.abs(safe_beta)))
-    return log_w + torch.arange(R.shape[1], dtype=torch.float64) * math.log(gamma)
+    return log_w + log_discount
+
+
+def authors_reinforce_weights(R: np.ndarray, valid: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """The authors' REINFORCE weights beta e^{beta R_t - c} (R_t where beta == 0; 0 on padding),
+    numpy [n, T], no gamma^t; c per episode: log_domain_shift of max_t beta R_t."""
+    zero = beta == 0
+    bR = beta * R
+    largest = np.where(valid, bR, -np.inf).max(axis=1, keepdims=True)
+    with np.errstate(over="ignore", invalid="ignore"):
+        c = np.where(zero, 0.0, log_domain_shift(largest))
+        w = np.where(zero, R, beta * np.exp(bR - c))
+    return np.where(valid, w, 0.0)
+
+
+def authors_reinforce_log_weights(R: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+    """log|beta e^{beta R_t}| (log|R_t| where beta == 0), [n, T] (for the metrics)."""
+    zero = beta == 0
+    return torch.where(zero, torch.log(torch.abs(R)),
+                       beta * R + torch.log(torch.abs(torch.where(zero, torch.ones_like(beta), beta))))
