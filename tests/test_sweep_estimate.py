@@ -51,7 +51,7 @@ def test_measured_step_seconds_predict_the_engines_own_loop():
     train_step, test_step = measure_step_seconds(spec, min_seconds=0.2)
     assert 0 < train_step < 1 and 0 < test_step < 1
     agents = make_agents_for(spec)
-    env, obs = make_train_env(spec, [r["seed"] for r in spec.agents()])
+    env, obs = make_train_env(spec, [r["seed"] for r in spec.training_agents()])
     started, steps = time.perf_counter(), 300
     for _ in range(steps):
         obs = loop_step(agents, env, obs)[0]

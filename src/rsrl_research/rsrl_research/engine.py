@@ -4,11 +4,15 @@ One *group* = one environment x one algorithm. Its agents (learning rates x beta
 ONE BatchedAgents batch of the algorithm core (rsrl_agent_node.algorithms), each agent with its
 own environment inside ONE VectorEnv of K environments:
 
-    train: act(obs) -> env.step -> observe(...) for all K at once, reset the finished envs;
-           agent k stops counting after its `train_episodes`-th episode: its parameters are
-           snapshotted at that moment (the batch keeps stepping it, because the core steps all
-           K together, but nothing it does afterwards is used).
-    test:  the frozen actors of all K agents x `test_episodes` episodes at once, one pole
+    train: act(obs) -> env.step -> observe(...) for all K_train at once (the measuring agents
+           and the selection agents, group_spec.py), reset the finished envs; agent k stops
+           counting after its own budget (spec.episodes_for(its beta): train_episodes, or the
+           group's train_episodes_by_beta): its parameters are snapshotted at that moment (the
+           batch keeps stepping it, because the core steps all K together, but nothing it does
+           afterwards is used) and its training returns are NaN after it. The batch runs until
+           every agent has its episodes.
+    test:  the frozen actors of the K measuring agents x `test_episodes` episodes at once
+           (selection agents are trained only), one pole
            length at a time: a VectorEnv of K x E environments, the core's actor on
            [K, E, D] observations, actions sampled with the core's counter-based sampler.
 
@@ -16,6 +20,7 @@ Seeds (so that agent k of a batch draws the random numbers of a single-agent run
 seed; R-AC's arithmetic is batch-independent too, R-REINFORCE's batched update is not quite,
 see ray_sweep.runs_whole):
     agent seed        s = base_seed + seed_index           (same for every lr/beta: common init)
+    selection agent   s = base_seed + SELECTION_SEED_OFFSET + j
     training env      gymnasium reset stream of seed TRAIN_ENV_OFFSET + s
     test episode e    env seed and sampling seed evaluation_seed(s, length_index, e)
 None of them depends on K or on the position of the agent in the batch.
@@ -41,6 +46,7 @@ from rsrl_agent_node.stop_rule import StopLearningRule
 from .checkpoints import Checkpointer, atomic_savez, atomic_write_json, env_state, restore_env_state  # noqa: F401
 from .group_spec import (  # noqa: F401
     _SAMPLING_TAG,
+    SELECTION_SEED_OFFSET,
     TRAIN_ENV_OFFSET,
     GroupSpec,
     derive_seed,
@@ -70,8 +76,9 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
     """
     import torch
 
-    rows = spec.agents()
-    K, N = len(rows), spec.train_episodes
+    rows = spec.training_agents()          # measuring agents, then selection agents (group_spec.py)
+    K, N = len(rows), spec.max_train_episodes
+    budget = spec.budgets()                # agent k trains budget[k] episodes; NaN after them
     saved = ckpt.read()
     if saved is not None and saved.get("phase") != "train":
         return _load_train_result(ckpt)
@@ -114,14 +121,15 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
     next_ckpt = (int(count.mean()) // spec.checkpoint_every + 1) * spec.checkpoint_every
     label = f"{spec.name} train"
     log = curves(spec, count, agents) if curves is not None else None
-    while not bool((count >= N).all()):
+    total = int(budget.sum())
+    while not bool((count >= budget).all()):
         obs, reward, terminated, truncated = loop_step(agents, env, obs)
         if log is not None:
             log.after_step(agents)
-        steps += int((count < N).sum())
+        steps += int((count < budget).sum())
         done = terminated | truncated
         if done.any():
-            ids = np.flatnonzero(done & (count < N))
+            ids = np.flatnonzero(done & (count < budget))
             if len(ids):
                 returns[ids, count[ids]] = agents.last_episode_return.numpy()[ids]
                 lengths[ids, count[ids]] = agents.last_episode_length.numpy()[ids]
@@ -131,26 +139,26 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
                 for k in ids.tolist():
                     if rule.add(k, float(returns[k, count[k] - 1])):
                         agents.stop_learning(np.arange(K) == k)
-                fin = ids[count[ids] == N]
+                fin = ids[count[ids] == budget[ids]]
                 if len(fin):  # this agent's training is over: keep its parameters as they are now
                     final_actor[fin] = agents.actor.flat.detach()[fin]
                     if final_critic is not None:
                         final_critic[fin] = agents.critic.flat.detach()[fin]
             if progress:
-                progress(label, count.sum(), K * N, steps, elapsed0 + time.monotonic() - t0,
-                         slowest=float(count.min()) / N)
+                progress(label, count.sum(), total, steps, elapsed0 + time.monotonic() - t0,
+                         slowest=float((count / budget).min()))
             if count.mean() >= next_ckpt:
                 checkpoint()
                 next_ckpt += spec.checkpoint_every
-            if stop_after_episodes is not None and bool((count >= stop_after_episodes).all()):
+            if stop_after_episodes is not None and bool((count >= np.minimum(budget, stop_after_episodes)).all()):
                 checkpoint()
                 raise Interrupted(f"{spec.name}: stopped after {stop_after_episodes} episodes (test hook)")
         if stop():
             checkpoint()
-            raise Interrupted(f"{spec.name}: training interrupted at {int(count.sum())}/{K * N} episodes")
+            raise Interrupted(f"{spec.name}: training interrupted at {int(count.sum())}/{total} episodes")
     elapsed = elapsed0 + time.monotonic() - t0
     if progress:
-        progress(label, count.sum(), K * N, steps, elapsed, force=True, slowest=1.0)
+        progress(label, count.sum(), total, steps, elapsed, force=True, slowest=1.0)
     # the trained agents: every row as it was at the end of that agent's last training episode
     sd = agents.state_dict()
     sd["actor"] = final_actor.clone()
@@ -231,7 +239,10 @@ def evaluation_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_ind
 
 def evaluation_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepProgress] = None,
                stop: Callable[[], bool] = lambda: False) -> Dict[str, Any]:
-    """Test the trained agents at every test length (resumable per length); returns [K, L, E]."""
+    """Test the trained measuring agents at every test length (resumable per length); returns [K, L, E].
+
+    The selection agents (rows K .. K_train-1 of trained.pt) are not tested: only their training
+    returns are used (to choose each beta's lr)."""
     from rsrl_agent_node.algorithms import load
 
     saved = ckpt.read()
@@ -282,8 +293,8 @@ def check_group_dir(spec: GroupSpec, group_dir: Path) -> None:
     """Claim group_dir for spec: write its spec.json, or refuse a folder holding another configuration."""
     group_dir.mkdir(parents=True, exist_ok=True)
     spec_path = group_dir / "spec.json"
-    if spec_path.is_file():
-        old = json.loads(spec_path.read_text())
+    if spec_path.is_file():   # (a spec.json from before a setting existed: that setting's default)
+        old = json.loads(json.dumps(GroupSpec(**json.loads(spec_path.read_text())).to_dict()))
         if old != json.loads(json.dumps(spec.to_dict())):
             raise ValueError(f"{group_dir} holds a run with a different configuration; use another --out "
                              f"(differences: {_diff(old, spec.to_dict())})")
@@ -300,7 +311,8 @@ def run_group(spec: GroupSpec, group_dir: Path, progress: Optional[SweepProgress
     ckpt = Checkpointer(group_dir)
     train = train_group(spec, ckpt, progress, stop, stop_after_episodes, curves)
     test = evaluation_group(spec, ckpt, progress, stop)
-    return {"spec": spec, "agents": spec.agents(), "train_returns": train["returns"],
+    return {"spec": spec, "agents": spec.agents(), "selection_agents": spec.selection_agents(),
+            "train_returns": train["returns"],
             "train_lengths": train["lengths"], "test_returns": test["returns"],
             "train_seconds": train["train_seconds"], "train_agent_steps": train["train_agent_steps"],
             "test_seconds": test["test_seconds"]}

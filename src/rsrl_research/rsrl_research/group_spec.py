@@ -4,11 +4,28 @@
 algorithm's settings; `group_specs` builds the groups of a preset, `validate` checks one,
 `make_agents_for` / `make_train_env` make its batch of agents and its training VectorEnv.
 
+Agents: the group's batch holds two kinds, trained together in one VectorEnv (the same code path):
+    measuring agents  role "measure", agent 0 .. K-1 (lr outer, beta, seed index inner): trained,
+                      then tested; every claim, table row and figure uses them
+    selection agents  role "selection", agent K .. K_train-1 (same order, selection index j inner),
+                      `selection_seeds` of them per (lr, beta): trained only, never tested; each
+                      beta's learning rate is chosen on their training returns (claims.select_lrs),
+                      so the seeds that measure a claim never chose its lr. selection_seeds 0: none,
+                      the lr is chosen on the measuring agents (the old protocol, and every folder
+                      written before selection agents existed).
+
 Seeds (so that agent k of a batch draws the random numbers of a single-agent run with the same
 seed; None of them depends on K or on the position of the agent in the batch):
     agent seed        s = base_seed + seed_index           (same for every lr/beta: common init)
+    selection agent   s = base_seed + SELECTION_SEED_OFFSET + j (j < selection_seeds), disjoint from
+                      the measuring seeds since seeds <= SELECTION_SEED_OFFSET (validate)
     training env      gymnasium reset stream of seed TRAIN_ENV_OFFSET + s
     test episode e    env seed and sampling seed evaluation_seed(s, length_index, e)
+
+Training budget: agent k trains spec.episodes_for(beta_k) episodes -- train_episodes, or the
+group's train_episodes_by_beta entry for its beta (the paper trains CartPole's risk-neutral R-AC
+5,000 episodes). The batch steps until every agent has its own episodes; the training returns are
+[K_train, max_train_episodes], NaN after an agent's budget.
 """
 from __future__ import annotations
 
@@ -19,6 +36,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 TRAIN_ENV_OFFSET = 1 << 32
+SELECTION_SEED_OFFSET = 10_000   # selection agent j: seed base_seed + 10_000 + j
 _TEST_OFFSET = 1 << 48
 _SAMPLING_TAG = 0x5EED5A3D
 
@@ -72,27 +90,83 @@ class GroupSpec:
     # a registered algorithm's own parameters (its extra_parameters, e.g. entropy_coef), from the
     # preset group's "parameters"
     algorithm_parameters: Dict[str, Any] = field(default_factory=dict)
+    # selection agents per (lr, beta), trained only (0: choose the lr on the measuring agents);
+    # 0 is also what a spec.json written before this field existed means
+    selection_seeds: int = 0
+    # beta (as str(float(beta))) -> its training episodes, where it differs from train_episodes
+    train_episodes_by_beta: Dict[str, int] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
         return f"{self.env.lower()}_{self.algorithm}"
 
     def agents(self) -> List[Dict[str, Any]]:
-        """Agent k's configuration; order: lr (outer), beta, seed index (inner)."""
+        """The measuring agents' configurations (agent 0 .. K-1); order: lr (outer), beta, seed index (inner)."""
         rows: List[Dict[str, Any]] = []
         for lr in self.lrs:
             for beta in self.betas:
                 for j in range(self.seeds):
                     rows.append({"agent": len(rows), "algorithm": self.algorithm, "beta": float(beta),
-                                 "lr": float(lr), "seed_index": j, "seed": derive_seed(self.base_seed, j)})
+                                 "lr": float(lr), "seed_index": j, "seed": derive_seed(self.base_seed, j),
+                                 "role": "measure"})
         return rows
+
+    def selection_agents(self) -> List[Dict[str, Any]]:
+        """The selection agents (agent K .. K_train-1): same order, seed index j < selection_seeds."""
+        rows: List[Dict[str, Any]] = []
+        for lr in self.lrs:
+            for beta in self.betas:
+                for j in range(self.selection_seeds):
+                    rows.append({"agent": self.K + len(rows), "algorithm": self.algorithm, "beta": float(beta),
+                                 "lr": float(lr), "seed_index": j,
+                                 "seed": derive_seed(self.base_seed, SELECTION_SEED_OFFSET + j),
+                                 "role": "selection"})
+        return rows
+
+    def training_agents(self) -> List[Dict[str, Any]]:
+        """Every agent of the training batch: the measuring agents, then the selection agents."""
+        return self.agents() + self.selection_agents()
 
     @property
     def K(self) -> int:
+        """Measuring agents (trained and tested)."""
         return len(self.lrs) * len(self.betas) * self.seeds
+
+    @property
+    def K_train(self) -> int:
+        """Agents of the training batch: measuring + selection."""
+        return len(self.lrs) * len(self.betas) * (self.seeds + self.selection_seeds)
+
+    def episodes_for(self, beta: float) -> int:
+        """The training budget of beta's agents."""
+        for key, n in self.train_episodes_by_beta.items():
+            if float(key) == float(beta):
+                return int(n)
+        return int(self.train_episodes)
+
+    @property
+    def max_train_episodes(self) -> int:
+        return max([self.train_episodes] + [self.episodes_for(b) for b in self.betas])
+
+    def budgets(self) -> np.ndarray:
+        """[K_train] each training agent's episodes."""
+        return np.array([self.episodes_for(r["beta"]) for r in self.training_agents()], dtype=np.int64)
 
     def to_dict(self) -> Dict[str, Any]:
         return asdict(self)
+
+
+def _budgets_by_beta(group: Dict[str, Any], betas: Sequence[float]) -> Dict[str, int]:
+    """The group's train_episodes_by_beta for the betas it runs (keys str(float(beta)))."""
+    out = {}
+    for key, n in dict(group.get("train_episodes_by_beta", {})).items():
+        try:
+            beta = float(key)
+        except ValueError as e:
+            raise ValueError(f"train_episodes_by_beta: {key!r} is not a beta") from e
+        if beta in betas:   # a beta this run leaves out (--betas) has no budget to set
+            out[str(beta)] = int(n)
+    return out
 
 
 def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
@@ -111,9 +185,10 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
             if alg not in e["groups"]:
                 raise ValueError(f"algorithm {alg!r} is not in the preset for {env} (has {sorted(e['groups'])})")
             g = e["groups"][alg]
+            betas = [float(b) for b in g["betas"]]
             spec = GroupSpec(
                 env=env, algorithm=alg, hidden=int(g.get("hidden", e["hidden"])),
-                betas=[float(b) for b in g["betas"]], lrs=[float(x) for x in g["lrs"]],
+                betas=betas, lrs=[float(x) for x in g["lrs"]],
                 seeds=int(preset["seeds"]), base_seed=int(preset["base_seed"]),
                 train_episodes=int(preset["train_episodes"]), test_episodes=int(preset["test_episodes"]),
                 test_lengths=[float(x) for x in e["test_lengths"]], nominal_length=float(e["nominal_length"]),
@@ -131,7 +206,9 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 bb_lengths=[float(x) for x in e.get("bb_lengths", [])],
                 extreme_lengths=[float(x) for x in e.get("extreme_lengths", [])],
                 threshold=float(e.get("threshold", 0.0)),
-                algorithm_parameters=dict(g.get("parameters", {})))
+                algorithm_parameters=dict(g.get("parameters", {})),
+                selection_seeds=int(preset.get("selection_seeds", 0)),
+                train_episodes_by_beta=_budgets_by_beta(g, betas))
             validate(spec)
             specs.append(spec)
     return specs
@@ -143,6 +220,12 @@ def validate(spec: GroupSpec) -> None:
     problems = []
     if spec.seeds < 1 or spec.train_episodes < 1 or spec.test_episodes < 1:
         problems.append("seeds, train_episodes and test_episodes must be >= 1")
+    if spec.seeds > SELECTION_SEED_OFFSET:
+        problems.append(f"seeds must be <= {SELECTION_SEED_OFFSET} (the selection agents' seeds start there)")
+    if spec.selection_seeds < 0:
+        problems.append(f"selection_seeds must be >= 0, got {spec.selection_seeds}")
+    if any(int(n) < 1 for n in spec.train_episodes_by_beta.values()):
+        problems.append(f"train_episodes_by_beta must be >= 1 episodes, got {spec.train_episodes_by_beta}")
     if spec.test_episodes > (1 << 20):
         problems.append("test_episodes must be <= 2^20")
     if not spec.betas or not spec.lrs:
@@ -174,7 +257,7 @@ def make_agents_for(spec: GroupSpec):
     from rsrl_env_node.vector_env import make_vector_env
 
     probe = make_vector_env(spec.env, 1)
-    rows = spec.agents()
+    rows = spec.training_agents()
     lr = [r["lr"] for r in rows]
     # the preset's settings that this algorithm uses (weight_form, critic_*, variant are preset-wide)
     options = {"lr_critic": [spec.critic_lr_ratio * x for x in lr], "critic_hidden": spec.critic_hidden or None,

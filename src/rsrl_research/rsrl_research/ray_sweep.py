@@ -66,8 +66,10 @@ class Shard:
 
     @property
     def spec(self) -> GroupSpec:
-        """The group's spec for these seed indices only (same agent seeds)."""
-        return dataclasses.replace(self.group, seeds=self.seeds, base_seed=self.group.base_seed + self.first_seed)
+        """The group's spec for these seed indices only (same agent seeds). The group's selection
+        agents (seeds base_seed + SELECTION_SEED_OFFSET + j) go with its first shard."""
+        return dataclasses.replace(self.group, seeds=self.seeds, base_seed=self.group.base_seed + self.first_seed,
+                                   selection_seeds=self.group.selection_seeds if self.first_seed == 0 else 0)
 
 
 # The REINFORCE family updates the agents whose episodes end at the same step in one pass over
@@ -113,9 +115,17 @@ def default_seeds_per_shard(specs: Sequence[GroupSpec], cpus: int) -> int:
 
 
 def shard_rows(shard: Shard) -> np.ndarray:
-    """The group's agent index of each of the shard's agents, in the shard's own order."""
+    """The group's agent index of each of the shard's measuring agents, in the shard's own order."""
     index = {(a["lr"], a["beta"], a["seed_index"]): a["agent"] for a in shard.group.agents()}
     return np.array([index[(a["lr"], a["beta"], a["seed_index"] + shard.first_seed)] for a in shard.spec.agents()])
+
+
+def shard_training_rows(shard: Shard) -> np.ndarray:
+    """The group's training-agent index of each of the shard's training agents (measuring, then
+    selection), in the shard's own order."""
+    index = {(a["lr"], a["beta"], a["seed_index"]): a["agent"] for a in shard.group.selection_agents()}
+    selection = [index[(a["lr"], a["beta"], a["seed_index"])] for a in shard.spec.selection_agents()]
+    return np.concatenate([shard_rows(shard), np.array(selection, dtype=np.int64)]).astype(np.int64)
 
 
 # ------------------------------------------------------------------ the task
@@ -163,19 +173,20 @@ def load_shard(path: Path) -> Dict[str, Any]:
 def merge_group(spec: GroupSpec, shards: Sequence[Shard], results: Sequence[Dict[str, Any]],
                 group_dir: Path) -> Dict[str, Any]:
     """Write the group folder of a finished local run from its shards; returns the group as run_group does."""
-    K, N, L, E = spec.K, spec.train_episodes, len(spec.test_lengths), spec.test_episodes
-    train = np.full((K, N), np.nan)
-    lengths = np.zeros((K, N), dtype=np.int32)
-    stopped = np.full(K, -1, dtype=np.int64)
+    K, N, L, E = spec.K, spec.max_train_episodes, len(spec.test_lengths), spec.test_episodes
+    train = np.full((spec.K_train, N), np.nan)
+    lengths = np.zeros((spec.K_train, N), dtype=np.int32)
+    stopped = np.full(spec.K_train, -1, dtype=np.int64)
     test = np.full((K, L, E), np.nan)
-    seen = np.zeros(K, dtype=bool)
+    seen = np.zeros(spec.K_train, dtype=bool)
     for shard, r in zip(shards, results):
-        rows = shard_rows(shard)
-        train[rows], lengths[rows], test[rows] = r["train_returns"], r["train_lengths"], r["test_returns"]
+        rows = shard_training_rows(shard)
+        train[rows], lengths[rows] = r["train_returns"], r["train_lengths"]
+        test[shard_rows(shard)] = r["test_returns"]
         stopped[rows] = r["stopped_at_episode"]
         seen[rows] = True
     if not seen.all():
-        raise RuntimeError(f"{spec.name}: the shards cover {int(seen.sum())} of {K} agents")
+        raise RuntimeError(f"{spec.name}: the shards cover {int(seen.sum())} of {spec.K_train} agents")
     train_seconds = float(sum(float(r["train_seconds"]) for r in results))    # summed over shards
     test_seconds = float(sum(float(r["test_seconds"]) for r in results))
     steps = int(sum(int(r["train_agent_steps"]) for r in results))
@@ -186,7 +197,8 @@ def merge_group(spec: GroupSpec, shards: Sequence[Shard], results: Sequence[Dict
                                                        "shards": len(shards)})
     Checkpointer(group_dir).write({"phase": "done", "group": spec.name, "spec": spec.to_dict(),
                                    "lengths_done": L, "sharded": len(shards)})
-    return {"spec": spec, "agents": spec.agents(), "train_returns": train, "train_lengths": lengths,
+    return {"spec": spec, "agents": spec.agents(), "selection_agents": spec.selection_agents(),
+            "train_returns": train, "train_lengths": lengths,
             "test_returns": test, "train_seconds": train_seconds, "train_agent_steps": steps,
             "test_seconds": test_seconds}
 

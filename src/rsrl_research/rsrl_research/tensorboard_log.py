@@ -30,11 +30,15 @@ class GroupCurves:
         from rsrl_agent_node.algorithms import METRIC_NAMES
         from rsrl_agent_node.training_metrics import TensorBoardRuns, TrainingCurves, run_name
 
+        # a run per measuring agent (agents 0 .. K-1 of the batch); the selection agents, which
+        # only choose the lrs (group_spec.py), are tracked but not written
         rows = spec.agents()
         self.names = [f"{spec.env.lower()}/{run_name(spec.algorithm, r['beta'], r['lr'], r['seed'])}" for r in rows]
+        counts = np.asarray(counts)[:len(rows)]
+        updates = np.asarray(updates)
         resumed = bool(np.any(counts > 0))
         self.runs = TensorBoardRuns(log_dir, self.names, purge_steps=(counts + 1).tolist() if resumed else None)
-        self.curves = TrainingCurves(len(rows), METRIC_NAMES, every=every, updates=updates, sample=sample)
+        self.curves = TrainingCurves(len(updates), METRIC_NAMES, every=every, updates=updates, sample=sample)
         if not resumed:
             for k, r in enumerate(rows):
                 self.runs.add_text(k, "hyperparameters", f"group {spec.name}: " + ", ".join(
@@ -45,7 +49,8 @@ class GroupCurves:
 
     def episodes_ended(self, ids, returns, lengths, counts) -> None:
         for k, step, scalars in self.curves.episodes_ended(ids, returns, lengths, counts):
-            self.runs.write(k, step, scalars)
+            if k < len(self.names):
+                self.runs.write(k, step, scalars)
 
     def close(self) -> None:
         self.runs.close()
