@@ -74,6 +74,11 @@ def test_batched_sweep_equals_single_agent_runs(tmp_path, algorithm):
             single = sweep_runner.evaluation_returns(agent, spec, [r["seed"]], 0)
             batched = sweep_runner.evaluation_returns(trained, spec, seeds, 0)
             np.testing.assert_array_equal(batched[k], single[0])
+    # the selection agents (trained only) are single-agent runs of their own seeds too
+    assert result["returns"].shape == (spec.K_train, spec.train_episodes) and spec.K_train > spec.K
+    for r in spec.selection_agents()[::5]:
+        returns, _, _ = single_agent_run(spec, r["beta"], r["lr"], r["seed"], spec.train_episodes)
+        np.testing.assert_array_equal(result["returns"][r["agent"]], returns)
 
 
 def test_test_returns_do_not_depend_on_chunking():
@@ -122,7 +127,8 @@ def test_pipeline_produces_table_curves_figures_and_report(tmp_path):
         for r in mine:
             assert float(r["cvar_0.1"]) <= float(r["mean"]) + 1e-9 and int(r["n"]) == 6
     with np.load(out / "curves.npz") as z:
-        assert z["cartpole_r_ac/train_returns"].shape == (12, 12)
+        assert z["cartpole_r_ac/train_returns"].shape == (12 + 12, 12)   # measuring + selection agents
+        assert list(z["cartpole_r_ac/role"]) == ["measure"] * 12 + ["selection"] * 12
     for s in specs:
         for kind in ("tt", "ll", "bb"):
             data = (out / "figures" / f"run_{s.name}_{kind}.png").read_bytes()   # run label = the --out folder

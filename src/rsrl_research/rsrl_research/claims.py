@@ -51,33 +51,82 @@ def load_group(group_dir: Path) -> Dict[str, Any]:
         test = z["returns"]
     tt = json.loads((group_dir / "train_timing.json").read_text())
     te = json.loads((group_dir / "test_timing.json").read_text())
-    return {"spec": spec, "agents": spec.agents(), "train_returns": train, "train_lengths": lengths,
+    return {"spec": spec, "agents": spec.agents(), "selection_agents": spec.selection_agents(),
+            "train_returns": train, "train_lengths": lengths,
             "test_returns": test, "train_seconds": tt["train_seconds"],
             "train_agent_steps": tt["train_agent_steps"], "test_seconds": te["test_seconds"]}
 
 
 # ------------------------------------------------------------------ selection
+def episodes_trained(train: np.ndarray) -> np.ndarray:
+    """[K] each agent's training episodes: its returns are NaN after its own budget."""
+    return np.isfinite(np.asarray(train, dtype=float)).sum(axis=1)
+
+
+def own_episodes(group: Dict[str, Any], ks: Sequence[int]) -> np.ndarray:
+    """train returns [len(ks), n] of agents ks (one beta: one budget) over their own n episodes."""
+    train = group["train_returns"][list(ks)]
+    n = int(episodes_trained(train).max()) if len(ks) else 0
+    return train[:, :n]
+
+
 def last_window_average(train: np.ndarray, window: int) -> np.ndarray:
-    """[K] average training return over each agent's last `window` episodes."""
-    return train[:, -min(window, train.shape[1]):].mean(axis=1)
+    """[K] average training return over each agent's own last `window` episodes (an agent with a
+    shorter budget than the array's is NaN-padded: its window ends at its last episode)."""
+    train = np.asarray(train, dtype=float)
+    n = episodes_trained(train)
+    if train.shape[1] == 0 or bool((n == train.shape[1]).all()):
+        return train[:, -min(window, train.shape[1]):].mean(axis=1)
+    w = np.minimum(int(window), n)
+    i = np.arange(train.shape[1])[None, :]
+    inside = (i >= (n - w)[:, None]) & (i < n[:, None])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(inside, np.nan_to_num(train), 0.0).sum(axis=1) / np.where(w > 0, w, np.nan)
+
+
+def measuring_rows(group: Dict[str, Any]) -> List[Dict[str, Any]]:
+    return list(group["agents"])
+
+
+def selecting_rows(group: Dict[str, Any]) -> List[Dict[str, Any]]:
+    """The agents that choose the lrs: the selection agents, or (none: selection_seeds 0, a folder
+    from before they existed) the measuring agents themselves."""
+    return list(group.get("selection_agents") or []) or measuring_rows(group)
+
+
+def lr_scores(group: Dict[str, Any], rows: Sequence[Dict[str, Any]]) -> Dict[float, Dict[float, float]]:
+    """beta -> lr -> mean over the rows' seeds of their last-window training average."""
+    spec = group["spec"]
+    score = last_window_average(group["train_returns"], spec.selection_window)
+    return {beta: {lr: float(np.mean(score[[r["agent"] for r in rows if r["beta"] == beta and r["lr"] == lr]]))
+                   for lr in spec.lrs} for beta in spec.betas}
+
+
+def _best(scores: Dict[float, float]) -> float:
+    """The lr with the highest score; ties -> smaller lr."""
+    best_lr: Optional[float] = None
+    best_score = -math.inf
+    for lr in sorted(scores):
+        if best_lr is None or scores[lr] > best_score + 1e-12:
+            best_lr, best_score = lr, scores[lr]
+    assert best_lr is not None, "a group with no lr"
+    return best_lr
 
 
 def select_lrs(group: Dict[str, Any]) -> Dict[float, float]:
-    """beta -> selected lr: highest mean over seeds of the last-window training average; ties -> smaller lr."""
-    spec, rows = group["spec"], group["agents"]
-    score = last_window_average(group["train_returns"], spec.selection_window)
-    chosen: Dict[float, float] = {}
-    for beta in spec.betas:
-        best_lr: Optional[float] = None
-        best_score = -math.inf
-        for lr in sorted(spec.lrs):
-            ks = [r["agent"] for r in rows if r["beta"] == beta and r["lr"] == lr]
-            s = float(np.mean(score[ks]))
-            if best_lr is None or s > best_score + 1e-12:
-                best_lr, best_score = lr, s
-        assert best_lr is not None, "a group with no lr"
-        chosen[beta] = best_lr
-    return chosen
+    """beta -> selected lr: highest mean over the selection agents' seeds (selecting_rows) of the
+    last-window training average; ties -> smaller lr. Every claim, table flag and figure uses it."""
+    return {beta: _best(s) for beta, s in lr_scores(group, selecting_rows(group)).items()}
+
+
+def selection_summary(group: Dict[str, Any]) -> Dict[float, Dict[str, Any]]:
+    """beta -> {"lr", "scores"} chosen on the selection agents (used) and {"measuring_lr",
+    "measuring_scores"}: what the measuring agents alone would have chosen; "disjoint": whether
+    the two sets of agents differ (False: selection_seeds 0, the lr was chosen on the measuring seeds)."""
+    chosen, own = lr_scores(group, selecting_rows(group)), lr_scores(group, measuring_rows(group))
+    disjoint = bool(group.get("selection_agents"))
+    return {beta: {"lr": _best(chosen[beta]), "scores": chosen[beta], "measuring_lr": _best(own[beta]),
+                   "measuring_scores": own[beta], "disjoint": disjoint} for beta in group["spec"].betas}
 
 
 def agents_at(group: Dict[str, Any], beta: float, lr: float) -> List[int]:
@@ -103,7 +152,7 @@ def tidy_rows(group: Dict[str, Any]) -> List[Dict[str, Any]]:
     if test is None:   # a committed folder without raw test returns: its table is the data
         return [{**group["seed_table"][(r["agent"], length)], "selected": int(chosen[r["beta"]] == r["lr"])}
                 for length in spec.test_lengths for r in rows]
-    last = last_window_average(group["train_returns"], spec.selection_window)
+    last = last_window_average(group["train_returns"][:spec.K], spec.selection_window)
     out = []
     for li, length in enumerate(spec.test_lengths):
         summ = risk_summary(test[:, li], ALPHAS)  # vectorised over agents
@@ -134,16 +183,25 @@ def write_table(rows: Sequence[Dict[str, Any]], path: Path) -> None:
 
 
 def write_curves(groups: Sequence[Dict[str, Any]], path: Path) -> None:
-    """Per agent per episode training returns (+ agent metadata), compactly (int16 if integral)."""
-    arrays = {}
+    """Per agent per episode training returns (+ agent metadata), compactly (int16 if integral).
+
+    Every training agent: the measuring agents, then the selection agents ({name}/role says which);
+    {name}/episodes is each agent's own number of episodes (after it the int16 array holds 0, the
+    float one NaN; run_data.load_run puts the NaN back)."""
+    arrays: Dict[str, Any] = {}
     for g in groups:
         name = g["spec"].name
-        tr = g["train_returns"]
-        integral = np.all(np.isfinite(tr)) and np.all(tr == np.round(tr)) and np.abs(tr).max() < 32767
-        arrays[f"{name}/train_returns"] = tr.astype(np.int16) if integral else tr.astype(np.float32)
-        arrays[f"{name}/beta"] = np.array([r["beta"] for r in g["agents"]])
-        arrays[f"{name}/lr"] = np.array([r["lr"] for r in g["agents"]])
-        arrays[f"{name}/seed"] = np.array([r["seed"] for r in g["agents"]])
+        tr = np.asarray(g["train_returns"], dtype=float)
+        rows = list(g["agents"]) + list(g.get("selection_agents") or [])
+        episodes = episodes_trained(tr)
+        real = np.isfinite(tr)
+        integral = bool(np.all(tr[real] == np.round(tr[real])) and (not real.any() or np.abs(tr[real]).max() < 32767))
+        arrays[f"{name}/train_returns"] = np.where(real, tr, 0).astype(np.int16) if integral else tr.astype(np.float32)
+        arrays[f"{name}/episodes"] = episodes.astype(np.int32)
+        arrays[f"{name}/role"] = np.array([r.get("role", "measure") for r in rows])
+        arrays[f"{name}/beta"] = np.array([r["beta"] for r in rows])
+        arrays[f"{name}/lr"] = np.array([r["lr"] for r in rows])
+        arrays[f"{name}/seed"] = np.array([r["seed"] for r in rows])
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **arrays)
 
@@ -355,29 +413,37 @@ def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
     sooner than beta = 0? Two items per beta != 0, never mixed: the failure fraction (seeds that
     never reach it; paired by seed index) and, among the seeds that reach it, the median episode
     (unpaired: different seeds reach). Holm over all items of the group."""
-    spec, train = group["spec"], group["train_returns"]
-    N = train.shape[1]
+    spec = group["spec"]
     chosen = select_lrs(group)
+    # each beta over its own budget (spec.episodes_for): a seed that never reaches the threshold in
+    # it is censored at its budget + 1
+    budget = {beta: spec.episodes_for(beta) for beta in spec.betas}
+
+    def first(ks, beta):
+        return episodes_to_threshold(group["train_returns"][list(ks)][:, :budget[beta]], spec.threshold,
+                                     spec.moving_average)
+
     base = selected_agents(group, 0.0) if 0.0 in spec.betas else None
-    e0 = episodes_to_threshold(train[base], spec.threshold, spec.moving_average) if base else None
+    e0 = first(base, 0.0) if base else None
     rows: List[Dict[str, Any]] = []
     for beta in sorted(spec.betas):
         ks = selected_agents(group, beta)
-        e = episodes_to_threshold(train[ks], spec.threshold, spec.moving_average)
+        N = budget[beta]
+        e = first(ks, beta)
         reached = e[e <= N]
-        row: Dict[str, Any] = {"beta": beta, "lr": chosen[beta], "first": e, "seeds": len(ks),
+        row: Dict[str, Any] = {"beta": beta, "lr": chosen[beta], "first": e, "seeds": len(ks), "budget": N,
                                "failure": failure_fraction(e, N), "never": int((e > N).sum()),
                                "median_reached": float(np.median(reached)) if reached.size else float("nan"),
                                "reached": int(reached.size), "curve": reached_by_curve(e, N)}
         if e0 is not None and beta != 0.0:
+            N0 = budget[0.0]
             n = min(len(e), len(e0))
-            row["failure_diff"] = inference.mean_difference((e[:n] > N).astype(float) - (e0[:n] > N).astype(float))
-            row["speed_diff"] = inference.two_sample_difference(reached, e0[e0 <= N], statistic=np.median)
-            e0_same = episodes_to_threshold(train[agents_at(group, 0.0, row["lr"])], spec.threshold,
-                                            spec.moving_average)
+            row["failure_diff"] = inference.mean_difference((e[:n] > N).astype(float) - (e0[:n] > N0).astype(float))
+            row["speed_diff"] = inference.two_sample_difference(reached, e0[e0 <= N0], statistic=np.median)
+            e0_same = first(agents_at(group, 0.0, row["lr"]), 0.0)
             row["failure_diff_same_lr"] = inference.mean_difference(
-                (e > N).astype(float) - (e0_same[:len(e)] > N).astype(float))
-            row["speed_diff_same_lr"] = inference.two_sample_difference(reached, e0_same[e0_same <= N],
+                (e > N).astype(float) - (e0_same[:len(e)] > N0).astype(float))
+            row["speed_diff_same_lr"] = inference.two_sample_difference(reached, e0_same[e0_same <= N0],
                                                                        statistic=np.median)
         rows.append(row)
     compared = [r for r in rows if "failure_diff" in r]
@@ -388,8 +454,16 @@ def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
         r["failure_verdict"] = inference.verdict_word(r["failure_diff"], r["failure_p_holm"], higher_is="contradicted")
         r["speed_verdict"] = inference.verdict_word(r["speed_diff"], r["speed_p_holm"], higher_is="contradicted")
         r["faster"], r["slower"] = r["speed_verdict"] == "supported", r["speed_verdict"] == "contradicted"
-    return {"threshold": spec.threshold, "window": spec.moving_average, "train_episodes": N,
+    return {"threshold": spec.threshold, "window": spec.moving_average, "train_episodes": spec.max_train_episodes,
+            "budgets": budget_text(spec),
             "nominal_length": spec.nominal_length, "rows": rows, "items": 2 * len(compared)}
+
+
+def budget_text(spec) -> str:
+    """'2000' or '2000 (beta 0: 5000)': the training episodes of the group's betas."""
+    other = {b: spec.episodes_for(b) for b in spec.betas if spec.episodes_for(b) != spec.train_episodes}
+    return f"{spec.train_episodes}" + (" (" + ", ".join(f"beta {b:g}: {n}" for b, n in sorted(other.items())) + ")"
+                                       if other else "")
 
 
 def verdict_convergence(c: Dict[str, Any]) -> str:
@@ -541,7 +615,9 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
     for g in groups:
         s = g["spec"]
         rate = g["train_agent_steps"] / g["train_seconds"] if g["train_seconds"] else float("nan")
-        rows.append([s.name, f"{s.K} ({len(s.lrs)} x {len(s.betas)} x {s.seeds})", s.train_episodes,
+        selection = (f" + {s.K_train - s.K} selection agents ({len(s.lrs)} x {len(s.betas)} x {s.selection_seeds}, "
+                     "trained only)" if g.get("selection_agents") else "")
+        rows.append([s.name, f"{s.K} ({len(s.lrs)} x {len(s.betas)} x {s.seeds}){selection}", budget_text(s),
                      f"{s.test_episodes} x {len(s.test_lengths)}", s.max_episode_steps, s.length_convention,
                      f"{g['train_seconds']:.0f}", f"{rate:,.0f}", f"{g['test_seconds']:.0f}"])
     lines += markdown.table(["group", "agents (lrs x betas x seeds)", "train episodes", "test episodes x lengths",
@@ -554,8 +630,10 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                       for g in groups if g["spec"].algorithm == "r_ac"})
     critic_note = "".join(f" {name}: variant {variant}, critic lr {ratio:g} x actor lr, critic {width} hidden "
                           f"units (actor {hidden})." for name, variant, ratio, width, hidden in critics)
+    budgets = [f"{g['spec'].name} {budget_text(g['spec'])}" for g in groups]
     lines += ["", f"Preset `{preset_name}`. gamma {groups[0]['spec'].gamma}, Adam, test policy: "
-              f"{groups[0]['spec'].test_policy} (frozen).{form_note}{critic_note}", ""]
+              f"{groups[0]['spec'].test_policy} (frozen).{form_note}{critic_note} Training episodes "
+              f"per beta: {'; '.join(budgets)}.", ""]
     lines += [STATISTICS_NOTE, ""]
     lines += ["## Learning-rate selection", "",
               "Rule: " + SELECTION.format(window=groups[0]["spec"].selection_window) + ". "
@@ -564,14 +642,24 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
     rows = []
     for g in groups:
         s = g["spec"]
-        last = last_window_average(g["train_returns"], s.selection_window)
-        chosen = select_lrs(g)
-        for beta in s.betas:
-            per = ", ".join(f"{lr:g}: {np.mean(last[[r['agent'] for r in g['agents'] if r['beta'] == beta and r['lr'] == lr]]):.1f}"
-                            for lr in s.lrs)
-            rows.append([s.name, f"{beta:g}", f"{chosen[beta]:g}", per])
-    lines += markdown.table(["group", "beta", "selected lr", "mean last-window train return per lr"], rows)
-    lines += ["", "The claims below use the selected lr of each beta.", ""]
+        for beta, d in selection_summary(g).items():
+            def per(scores):
+                return ", ".join(f"{lr:g}: {v:.1f}" for lr, v in scores.items())
+            if d["disjoint"]:
+                rows.append([s.name, f"{beta:g}", f"{d['lr']:g}", f"selection seeds ({s.selection_seeds}): " + per(d["scores"]),
+                             f"{d['measuring_lr']:g}" + (" (same)" if d["measuring_lr"] == d["lr"] else ""),
+                             per(d["measuring_scores"])])
+            else:
+                rows.append([s.name, f"{beta:g}", f"{d['lr']:g}", "the measuring seeds themselves (selection_seeds 0)",
+                             f"{d['measuring_lr']:g} (same)", per(d["measuring_scores"])])
+    lines += markdown.table(["group", "beta", "selected lr (used)", "chosen on: mean last-window train return per lr",
+                             "lr the measuring seeds would choose", "measuring seeds: mean last-window train return per lr"],
+                            rows)
+    lines += ["", "The claims below use the selected lr of each beta, chosen on selection agents whose seeds "
+              "(base seed + 10000 + j) none of the measuring agents has, so the seeds that measure a claim did not "
+              "also pick its lr; the measuring seeds' own choice is shown for comparison only. Selection agents "
+              "are trained in the same batch, never tested. A group with selection_seeds 0 (or a folder from "
+              "before selection agents existed) chose on its measuring seeds.", ""]
 
     # claim 1
     lines += ["## Claim 1: risk aversion keeps CVaR_0.1 up under perturbation", "",
@@ -626,8 +714,8 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         c = claim_convergence(g)
         lines += [f"**{g['spec'].name}: {verdict_convergence(c)}**", "",
                   f"Threshold {c['threshold']:g} on the {c['window']}-episode moving average, "
-                  f"{c['train_episodes']} training episodes.", ""]
-        header = ["beta", "lr", "failure fraction (never reach)", "minus beta=0 (paired)", "p (Holm)", "verdict",
+                  f"{c['budgets']} training episodes (each beta counted over its own budget).", ""]
+        header = ["beta", "lr", "training episodes", "failure fraction (never reach)", "minus beta=0 (paired)", "p (Holm)", "verdict",
                   "median episode, seeds that reach", "minus beta=0", "p (Holm)", "verdict",
                   "at the same lr: failure diff / median diff"]
         rows = []
@@ -642,7 +730,7 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                          f"{_fmt_ci(r['failure_diff_same_lr'], 2)} / {_fmt_ci(r['speed_diff_same_lr'], 0)}"]
             else:
                 cells = ["reference", "-", "-", med, "reference", "-", "-", "-"]
-            rows.append([f"{r['beta']:g}", f"{r['lr']:g}", fail] + cells)
+            rows.append([f"{r['beta']:g}", f"{r['lr']:g}", str(r["budget"]), fail] + cells)
         lines += markdown.table(header, rows)
         lines.append("")
 

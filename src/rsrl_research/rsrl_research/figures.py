@@ -12,8 +12,9 @@
       the betas sit at their values, in order)
   cc  convergence (claim 3): the fraction of seeds whose moving-average training return has
       reached the threshold by episode n, with 95 % Wilson bands, and each beta's failure fraction
-Except ll_authors (which takes every lr, as the authors' script does), only the selected lr of each
-beta enters (claims.select_lrs). Betas are drawn in increasing order. A group without raw test
+Except ll_authors (which takes every lr, as the authors' script does), only the measuring agents at
+the selected lr of each beta enter (claims.select_lrs, chosen on the selection agents); each beta's
+training curve spans its own budget (spec.episodes_for). Betas are drawn in increasing order. A group without raw test
 returns (a folder committed before test_returns.npz was kept) has its seed-mean lines from its
 table and no pooled lines, no test segment in tt and no ll_authors.
 Every figure is titled with its run label (e.g. the results folder), so two runs never look alike.
@@ -26,7 +27,7 @@ from typing import Any, Dict, List
 import numpy as np
 
 from .authors_plot import AUTHORS_PLOT, authors_plot_table
-from .claims import claim_convergence, moving_average, seed_statistic, selected_agents
+from .claims import budget_text, claim_convergence, moving_average, own_episodes, seed_statistic, selected_agents
 
 DPI = 150
 PANEL_W, PANEL_H = 4.2, 3.4   # inches per panel
@@ -65,7 +66,7 @@ def tt_data(group: Dict[str, Any]) -> Dict[float, Dict[str, np.ndarray]]:
     out = {}
     for beta in sorted(spec.betas):
         ks = selected_agents(group, beta)
-        train = moving_average(group["train_returns"][ks], spec.moving_average)
+        train = moving_average(own_episodes(group, ks), spec.moving_average)     # beta's own budget
         raw = group.get("test_returns")
         test = (moving_average(raw[ks, li], spec.moving_average) if raw is not None
                 else np.zeros((len(ks), 0)))                       # no raw test returns: training only
@@ -300,7 +301,7 @@ def plot_cc(group, path: Path, run_label: str = "") -> Path:
     bx.set_ylabel("failure fraction (never reached), 95% Wilson")
     bx.set_ylim(-0.02, 1.02)
     bx.grid(alpha=0.3)
-    bx.set_title(f"seeds that never reach it in {spec.train_episodes}")
+    bx.set_title(f"seeds that never reach it in {budget_text(spec)}")
     return _finish(fig, [ax, bx], _label(group, run_label) + ": convergence (claim 3)", path, plt)
 
 

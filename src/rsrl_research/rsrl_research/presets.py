@@ -10,18 +10,25 @@ github MavridisChristos/RiskSensitiveRL runs it): 200-step cap, 2000 training ep
 nominal length, 1000 test episodes at each perturbed length, 10 seeds, gamma 0.99, Adam, hidden
 16 (CartPole) / 64 (Acrobot), the "paper" length convention (only env.length / LINK_LENGTH_1
 changes), the paper's learning-rate sets and the betas of the paper's figures, with Alg. 1 and
-Alg. 2 as derived here (R-AC's critic 10x faster than its actor and 64 units wide). `authors`
-swaps in the authors' released R-AC update and their stop rule, and still runs Alg. 1 for
-R-REINFORCE, so neither preset is the released code throughout: docs/reproducing_the_paper.md
-lists every difference from the paper and from that code. Where the project's own defaults
+Alg. 2 as derived here (R-AC's critic 10x faster than its actor and 64 units wide). The paper
+trains the risk-neutral OAC (CartPole R-AC at beta = 0) for 5,000 episodes, every other beta for
+2,000: the group key `train_episodes_by_beta` ({"0.0": 5000}). `authors` swaps in the authors'
+released R-AC update and their stop rule, and still runs Alg. 1 for R-REINFORCE, so neither preset
+is the released code throughout: docs/reproducing_the_paper.md lists every difference from the
+paper and from that code. Where the project's own defaults
 differ (500-step v1 limit, physically consistent length) use --max-episode-steps 500 /
 --length-convention consistent.
 
 The paper picked "the best-performing learning rate ... across all algorithms" by visual
 inspection of the learning curves. Here the choice is a stated rule (SELECTION): per
 (algorithm, beta), the lr whose mean over seeds of the average training return over the last
-`selection_window` training episodes is highest; ties go to the smaller lr. The report prints
-the lr each (algorithm, beta) got.
+`selection_window` training episodes is highest; ties go to the smaller lr. The seeds it is
+chosen on are `selection_seeds` extra agents per (lr, beta), trained in the same batch and never
+tested, whose seeds are disjoint from the measuring seeds (group_spec.py): choosing the lr on the
+seeds that then measure the claims favours whichever beta those seeds happen to favour, and made
+verdicts flip between base seeds. selection_seeds 0 chooses on the measuring seeds (the old
+protocol). The report prints the lr each (algorithm, beta) got, and the lr the measuring seeds
+would have chosen.
 """
 from __future__ import annotations
 
@@ -33,9 +40,9 @@ from typing import Any, Dict
 REINFORCE_LRS = [0.001, 0.003, 0.005, 0.007, 0.01]
 AC_LRS = [0.0003, 0.0005, 0.0007, 0.001]
 
-SELECTION = ("per (algorithm, beta): the learning rate with the highest mean over seeds of the "
-             "last-{window}-training-episode average return at the nominal length "
-             "(ties -> smaller lr)")
+SELECTION = ("per (algorithm, beta): the learning rate with the highest mean over the selection seeds of the "
+             "last-{window}-training-episode average return at the nominal length (each agent's own last "
+             "episodes; ties -> smaller lr)")
 
 _COMMON: Dict[str, Any] = {
     "seeds": 10,
@@ -48,6 +55,7 @@ _COMMON: Dict[str, Any] = {
     "critic_lr_ratio": 1.0,        # lr_critic = ratio * lr_actor (the authors use one lr)
     "weight_form": "alg1",         # r_reinforce: "alg1" (1/beta) e^{beta R}, or "centred" (see weights.py)
     "selection_window": 100,
+    "selection_seeds": 10,         # selection agents per (lr, beta), seeds disjoint from the measuring ones (0: none)
     "moving_average": 100,         # window of the training-curve moving average in the figures
     "test_policy": "sample",       # "sample" (stochastic frozen policy) or "greedy"
     "checkpoint_every": 100,       # episodes (mean per agent) between training checkpoints
@@ -78,7 +86,9 @@ PRESETS: Dict[str, Dict[str, Any]] = {
                     "r_reinforce": {"betas": [0.0, -0.1, 0.1], "lrs": REINFORCE_LRS},
                     "r_ac": {"betas": [0.0, -0.001, 0.001, -0.005, 0.005, -0.01, 0.01],
                              "lrs": AC_LRS, "critic_lr_ratio": AC_CRITIC_LR_RATIO,
-                             "critic_hidden": AC_CRITIC_HIDDEN},
+                             "critic_hidden": AC_CRITIC_HIDDEN,
+                             # the paper's OAC (beta = 0) trains 5,000 episodes, the other betas 2,000
+                             "train_episodes_by_beta": {"0.0": 5000}},
                 },
             },
             "Acrobot": {
@@ -114,16 +124,18 @@ for _env in _authors["envs"].values():
     _env["groups"]["r_ac"].pop("critic_hidden")   # their critic is as wide as their actor
 PRESETS["authors"] = _authors
 
-# The same pipeline, small: 2 seeds, 2 lrs, 3 betas, 400 training episodes, 100 test episodes per length.
+# The same pipeline, small: 2 seeds (+ 2 selection seeds), 2 lrs, 3 betas, 400 training episodes for
+# every beta, 100 test episodes per length.
 _quick = copy.deepcopy(PRESETS["paper"])
-_quick.update({"seeds": 2, "train_episodes": 400, "test_episodes": 100, "selection_window": 50,
-               "moving_average": 50, "checkpoint_every": 100})
+_quick.update({"seeds": 2, "selection_seeds": 2, "train_episodes": 400, "test_episodes": 100,
+               "selection_window": 50, "moving_average": 50, "checkpoint_every": 100})
 _quick["envs"]["CartPole"]["threshold"] = 50.0
 _quick["envs"]["Acrobot"]["threshold"] = -150.0
 for _env in _quick["envs"].values():
     for _alg, _g in _env["groups"].items():
         _g["lrs"] = [0.01, 0.005] if _alg != "r_ac" else [0.001, 0.0007]
         _g["betas"] = _g["betas"][:3]
+        _g.pop("train_episodes_by_beta", None)
 _quick["default_envs"] = ["CartPole"]
 PRESETS["quick"] = _quick
 PRESETS["paper"]["default_envs"] = ["CartPole", "Acrobot"]

@@ -12,7 +12,11 @@ load_run reads a folder back into the groups that claims.py and figures.py take.
 before these two files existed still loads: its specs are rebuilt from the command in timing.json
 under today's presets (checked against its table and curves), its per-seed statistics come from its
 table.csv (6 significant digits), and it has no raw test returns, so statistics of pooled returns
-are reported as not computable rather than made up.
+are reported as not computable rather than made up. Such a folder also predates selection agents
+and per-beta training budgets (its curves.npz has no {group}/role, {group}/episodes): its specs
+are rebuilt with selection_seeds 0 and every beta at train_episodes, which is what it ran.
+curves.npz holds every training agent (measuring, then selection: {group}/role); a shorter budget's
+episodes past its own ({group}/episodes) are read back as NaN.
 """
 from __future__ import annotations
 
@@ -84,28 +88,41 @@ def preset_of(command: str, default: str) -> str:
     return default
 
 
-def _read_specs(out: Path, timing: Dict[str, Any]):
+def _read_specs(out: Path, timing: Dict[str, Any], curves: Dict[str, np.ndarray]):
+    import dataclasses
+
     from .engine import GroupSpec
 
     if (out / SPECS).is_file():
         return [GroupSpec(**d) for d in json.loads((out / SPECS).read_text()).values()], None
     if "command" not in timing:
         raise ValueError(f"{out}: no {SPECS} and no command in timing.json: cannot tell what was run")
-    return specs_from_command(timing["command"]), RECONSTRUCTED
+    specs = specs_from_command(timing["command"])
+    # what today's presets add and the folder's data says it did not have
+    specs = [dataclasses.replace(s, selection_seeds=0) if f"{s.name}/role" not in curves else s for s in specs]
+    specs = [dataclasses.replace(s, train_episodes_by_beta={}) if f"{s.name}/episodes" not in curves else s
+             for s in specs]
+    return specs, RECONSTRUCTED
 
 
 def _check(spec, agents, train: np.ndarray, z, table_rows: List[Dict[str, str]]) -> None:
     """The rebuilt spec must describe the committed data: agents, episodes, lengths."""
     name = spec.name
     problems = []
-    if train.shape != (spec.K, spec.train_episodes):
-        problems.append(f"curves.npz has train returns {train.shape}, the spec {spec.K} x {spec.train_episodes}")
+    if train.shape != (spec.K_train, spec.max_train_episodes):
+        problems.append(f"curves.npz has train returns {train.shape}, the spec {spec.K_train} x {spec.max_train_episodes}")
         raise ValueError(f"{name}: the settings rebuilt for this folder do not match its data: " + "; ".join(problems))
     for key, want in (("beta", [r["beta"] for r in agents]), ("lr", [r["lr"] for r in agents]),
                       ("seed", [r["seed"] for r in agents])):
         got = z.get(f"{name}/{key}")
         if got is not None and not np.allclose(np.asarray(got, float), np.asarray(want, float)):
             problems.append(f"curves.npz's {key} per agent differ from the spec's")
+    episodes = z.get(f"{name}/episodes")
+    if episodes is not None and not np.array_equal(np.asarray(episodes), spec.budgets()):
+        problems.append("curves.npz's episodes per agent differ from the spec's budgets")
+    roles = z.get(f"{name}/role")
+    if roles is not None and [str(r) for r in roles] != [r["role"] for r in agents]:
+        problems.append("curves.npz's role per agent (measuring / selection) differs from the spec's")
     lengths = sorted({float(r["pole_length"]) for r in table_rows})
     if lengths != sorted(spec.test_lengths):
         problems.append(f"table.csv has lengths {lengths}, the spec {spec.test_lengths}")
@@ -119,7 +136,9 @@ def load_run(out: Path, wanted=None) -> List[Dict[str, Any]]:
     """The groups of a results folder (see the module docstring); `wanted` (GroupSpecs) picks some by name."""
     out = Path(out)
     timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").is_file() else {}
-    specs, provenance = _read_specs(out, timing)
+    with np.load(out / "curves.npz") as z:
+        curves = {k: z[k] for k in z.files}
+    specs, provenance = _read_specs(out, timing, curves)
     if wanted is not None:
         names = {s.name for s in wanted}
         specs = [s for s in specs if s.name in names] or specs
@@ -127,19 +146,21 @@ def load_run(out: Path, wanted=None) -> List[Dict[str, Any]]:
         table = list(csv.DictReader(f))
     raw = dict(np.load(out / TEST_RETURNS)) if (out / TEST_RETURNS).is_file() else {}
     groups = []
-    with np.load(out / "curves.npz") as z:
-        curves = {k: z[k] for k in z.files}
     for spec in specs:
         agents = spec.agents()
         if f"{spec.name}/train_returns" not in curves:
             raise ValueError(f"{out}: curves.npz has no group {spec.name} (has {sorted(curves)})")
         train = curves[f"{spec.name}/train_returns"].astype(float)
+        episodes = curves.get(f"{spec.name}/episodes")
+        if episodes is not None and episodes.shape == (train.shape[0],):   # past an agent's budget: NaN
+            train[np.arange(train.shape[1])[None, :] >= np.asarray(episodes)[:, None]] = np.nan
         rows = [r for r in table if r["env"] == spec.env and r["algorithm"] == spec.algorithm]
-        _check(spec, agents, train, curves, rows)
+        _check(spec, spec.training_agents(), train, curves, rows)
         seed_table = {(int(r["agent"]), float(r["pole_length"])): _typed(r) for r in rows}
         test = raw[spec.name].astype(float) if spec.name in raw else None
         g = timing.get("groups", {}).get(spec.name, {})
-        groups.append({"spec": spec, "agents": agents, "train_returns": train, "test_returns": test,
+        groups.append({"spec": spec, "agents": agents, "selection_agents": spec.selection_agents(),
+                       "train_returns": train, "test_returns": test,
                        "seed_table": seed_table, "provenance": provenance if test is None else None,
                        "train_seconds": g.get("train_seconds", 0.0), "test_seconds": g.get("test_seconds", 0.0),
                        "train_agent_steps": g.get("train_agent_steps", 0)})

@@ -37,7 +37,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--algorithm", nargs="+", help="algorithms (default: every group of the preset)")
     parser.add_argument("--seeds", type=int, help="number of seeds")
     parser.add_argument("--base-seed", type=int, help="agent seed = base seed + seed index")
-    parser.add_argument("--train-episodes", type=int)
+    parser.add_argument("--train-episodes", type=int,
+                        help="training episodes of every beta (replaces the preset's per-beta budgets, "
+                             "train_episodes_by_beta: e.g. the paper's 5,000 for CartPole R-AC at beta 0)")
+    parser.add_argument("--selection-seeds", type=int, metavar="N",
+                        help="selection agents per (lr, beta): trained in the same batch, never tested, seeds "
+                             "disjoint from the measuring ones; each beta's lr is chosen on them (default: the "
+                             "preset's, 10 in paper/authors, 2 in quick; 0: choose on the measuring seeds)")
     parser.add_argument("--test-episodes", type=int, help="test episodes per agent per pole length")
     parser.add_argument("--betas", type=float, nargs="+", help="override the betas of every selected group")
     parser.add_argument("--lrs", type=float, nargs="+", help="override the learning rates of every selected group")
@@ -83,12 +89,16 @@ def build_preset(args):
     name = "quick" if args.quick else (args.preset or "paper")
     preset = load_preset(name, args.config)
     for key in ("seeds", "base_seed", "train_episodes", "test_episodes", "max_episode_steps",
-                "length_convention", "weight_form", "test_policy", "checkpoint_every"):
-        value = getattr(args, key)
+                "length_convention", "weight_form", "test_policy", "checkpoint_every", "selection_seeds"):
+        value = getattr(args, key, None)
         if value is not None:
             preset[key] = value
     if getattr(args, "variant", None):
         preset["variant"] = args.variant
+    if args.train_episodes is not None:
+        for env in preset["envs"].values():
+            for g in env["groups"].values():
+                g.pop("train_episodes_by_beta", None)
     if getattr(args, "stop_rule", None):
         preset["stop_learning_rule"] = args.stop_rule == "on"
     for env in preset["envs"].values():
@@ -127,7 +137,9 @@ def estimate_seconds(spec, step_seconds: tuple[float, float] | None = None) -> f
         return calibrated_seconds(spec, *step_seconds)
     cost = 1.0 if spec.env == "CartPole" else 3.0
     steps = spec.max_episode_steps * cost
-    train = spec.K * spec.train_episodes * steps * TRAIN_FILL.get(spec.algorithm, 0.75) / TRAIN_AGENT_STEPS_PER_S.get(spec.algorithm, 45_000)
+    # every training agent (measuring + selection) over its own budget
+    episodes = float(spec.budgets().sum())
+    train = episodes * steps * TRAIN_FILL.get(spec.algorithm, 0.75) / TRAIN_AGENT_STEPS_PER_S.get(spec.algorithm, 45_000)
     test = spec.K * len(spec.test_lengths) * spec.test_episodes * steps * TEST_FILL / TEST_AGENT_STEPS_PER_S
     return train + test
 
@@ -143,8 +155,9 @@ TRAIN_BATCH_FILL, TEST_BATCH_FILL = 0.67, 1.0
 
 
 def calibrated_seconds(spec, train_step_s: float, test_step_s: float) -> float:
-    """The group's wall time from the measured seconds per batched train / test step."""
-    train = spec.train_episodes * spec.max_episode_steps * TRAIN_BATCH_FILL * train_step_s
+    """The group's wall time from the measured seconds per batched train / test step (the step of
+    the whole training batch, selection agents included; the batch runs until its longest budget)."""
+    train = spec.max_train_episodes * spec.max_episode_steps * TRAIN_BATCH_FILL * train_step_s
     test = len(spec.test_lengths) * spec.max_episode_steps * TEST_BATCH_FILL * test_step_s
     return train + test
 
@@ -169,10 +182,10 @@ def measure_step_seconds(spec, min_seconds: float = 0.25, min_steps: int = 30) -
             n += 1
         return (time.perf_counter() - t0) / n
 
-    rows = spec.agents()
-    agents = make_agents_for(spec)
-    env, obs = make_train_env(spec, [r["seed"] for r in rows])
+    agents = make_agents_for(spec)   # the training batch: measuring + selection agents
+    env, obs = make_train_env(spec, [r["seed"] for r in spec.training_agents()])
     state = {"obs": obs}
+    rows = spec.agents()             # the test batch: the measuring agents only
 
     def train_step():
         state["obs"] = loop_step(agents, env, state["obs"])[0]
@@ -271,13 +284,17 @@ def main(args) -> int:
             print(out / "verdict_check.md")
         return 0
 
-    total = sum(s.K for s in specs)
+    total = sum(s.K_train for s in specs)
     print(f"rsrl sweep: preset {name}, {len(specs)} group(s), {total} agents -> {out}", file=sys.stderr)
     estimates = {}
     for s in specs:   # timed here, now: a few batched steps of each group (~1 s each)
+        from .claims import budget_text
+
         estimates[s.name] = estimate_seconds(s, measure_step_seconds(s))
-        print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds; "
-              f"{s.train_episodes} train episodes, {s.test_episodes} test episodes x {len(s.test_lengths)} "
+        selection = (f" + {s.K_train - s.K} selection agents ({s.selection_seeds} seeds per lr x beta, trained only)"
+                     if s.selection_seeds else "")
+        print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds{selection}; "
+              f"{budget_text(s)} train episodes, {s.test_episodes} test episodes x {len(s.test_lengths)} "
               f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}, "
               f"roughly {_fmt_minutes(estimates[s.name])}", file=sys.stderr)
     if not (args.yes or args.preset or args.quick or args.config):
@@ -307,7 +324,7 @@ def main(args) -> int:
         timing["invocations"] = timing.get("invocations", 0) + 1
         timing.setdefault("command", command)
         timing["groups"] = {g["spec"].name: {"train_seconds": g["train_seconds"], "test_seconds": g["test_seconds"],
-                                             "train_agent_steps": g["train_agent_steps"], "agents": g["spec"].K,
+                                             "train_agent_steps": g["train_agent_steps"], "agents": g["spec"].K_train,
                                              "estimated_seconds": round(estimates[g["spec"].name], 1)}
                             for g in groups}
         atomic_write_json(timing_path, timing)
