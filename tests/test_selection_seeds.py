@@ -1,5 +1,5 @@
 """`rsrl sweep`'s learning-rate selection on seeds of its own, per-beta training budgets, and the
-the estimate. Pure in-process (no DDS); about 20 s on 2 cores."""
+authors preset's stop rule and variants. Pure in-process (no DDS); about 20 s on 2 cores."""
 from __future__ import annotations
 
 import argparse
@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from rsrl_agent_node.algorithms import parameters_of
 from rsrl_research import claims, engine, figures, presets, ray_sweep, run_data, sweep
 from rsrl_research.group_spec import SELECTION_SEED_OFFSET
 
@@ -175,18 +176,59 @@ def test_a_committed_folder_from_before_selection_agents_still_loads():
     assert set(claims.select_lrs(g)) == set(spec.betas)
 
 
+def test_the_authors_preset_has_the_stop_rule_on_r_ac_only_and_asks_for_their_variant():
+    authors = presets.load_preset("authors")
+    assert all(g["variant"] == "authors" for e in authors["envs"].values() for g in e["groups"].values())
+    for env, e in authors["envs"].items():
+        for alg, g in e["groups"].items():
+            if "variant" not in parameters_of(alg):   # the core has no authors' update for it yet: refused,
+                with pytest.raises(ValueError, match=f"{alg} takes no variant"):   # with the reason
+                    engine.group_specs(authors, [env], [alg])
+                g["variant"] = "paper"                # (and run with the derived update for this check)
+    specs = engine.group_specs(authors)
+    assert all(s.variant == "authors" for s in specs if "variant" in parameters_of(s.algorithm))
+    assert {s.name: s.cut_lr for s in specs} == {
+        "cartpole_r_reinforce": -1, "cartpole_r_ac": 0, "acrobot_r_reinforce": -1,
+        "acrobot_reinforce_baseline": -1, "acrobot_r_ac": 1}
+    assert {s.name: s.variant for s in specs if s.algorithm == "r_ac"} == {
+        "cartpole_r_ac": "authors", "acrobot_r_ac": "authors"}
+    # the paper preset with --stop-rule on: every group, as before (it names no algorithms)
+    assert all(s.cut_lr >= 0 for s in engine.group_specs(parse(["--stop-rule", "on"])))
+    # both presets train CartPole's risk-neutral R-AC for 5,000 episodes, the other betas 2,000
+    for name in ("paper", "authors"):
+        spec, = engine.group_specs(presets.load_preset(name), ["CartPole"], ["r_ac"])
+        assert spec.episodes_for(0.0) == 5000 and spec.episodes_for(-0.01) == 2000
+        assert spec.selection_seeds == 10
+
+
+@pytest.mark.parametrize("algorithm", ["r_reinforce", "reinforce_baseline"])
+def test_the_authors_reinforce_is_made_with_their_variant(algorithm):
+    if "variant" not in parameters_of(algorithm):
+        pytest.skip(f"the algorithm core has no variant for {algorithm} yet")
+    preset = presets.load_preset("authors")
+    preset.update({"seeds": 1, "selection_seeds": 1, "train_episodes": 3, "test_episodes": 2})
+    env = "CartPole" if algorithm in preset["envs"]["CartPole"]["groups"] else "Acrobot"
+    spec, = engine.group_specs(preset, [env], [algorithm])
+    assert spec.variant == "authors" and spec.cut_lr == -1     # their stop rule: R-AC only
+    agents = engine.make_agents_for(spec)
+    assert agents.K == spec.K_train
+
+
 def test_the_flags_and_the_estimate():
+    from rsrl_agent_node.algorithms.weights import WEIGHT_FORMS
+
+    parser = argparse.ArgumentParser()
+    sweep.add_arguments(parser)
+    action = next(a for a in parser._actions if a.dest == "weight_form")
+    assert list(action.choices) == list(WEIGHT_FORMS)
     paper = parse([])
     assert paper["selection_seeds"] == 10 and presets.load_preset("quick")["selection_seeds"] == 2
     spec, = engine.group_specs(parse(["--selection-seeds", "0"]), ["CartPole"], ["r_ac"])
     assert spec.selection_seeds == 0 and spec.K_train == spec.K
     spec, = engine.group_specs(parse(["--train-episodes", "300"]), ["CartPole"], ["r_ac"])
     assert spec.train_episodes_by_beta == {} and spec.max_train_episodes == 300
-    # both presets train CartPole's risk-neutral R-AC for 5,000 episodes, the other betas 2,000
-    for name in ("paper", "authors"):
-        spec, = engine.group_specs(presets.load_preset(name), ["CartPole"], ["r_ac"])
-        assert spec.episodes_for(0.0) == 5000 and spec.episodes_for(-0.01) == 2000
-        assert spec.selection_seeds == 10
+    specs = engine.group_specs(parse(["--preset", "authors", "--variant", "paper"]))
+    assert {s.variant for s in specs} == {"paper"}
     # the estimate counts the selection agents and the longer budgets
     full, = engine.group_specs(presets.load_preset("paper"), ["CartPole"], ["r_ac"])
     plain = dataclasses.replace(full, selection_seeds=0, train_episodes_by_beta={})

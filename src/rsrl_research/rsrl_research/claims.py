@@ -630,9 +630,15 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                       for g in groups if g["spec"].algorithm == "r_ac"})
     critic_note = "".join(f" {name}: variant {variant}, critic lr {ratio:g} x actor lr, critic {width} hidden "
                           f"units (actor {hidden})." for name, variant, ratio, width, hidden in critics)
+    critic_note += "".join(f" {g['spec'].name}: variant {g['spec'].variant}." for g in groups
+                           if g["spec"].algorithm != "r_ac" and g["spec"].variant != "paper")
+    ruled = [g["spec"].name for g in groups if g["spec"].cut_lr >= 0]
+    rule_note = (f" The authors' stop-learning rule is on for {', '.join(ruled)}"
+                 + (f" (off for {', '.join(g['spec'].name for g in groups if g['spec'].cut_lr < 0)})"
+                    if len(ruled) < len(groups) else "") + "." if ruled else "")
     budgets = [f"{g['spec'].name} {budget_text(g['spec'])}" for g in groups]
     lines += ["", f"Preset `{preset_name}`. gamma {groups[0]['spec'].gamma}, Adam, test policy: "
-              f"{groups[0]['spec'].test_policy} (frozen).{form_note}{critic_note} Training episodes "
+              f"{groups[0]['spec'].test_policy} (frozen).{form_note}{critic_note}{rule_note} Training episodes "
               f"per beta: {'; '.join(budgets)}.", ""]
     lines += [STATISTICS_NOTE, ""]
     lines += ["## Learning-rate selection", "",

@@ -169,7 +169,7 @@ def _finish(fig, axes, title: str, path: Path, plt) -> Path:
 
 def _label(group, run_label: str) -> str:
     spec = group["spec"]
-    variant = f", {spec.variant} update" if spec.algorithm == "r_ac" else ""
+    variant = f", {spec.variant} update" if spec.algorithm == "r_ac" or spec.variant != "paper" else ""
     rule = ", stop rule on" if getattr(spec, "cut_lr", -1) >= 0 else ""
     return f"{run_label}: {spec.env} {spec.algorithm}{variant}{rule} ({spec.seeds} seeds)"
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -73,7 +73,7 @@ class GroupSpec:
     length_convention: str
     gamma: float = 0.99
     critic_lr_ratio: float = 1.0
-    variant: str = "paper"          # r_ac: "paper" (Alg. 2) or "authors" (their released update)
+    variant: str = "paper"          # the algorithm's variant (variants_of): "paper" or "authors" (their code)
     critic_hidden: int = 0          # critic width (0: the same as hidden)
     lr_decay_episodes: float = 0.0  # step sizes alpha / (1 + n / tau) after n episodes (0: constant)
     cut_lr: int = -1                # the authors' stop-learning rule (stop_rule.py); -1 = never stop
@@ -156,6 +156,17 @@ class GroupSpec:
         return asdict(self)
 
 
+def variants_of(algorithm: str) -> Tuple[str, ...]:
+    """The variants make_agents accepts for `algorithm` (parameters_of lists "variant"); () if none.
+    An algorithm that takes a variant without a `variants` table: any name (make_agents decides)."""
+    from rsrl_agent_node.algorithms import algorithm_class, parameters_of
+
+    if "variant" not in parameters_of(algorithm):
+        return ()
+    variants = getattr(algorithm_class(algorithm), "variants", None)
+    return tuple(variants) if variants else ("*",)
+
+
 def _budgets_by_beta(group: Dict[str, Any], betas: Sequence[float]) -> Dict[str, int]:
     """The group's train_episodes_by_beta for the betas it runs (keys str(float(beta)))."""
     out = {}
@@ -171,10 +182,15 @@ def _budgets_by_beta(group: Dict[str, Any], betas: Sequence[float]) -> Dict[str,
 
 def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 algorithms: Optional[Sequence[str]] = None) -> List[GroupSpec]:
-    """The groups of a preset (optionally only some envs / algorithms), validated."""
+    """The groups of a preset (optionally only some envs / algorithms), validated.
+
+    The stop-learning rule (preset stop_learning_rule) applies to the algorithms the preset's
+    stop_rule_algorithms names (absent: every group); a group's variant (its own "variant", else
+    the preset's) is passed to every algorithm that takes one (variants_of) and must be one it has."""
     from rsrl_agent_node.algorithms import canonical_algorithm
 
     envs = list(envs or preset.get("default_envs") or preset["envs"])
+    stop_algorithms = preset.get("stop_rule_algorithms")
     specs = []
     for env in envs:
         if env not in preset["envs"]:
@@ -185,7 +201,11 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
             if alg not in e["groups"]:
                 raise ValueError(f"algorithm {alg!r} is not in the preset for {env} (has {sorted(e['groups'])})")
             g = e["groups"][alg]
+            variant = str(g.get("variant", preset.get("variant", "paper")))
+            if not variants_of(alg) and "variant" not in g:
+                variant = "paper"   # a preset-wide variant, for an algorithm that has none
             betas = [float(b) for b in g["betas"]]
+            stop_rule = bool(preset.get("stop_learning_rule")) and (stop_algorithms is None or alg in stop_algorithms)
             spec = GroupSpec(
                 env=env, algorithm=alg, hidden=int(g.get("hidden", e["hidden"])),
                 betas=betas, lrs=[float(x) for x in g["lrs"]],
@@ -195,10 +215,10 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
                 max_episode_steps=int(preset["max_episode_steps"]),
                 length_convention=str(preset["length_convention"]), gamma=float(preset["gamma"]),
                 critic_lr_ratio=float(g.get("critic_lr_ratio", preset["critic_lr_ratio"])),
-                variant=str(g.get("variant", preset.get("variant", "paper"))) if alg == "r_ac" else "paper",
+                variant=variant,
                 critic_hidden=int(g.get("critic_hidden", 0)),
                 lr_decay_episodes=float(g.get("lr_decay_episodes", preset.get("lr_decay_episodes", 0.0))),
-                cut_lr=int(e.get("cut_lr", -1) if preset.get("stop_learning_rule") else -1),
+                cut_lr=int(e.get("cut_lr", -1) if stop_rule else -1),
                 goal=float(e.get("goal", 0.0)), return_range=float(preset["max_episode_steps"]),
                 weight_form=str(preset.get("weight_form", "alg1")),
                 selection_window=int(preset["selection_window"]), moving_average=int(preset["moving_average"]),
@@ -234,8 +254,11 @@ def validate(spec: GroupSpec) -> None:
         problems.append(f"learning rates must be positive, got {spec.lrs}")
     if spec.length_convention not in LENGTH_CONVENTIONS:
         problems.append(f"length_convention must be one of {LENGTH_CONVENTIONS}")
-    if spec.variant not in ("paper", "authors") or (spec.variant == "authors" and spec.algorithm != "r_ac"):
-        problems.append(f"variant must be 'paper', or 'authors' for r_ac, got {spec.variant!r}")
+    variants = variants_of(spec.algorithm)
+    if "*" not in variants and spec.variant not in (variants or ("paper",)):
+        problems.append(f"variant {spec.variant!r}: {spec.algorithm} " +
+                        (f"has the variants {', '.join(variants)}" if variants
+                         else "takes no variant in this algorithm core (only 'paper', its one update)"))
     if spec.cut_lr not in (-1, 0, 1):
         problems.append(f"cut_lr must be -1, 0 or 1, got {spec.cut_lr}")
     if spec.test_policy not in ("sample", "greedy"):

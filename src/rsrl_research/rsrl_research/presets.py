@@ -12,10 +12,10 @@ nominal length, 1000 test episodes at each perturbed length, 10 seeds, gamma 0.9
 changes), the paper's learning-rate sets and the betas of the paper's figures, with Alg. 1 and
 Alg. 2 as derived here (R-AC's critic 10x faster than its actor and 64 units wide). The paper
 trains the risk-neutral OAC (CartPole R-AC at beta = 0) for 5,000 episodes, every other beta for
-2,000: the group key `train_episodes_by_beta` ({"0.0": 5000}). `authors` swaps in the authors'
-released R-AC update and their stop rule, and still runs Alg. 1 for R-REINFORCE, so neither preset
-is the released code throughout: docs/reproducing_the_paper.md lists every difference from the
-paper and from that code. Where the project's own defaults
+2,000: the group key `train_episodes_by_beta` ({"0.0": 5000}). `authors` asks for the authors'
+released update of every algorithm (variant "authors") and applies their stop rule where their
+code does (R-AC only). docs/reproducing_the_paper.md lists every difference from the paper and
+from that code. Where the project's own defaults
 differ (500-step v1 limit, physically consistent length) use --max-episode-steps 500 /
 --length-convention consistent.
 
@@ -70,8 +70,9 @@ AC_CRITIC_HIDDEN = 64
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {
         **_COMMON,
-        "variant": "paper",            # r_ac: Alg. 2 as derived (1/beta, Vbar = e^{beta v}, Vbar(terminal) = 1)
+        "variant": "paper",            # every algorithm's derived update (r_ac: Alg. 2, 1/beta, Vbar = e^{beta v}, Vbar(terminal) = 1)
         "stop_learning_rule": False,   # the authors' stop-learning rule (stop_rule.py): off in our protocol
+        "stop_rule_algorithms": None,  # ... on which groups when on (None: every group)
         "envs": {
             "CartPole": {
                 "hidden": 16,
@@ -112,14 +113,18 @@ PRESETS: Dict[str, Dict[str, Any]] = {
     },
 }
 
-# The authors' released code (github MavridisChristos/RiskSensitiveRL): the same protocol with their
-# R-AC update (variant "authors": Vbar(terminal) = 1e-15, |beta| actor scaling, linear critic),
-# one lr for actor and critic, and their stop-learning rule on. Not yet theirs: R-REINFORCE is still
-# Alg. 1 (their code weights by beta e^{beta R_t}, averages over steps, has no gamma^t) and the stop
-# rule applies to every group (their code applies it to R-AC only). See docs/reproducing_the_paper.md.
+# The authors' released code (github MavridisChristos/RiskSensitiveRL): the same protocol with every
+# group on variant "authors" -- their R-AC update (Vbar(terminal) = 1e-15, |beta| actor scaling,
+# linear critic) with one lr for actor and critic, and their R-REINFORCE / REINFORCE-with-baseline
+# updates (weight beta e^{beta R_t}, averaged over steps, no gamma^t), which the algorithm core
+# provides as make_agents(..., variant="authors") once it has them (until then group_specs refuses
+# these groups with the reason) -- and their stop-learning rule where their code has it: the R-AC
+# path only (stop_rule_algorithms). See docs/reproducing_the_paper.md.
 _authors = copy.deepcopy(PRESETS["paper"])
-_authors.update({"variant": "authors", "stop_learning_rule": True})
+_authors.update({"variant": "authors", "stop_learning_rule": True, "stop_rule_algorithms": ["r_ac"]})
 for _env in _authors["envs"].values():
+    for _g in _env["groups"].values():
+        _g["variant"] = "authors"
     _env["groups"]["r_ac"]["critic_lr_ratio"] = 1.0
     _env["groups"]["r_ac"].pop("critic_hidden")   # their critic is as wide as their actor
 PRESETS["authors"] = _authors

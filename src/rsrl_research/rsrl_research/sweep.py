@@ -25,6 +25,8 @@ from pathlib import Path
 
 
 def add_arguments(parser) -> None:
+    from rsrl_agent_node.algorithms.weights import WEIGHT_FORMS
+
     from .presets import PRESETS
 
     parser.add_argument("--preset", choices=sorted(PRESETS),
@@ -49,13 +51,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--lrs", type=float, nargs="+", help="override the learning rates of every selected group")
     parser.add_argument("--max-episode-steps", type=int, help="episode cap (paper 200; gymnasium v1 500)")
     parser.add_argument("--length-convention", choices=["paper", "consistent"])
-    parser.add_argument("--weight-form", choices=["alg1", "centred"],
-                        help="r_reinforce's weight: alg1 = (1/beta) e^{beta R} (the paper's, default), "
-                             "centred = (e^{beta R} - 1)/beta")
+    parser.add_argument("--weight-form", choices=list(WEIGHT_FORMS),
+                        help="r_reinforce's weight (rsrl_agent_node.algorithms.weights): alg1 = (1/beta) e^{beta R} "
+                             "(the paper's, default), centred = (e^{beta R} - 1)/beta")
     parser.add_argument("--variant", choices=["paper", "authors"],
-                        help="r_ac's update: paper = Alg. 2 as derived here, authors = their released code")
+                        help="every group's update, for the algorithms that have variants: paper = as derived "
+                             "here (Alg. 1 / Alg. 2), authors = their released code")
     parser.add_argument("--stop-rule", choices=["on", "off"],
-                        help="the authors' stop-learning rule (default: on in preset authors, off otherwise)")
+                        help="the authors' stop-learning rule, on the groups the preset names (default: on in "
+                             "preset authors, for R-AC only as in their code; off otherwise)")
     parser.add_argument("--critic-lr-ratio", type=float, help="lr_critic = ratio x lr_actor for every group")
     parser.add_argument("--critic-hidden", type=int,
                         help="critic width for every group with a critic (0: as wide as the actor)")
@@ -95,6 +99,9 @@ def build_preset(args):
             preset[key] = value
     if getattr(args, "variant", None):
         preset["variant"] = args.variant
+        for env in preset["envs"].values():
+            for g in env["groups"].values():
+                g.pop("variant", None)
     if args.train_episodes is not None:
         for env in preset["envs"].values():
             for g in env["groups"].values():
