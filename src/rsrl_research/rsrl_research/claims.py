@@ -622,9 +622,11 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                      f"{g['train_seconds']:.0f}", f"{rate:,.0f}", f"{g['test_seconds']:.0f}"])
     lines += markdown.table(["group", "agents (lrs x betas x seeds)", "train episodes", "test episodes x lengths",
                              "cap", "convention", "train s", "agent-steps/s", "test s"], rows)
-    forms = sorted({g["spec"].weight_form for g in groups if g["spec"].algorithm == "r_reinforce"})
+    # the weight form is Alg. 1's (variant paper); the authors' update has its own weight
+    forms = sorted({g["spec"].weight_form for g in groups
+                    if g["spec"].algorithm == "r_reinforce" and g["spec"].variant == "paper"})
     form_note = (f" R-REINFORCE weight form: {', '.join(forms)} (alg1 = (1/beta) e^{{beta R}} as in Alg. 1; "
-                 "centred = (e^{beta R} - 1)/beta).") if forms else ""
+                 "centred = (e^{beta R} - 1)/beta; the others: weights.py).") if forms else ""
     critics = sorted({(g["spec"].name, g["spec"].variant, g["spec"].critic_lr_ratio,
                        g["spec"].critic_hidden or g["spec"].hidden, g["spec"].hidden)
                       for g in groups if g["spec"].algorithm == "r_ac"})
