@@ -116,10 +116,10 @@ PRESETS: Dict[str, Dict[str, Any]] = {
 # The authors' released code (github MavridisChristos/RiskSensitiveRL): the same protocol with every
 # group on variant "authors" -- their R-AC update (Vbar(terminal) = 1e-15, |beta| actor scaling,
 # linear critic) with one lr for actor and critic, and their R-REINFORCE / REINFORCE-with-baseline
-# updates (weight beta e^{beta R_t}, averaged over steps, no gamma^t), which the algorithm core
-# provides as make_agents(..., variant="authors") once it has them (until then group_specs refuses
-# these groups with the reason) -- and their stop-learning rule where their code has it: the R-AC
-# path only (stop_rule_algorithms). See docs/reproducing_the_paper.md.
+# updates (weight beta e^{beta R_t}, averaged over steps, no gamma^t), make_agents(...,
+# variant="authors") in the algorithm core (a core without one: group_specs refuses that group with
+# the reason) -- and their stop-learning rule where their code has it: the R-AC path only
+# (stop_rule_algorithms). See docs/reproducing_the_paper.md.
 _authors = copy.deepcopy(PRESETS["paper"])
 _authors.update({"variant": "authors", "stop_learning_rule": True, "stop_rule_algorithms": ["r_ac"]})
 for _env in _authors["envs"].values():
