@@ -142,10 +142,12 @@ def test_a_per_beta_budget_trains_beta_0_longer_and_the_analysis_follows(tmp_pat
     last = claims.last_window_average(train, 3)
     np.testing.assert_allclose(last[long_rows], train[long_rows, 7:10].mean(axis=1))
     np.testing.assert_allclose(last[~long_rows], train[~long_rows, 3:6].mean(axis=1))
-    # claim 3 counts each beta up to its own budget; the tt figure spans it
+    # claim 3 counts each beta's row up to its own budget; the tt figure spans it
     c3 = claims.claim_convergence(g)
     assert {r["beta"]: (r["budget"], len(r["curve"]["episode"])) for r in c3["rows"]} == {0.0: (10, 10), -0.01: (6, 6)}
     assert all(((r["first"] >= 1) & (r["first"] <= r["budget"] + 1)).all() for r in c3["rows"])
+    # ... and compares beta -0.01 with beta 0 over the 6 episodes both had
+    assert [r.get("horizon") for r in c3["rows"] if r["beta"] != 0.0] == [6]
     tt = figures.tt_data(g)
     assert tt[0.0]["n_train"] == 10 and tt[-0.01]["n_train"] == 6 and tt[-0.01]["episode"].shape == (6 + 3,)
     report = claims.report_markdown([g], "rsrl sweep", None, {}, "quick")

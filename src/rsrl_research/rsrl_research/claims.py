@@ -415,8 +415,8 @@ def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
     (unpaired: different seeds reach). Holm over all items of the group."""
     spec = group["spec"]
     chosen = select_lrs(group)
-    # each beta over its own budget (spec.episodes_for): a seed that never reaches the threshold in
-    # it is censored at its budget + 1
+    # each beta's row over its own budget (spec.episodes_for): a seed that never reaches the
+    # threshold in it is censored at its budget + 1; the comparisons with beta = 0 over the shorter one
     budget = {beta: spec.episodes_for(beta) for beta in spec.betas}
 
     def first(ks, beta):
@@ -436,14 +436,19 @@ def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
                                "median_reached": float(np.median(reached)) if reached.size else float("nan"),
                                "reached": int(reached.size), "curve": reached_by_curve(e, N)}
         if e0 is not None and beta != 0.0:
-            N0 = budget[0.0]
-            n = min(len(e), len(e0))
-            row["failure_diff"] = inference.mean_difference((e[:n] > N).astype(float) - (e0[:n] > N0).astype(float))
-            row["speed_diff"] = inference.two_sample_difference(reached, e0[e0 <= N0], statistic=np.median)
-            e0_same = first(agents_at(group, 0.0, row["lr"]), 0.0)
+            # compared over the budget both betas had (OAC's longer budget is drawn, not compared):
+            # a seed that reaches the threshold only after it counts as never, for either beta
+            H = min(N, budget[0.0])
+            e_h, e0_h = np.minimum(e, H + 1), np.minimum(e0, H + 1)
+            reached_h = e_h[e_h <= H]
+            n = min(len(e_h), len(e0_h))
+            row["horizon"] = H
+            row["failure_diff"] = inference.mean_difference((e_h[:n] > H).astype(float) - (e0_h[:n] > H).astype(float))
+            row["speed_diff"] = inference.two_sample_difference(reached_h, e0_h[e0_h <= H], statistic=np.median)
+            e0_same = np.minimum(first(agents_at(group, 0.0, row["lr"]), 0.0), H + 1)
             row["failure_diff_same_lr"] = inference.mean_difference(
-                (e > N).astype(float) - (e0_same[:len(e)] > N0).astype(float))
-            row["speed_diff_same_lr"] = inference.two_sample_difference(reached, e0_same[e0_same <= N0],
+                (e_h > H).astype(float) - (e0_same[:len(e_h)] > H).astype(float))
+            row["speed_diff_same_lr"] = inference.two_sample_difference(reached_h, e0_same[e0_same <= H],
                                                                        statistic=np.median)
         rows.append(row)
     compared = [r for r in rows if "failure_diff" in r]
@@ -722,7 +727,8 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         c = claim_convergence(g)
         lines += [f"**{g['spec'].name}: {verdict_convergence(c)}**", "",
                   f"Threshold {c['threshold']:g} on the {c['window']}-episode moving average, "
-                  f"{c['budgets']} training episodes (each beta counted over its own budget).", ""]
+                  f"{c['budgets']} training episodes (each beta's row over its own budget; its comparison "
+                  "with beta = 0 over the shorter of the two budgets).", ""]
         header = ["beta", "lr", "training episodes", "failure fraction (never reach)", "minus beta=0 (paired)", "p (Holm)", "verdict",
                   "median episode, seeds that reach", "minus beta=0", "p (Holm)", "verdict",
                   "at the same lr: failure diff / median diff"]
