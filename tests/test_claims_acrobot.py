@@ -32,6 +32,23 @@ def test_the_check_compares_verdicts_not_counts(monkeypatch):
     assert "0 of 1 claim items" in check_markdown("a", "c", "a", "c")
 
 
+def test_the_check_has_a_section_per_run_and_splits_selected_from_fixed_lrs(monkeypatch):
+    """verdict_check.md against a second base seed and the previous committed run: one section
+    each, and the share of items that held at the selected lrs apart from those at a fixed lr."""
+    import rsrl_research.compare as compare
+
+    sel, fixed = ("1 robustness", "g", "l=0.2, beta=-0.1"), ("1 robustness", "g", "l=0.2, beta=-0.1, lr 0.01")
+    runs = {"main": {sel: "supported", fixed: "n.s."},
+            "seed100": {sel: "supported", fixed: "supported"},
+            "previous": {sel: "n.s.", fixed: "n.s."}}
+    monkeypatch.setattr(compare, "item_verdicts", lambda groups: runs[groups])
+    text = compare.check_markdown_many("main", [("seed100", "seed100"), ("previous", "previous")], "main")
+    first, second = text.split("## main vs seed100")[1].split("## main vs previous")
+    assert "1 of 2 claim items" in first and "1 of 1 items at the selected lrs" in first
+    assert "0 of 1 items at a fixed lr" in first
+    assert "0 of 1 items at the selected lrs" in second and "1 of 1 items at a fixed lr" in second
+
+
 def test_a_difference_of_learning_rates_is_not_taken_for_a_difference_of_betas():
     """Beta changes nothing here, the lr does: lr 0.02 keeps CVaR_0.1 20 higher. If beta = -0.1
     happens to select lr 0.02 and beta = 0 lr 0.01, the report's (selected-lr) verdict says

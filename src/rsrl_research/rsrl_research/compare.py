@@ -66,9 +66,9 @@ def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
                 out[("3 convergence", name, f"beta={r['beta']:g}, failures")] = r["failure_verdict"]
                 out[("3 convergence", name, f"beta={r['beta']:g}, median episode")] = r["speed_verdict"]
                 spec = g["spec"]
-                N = g["train_returns"].shape[1]
+                N = r["horizon"]      # the budget both betas had (OAC may train longer)
                 for lr in spec.lrs:
-                    e0, eb = (episodes_to_threshold(g["train_returns"][agents_at(g, beta, lr)], spec.threshold,
+                    e0, eb = (episodes_to_threshold(g["train_returns"][agents_at(g, beta, lr)][:, :N], spec.threshold,
                                                     spec.moving_average) for beta in (0.0, r["beta"]))
                     n = min(len(e0), len(eb))
                     fail = inference.mean_difference((eb[:n] > N).astype(float) - (e0[:n] > N).astype(float))
@@ -87,20 +87,51 @@ def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
     return out
 
 
+def _verdict(v):
+    """"supported (15/20, 5/20 failed)" -> "supported": the counts are shown, not compared."""
+    return None if v is None else v.split(" (")[0]
+
+
+def _at_fixed_lr(item: Item) -> bool:
+    return ", lr " in item[2]
+
+
+def _held_line(a: Dict[Item, str], b: Dict[Item, str]) -> str:
+    items = sorted(set(a) | set(b))
+    parts = []
+    for label, keep in (("at the selected lrs (as the report states them)", lambda i: not _at_fixed_lr(i)),
+                        ("at a fixed lr (beta vs beta = 0 at each lr of the grid)", _at_fixed_lr)):
+        chosen = [i for i in items if keep(i)]
+        if chosen:
+            held = sum(_verdict(a.get(i)) == _verdict(b.get(i)) for i in chosen)
+            parts.append(f"{held} of {len(chosen)} items {label} ({100 * held / len(chosen):.0f} %)")
+    return "; ".join(parts)
+
+
 def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any]],
                    main_label: str, check_label: str) -> str:
-    a, b = item_verdicts(main), item_verdicts(check)
-    items = sorted(set(a) | set(b))
-    def verdict(v):  # "supported (15/20, 5/20 failed)" -> "supported": the counts are shown, not compared
-        return None if v is None else v.split(" (")[0]
-    held = [i for i in items if verdict(a.get(i)) == verdict(b.get(i))]
-    lines: List[str] = [
-        f"# Verdict check: {main_label} vs {check_label}", "",
-        f"{len(held)} of {len(items)} claim items reach the same verdict in both runs "
-        "(claim 1: per (length, beta) pair; claim 3: per beta, its failure fraction and its median episode; each at the selected lrs, as the report states "
-        "it, and at every lr of the grid, which takes the lr selection out; claim 2: the difference in failed seeds without "
-        "vs with a baseline, its counts shown for reference).", ""]
-    lines += markdown.table(["claim", "group", "item", main_label, check_label, "held"],
-                            [[i[0], i[1], i[2], a.get(i, '-'), b.get(i, '-'),
-                              'yes' if verdict(a.get(i)) == verdict(b.get(i)) else '**no**'] for i in items])
-    return "\n".join(lines) + "\n"
+    """One run's verdicts against another's (see the module docstring)."""
+    return check_markdown_many(main, [(check, check_label)], main_label)
+
+
+def check_markdown_many(main: Sequence[Dict[str, Any]], checks: Sequence[Tuple[Sequence[Dict[str, Any]], str]],
+                        main_label: str) -> str:
+    """verdict_check.md: one section per other run (e.g. a second base seed, the previous committed run)."""
+    a = item_verdicts(main)
+    lines: List[str] = [f"# Verdict check: {main_label}", "",
+                        "An item held when both runs give it the same verdict. Claim 1: per (length, beta) pair; "
+                        "claim 3: per beta, its failure fraction and its median episode; each at the selected lrs, as "
+                        "the report states it, and at every lr of the grid, which takes the lr selection out; claim 2: "
+                        "the difference in failed seeds without vs with a baseline, its counts shown for reference.", ""]
+    for check, check_label in checks:
+        b = item_verdicts(check)
+        items = sorted(set(a) | set(b))
+        held = [i for i in items if _verdict(a.get(i)) == _verdict(b.get(i))]
+        lines += [f"## {main_label} vs {check_label}", "",
+                  f"{len(held)} of {len(items)} claim items reach the same verdict in both runs: "
+                  f"{_held_line(a, b)}.", ""]
+        lines += markdown.table(["claim", "group", "item", main_label, check_label, "held"],
+                                [[i[0], i[1], i[2], a.get(i, '-'), b.get(i, '-'),
+                                  'yes' if _verdict(a.get(i)) == _verdict(b.get(i)) else '**no**'] for i in items])
+        lines.append("")
+    return "\n".join(lines)

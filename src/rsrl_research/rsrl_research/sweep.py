@@ -82,9 +82,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--tensorboard-every", type=int, default=10, metavar="N",
                         help="with --tensorboard: one point per agent every N training episodes (their means)")
     parser.add_argument("--report-only", action="store_true", help="only rebuild table/figures/report of a finished --out")
-    parser.add_argument("--compare", metavar="DIR",
-                        help="with --report-only: compare the verdicts with another finished run of the same "
-                             "groups (e.g. another --base-seed) and write <out>/verdict_check.md")
+    parser.add_argument("--compare", metavar="DIR", nargs="+",
+                        help="with --report-only: compare the verdicts with other finished runs of the same "
+                             "groups (e.g. another --base-seed, the previous committed folder) and write "
+                             "<out>/verdict_check.md, one section per run")
 
 
 def build_preset(args):
@@ -283,11 +284,16 @@ def main(args) -> int:
         ran = timing.get("command", command)
         print(analyse(groups, out, ran, timing.get("wall_seconds"), run_data.preset_of(ran, name)))
         if args.compare:
-            from .compare import check_markdown
+            from .compare import check_markdown_many
 
-            other = Path(args.compare)
-            check = load(other)
-            (out / "verdict_check.md").write_text(check_markdown(groups, check, out.name, other.name))
+            others = []
+            for other in map(Path, args.compare):
+                try:
+                    others.append((load(other), str(other)))
+                except (OSError, ValueError) as e:
+                    print(f"rsrl sweep: cannot read the run in {other}: {e}", file=sys.stderr)
+                    return 2
+            (out / "verdict_check.md").write_text(check_markdown_many(groups, others, out.name))
             print(out / "verdict_check.md")
         return 0
 
