@@ -289,7 +289,7 @@ def main(args) -> int:
             others = []
             for other in map(Path, args.compare):
                 try:
-                    others.append((load(other), str(other)))
+                    others.append((load(other), other.name))
                 except (OSError, ValueError) as e:
                     print(f"rsrl sweep: cannot read the run in {other}: {e}", file=sys.stderr)
                     return 2
