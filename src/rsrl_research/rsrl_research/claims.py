@@ -36,6 +36,16 @@ ALPHAS = (0.1, 0.9)
 TABLE_COLUMNS = ["env", "algorithm", "beta", "lr", "seed_index", "seed", "agent", "selected",
                  "pole_length", "n", "mean", "std", "var_0.1", "var_0.9", "cvar_0.1", "cvar_0.9",
                  "cvar_cond_mean_0.1", "cvar_cond_mean_0.9", "entropic_risk_beta", "train_last_avg"]
+# a table with a group swept over another physical parameter than the pole length (GroupSpec.
+# sweep_parameter) has two more columns: the parameter's name and its value (pole_length is then
+# empty in that group's rows). A table of length sweeps only keeps TABLE_COLUMNS, as before.
+PARAMETER_COLUMNS = ["parameter", "value"]
+
+
+def row_value(row: Dict[str, Any]) -> float:
+    """The swept parameter's value of a table row (its `value`, else its `pole_length`)."""
+    value = row.get("value")
+    return float(value if value not in (None, "") else row["pole_length"])
 
 
 
@@ -161,7 +171,8 @@ def tidy_rows(group: Dict[str, Any]) -> List[Dict[str, Any]]:
             out.append({
                 "env": spec.env, "algorithm": spec.algorithm, "beta": r["beta"], "lr": r["lr"],
                 "seed_index": r["seed_index"], "seed": r["seed"], "agent": k,
-                "selected": int(chosen[r["beta"]] == r["lr"]), "pole_length": length,
+                "selected": int(chosen[r["beta"]] == r["lr"]),
+                "pole_length": length if spec.sweep_parameter == "pole_length" else "",
                 "n": summ.n, "mean": float(summ.mean[k]), "std": float(summ.std[k]),
                 "var_0.1": float(summ.value_at_risk[k, 0]), "var_0.9": float(summ.value_at_risk[k, 1]),
                 "cvar_0.1": float(summ.cvar[k, 0]), "cvar_0.9": float(summ.cvar[k, 1]),
@@ -169,6 +180,8 @@ def tidy_rows(group: Dict[str, Any]) -> List[Dict[str, Any]]:
                 "cvar_cond_mean_0.9": float(summ.cvar_conditional_mean[k, 1]),
                 "entropic_risk_beta": float(entropic_risk(test[k, li], r["beta"])),
                 "train_last_avg": float(last[k]),
+                **({} if spec.sweep_parameter == "pole_length" else
+                   {"parameter": spec.sweep_parameter, "value": length}),
             })
     return out
 
@@ -176,7 +189,8 @@ def tidy_rows(group: Dict[str, Any]) -> List[Dict[str, Any]]:
 def write_table(rows: Sequence[Dict[str, Any]], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=TABLE_COLUMNS)
+        swept = any(r.get("parameter") not in (None, "", "pole_length") for r in rows)
+        w = csv.DictWriter(f, fieldnames=TABLE_COLUMNS + (PARAMETER_COLUMNS if swept else []))
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
@@ -348,15 +362,16 @@ def claim_robustness(group: Dict[str, Any]) -> Dict[str, Any]:
             d = r["authors"]["beta"] - r["authors"]["zero"]
             r["authors"]["diff"] = d
             r["authors"]["verdict"] = "higher" if d > 1e-9 else "lower" if d < -1e-9 else "equal"
-    return {"measured": True, "rows": rows_out}
+    # rows' "pole_length" is the swept parameter's value (spec.sweep_parameter); "symbol" names it
+    return {"measured": True, "rows": rows_out, "symbol": spec.parameter_symbol}
 
 
-def _where(rows: Sequence[Dict[str, Any]]) -> str:
+def _where(rows: Sequence[Dict[str, Any]], sym: str = "l") -> str:
     """'l = 0.2 (beta -0.1, -0.01), l = 0.8 (beta -0.1)'."""
     by: Dict[float, List[str]] = {}
     for r in rows:
         by.setdefault(r["pole_length"], []).append(f"{r['beta']:g}")
-    return ", ".join(f"l = {length:g} (beta {', '.join(b)})" for length, b in by.items())
+    return ", ".join(f"{sym} = {length:g} (beta {', '.join(b)})" for length, b in by.items())
 
 
 def verdict_robustness(c: Dict[str, Any]) -> str:
@@ -364,46 +379,51 @@ def verdict_robustness(c: Dict[str, Any]) -> str:
     if not c["measured"]:
         return "not measured"
     rows = c["rows"]
+    sym = c.get("symbol", "l")
+    what = "length" if sym == "l" else "value"
     n = len(rows)
     lengths = sorted({r["pole_length"] for r in rows})
-    how = f"seed-mean CVaR_0.1, paired by seed, Holm over {n} (length, beta) item{'s' if n != 1 else ''}"
+    how = f"seed-mean CVaR_0.1, paired by seed, Holm over {n} ({what}, beta) item{'s' if n != 1 else ''}"
     sup = [r for r in rows if r["supported"]]
     con = [r for r in rows if r["contradicted"]]
-    worse = f"; LOWER at {_where(con)}" if con else ""
+    worse = f"; LOWER at {_where(con, sym)}" if con else ""
     if len(sup) == n:
-        return f"SUPPORTED ({how}) at every extreme length tested (l = {_lengths(lengths)}) and every beta < 0"
+        return f"SUPPORTED ({how}) at every extreme {what} tested ({sym} = {_lengths(lengths)}) and every beta < 0"
     if sup:
-        return f"PARTLY supported ({how}): higher at {_where(sup)}{worse}; not at the other items"
+        return f"PARTLY supported ({how}): higher at {_where(sup, sym)}{worse}; not at the other items"
     if con:
-        return f"CONTRADICTED ({how}): lower at {_where(con)}; higher at none of l = {_lengths(lengths)}"
-    return f"NOT SUPPORTED ({how}): no significant difference at l = {_lengths(lengths)}"
+        return f"CONTRADICTED ({how}): lower at {_where(con, sym)}; higher at none of {sym} = {_lengths(lengths)}"
+    return f"NOT SUPPORTED ({how}): no significant difference at {sym} = {_lengths(lengths)}"
 
 
 def verdict_robustness_pooled(c: Dict[str, Any]) -> str:
     if not c["measured"]:
         return "not measured"
     rows = c["rows"]
+    sym = c.get("symbol", "l")
     if any(r["pooled_diff"] is None for r in rows):
         return ("not computable from this folder's data (pooled statistics need the raw test returns, "
                 "test_returns.npz, which this run did not keep)")
     sup = [r for r in rows if r["pooled_verdict"] == "supported"]
     con = [r for r in rows if r["pooled_verdict"] == "contradicted"]
     how = f"pooled CVaR_0.1 (Acerbi-Tasche), seeds resampled, Holm over {len(rows)} items"
-    parts = ([f"higher at {_where(sup)}"] if sup else []) + ([f"lower at {_where(con)}"] if con else [])
+    parts = ([f"higher at {_where(sup, sym)}"] if sup else []) + ([f"lower at {_where(con, sym)}"] if con else [])
     return f"{how}: " + ("; ".join(parts) if parts else
-                         f"no significant difference at l = {_lengths(sorted({r['pole_length'] for r in rows}))}")
+                         f"no significant difference at {sym} = {_lengths(sorted({r['pole_length'] for r in rows}))}")
 
 
 def verdict_robustness_authors(c: Dict[str, Any]) -> str:
     if not c["measured"]:
         return "not measured"
     rows = c["rows"]
+    sym = c.get("symbol", "l")
+    what = "length" if sym == "l" else "value"
     if any(r["authors"] is None for r in rows):
         return f"not computable from this folder's data ({AUTHORS_PLOT} needs the raw test returns)"
     higher = [r for r in rows if r["authors"]["verdict"] == "higher"]
     lower = [r for r in rows if r["authors"]["verdict"] == "lower"]
-    parts = ([f"higher at {_where(higher)}"] if higher else []) + ([f"lower at {_where(lower)}"] if lower else [])
-    return (f"CVaR_0.1 {AUTHORS_PLOT} (pooled conditional mean, max over lrs per length; no test): "
+    parts = ([f"higher at {_where(higher, sym)}"] if higher else []) + ([f"lower at {_where(lower, sym)}"] if lower else [])
+    return (f"CVaR_0.1 {AUTHORS_PLOT} (pooled conditional mean, max over lrs per {what}; no test): "
             + ("; ".join(parts) if parts else "equal at every item"))
 
 
@@ -461,7 +481,8 @@ def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
         r["faster"], r["slower"] = r["speed_verdict"] == "supported", r["speed_verdict"] == "contradicted"
     return {"threshold": spec.threshold, "window": spec.moving_average, "train_episodes": spec.max_train_episodes,
             "budgets": budget_text(spec),
-            "nominal_length": spec.nominal_length, "rows": rows, "items": 2 * len(compared)}
+            "nominal_length": spec.nominal_length, "nominal_text": spec.value_text(spec.nominal_length),
+            "rows": rows, "items": 2 * len(compared)}
 
 
 def budget_text(spec) -> str:
@@ -475,7 +496,8 @@ def verdict_convergence(c: Dict[str, Any]) -> str:
     compared = [r for r in c["rows"] if "failure_diff" in r]
     if not compared:
         return "not measured (needs beta = 0 and another beta)"
-    how = (f"training at l = {c['nominal_length']:g}; Holm over {c['items']} items: per beta, the failure "
+    at = c.get("nominal_text", f"l = {c['nominal_length']:g}")
+    how = (f"training at {at}; Holm over {c['items']} items: per beta, the failure "
            "fraction (paired by seed) and the median episode among the seeds that reach it")
     parts = []
     for word, key, one, many in (("supported", "speed_verdict", "reaches it sooner", "reach it sooner"),
@@ -581,7 +603,7 @@ def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
                     cells.append(" / ".join(f"{d[m][li]:.1f}" for m in metrics)
                                  + (f" (lr {lrs[0]:g})" if len(spec.lrs) > 1 else ""))
             rows.append([f"{beta:g}"] + cells)
-        lines += markdown.table(["beta"] + [f"l = {x:g}" for x in spec.test_lengths], rows)
+        lines += markdown.table(["beta"] + [spec.value_text(x) for x in spec.test_lengths], rows)
         lines.append("")
     return lines
 
@@ -590,7 +612,8 @@ def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
     lines = ["## Claim 1's verdicts side by side", "",
              "Each item under the project's statistic (seed-mean CVaR_0.1, Holm), under the pooled CVaR_0.1 "
              f"(Acerbi-Tasche, Holm) and {AUTHORS_PLOT} (the sign of the difference; their plot has no test).", ""]
-    header = ["group", "length", "beta", "seed-mean CVaR_0.1 difference", "verdict", "pooled CVaR_0.1 difference",
+    lengths_only = all(g["spec"].sweep_parameter == "pole_length" for g in groups)
+    header = ["group", "length" if lengths_only else "test value", "beta", "seed-mean CVaR_0.1 difference", "verdict", "pooled CVaR_0.1 difference",
               "verdict", f"CVaR_0.1 {AUTHORS_PLOT}: beta / beta=0", "direction"]
     rows = []
     for g in groups:
@@ -598,7 +621,8 @@ def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
         for r in c.get("rows", []) if c["measured"] else []:
             a = r["authors"]
             auth = (f"{a['beta']:.1f} / {a['zero']:.1f}", a["verdict"]) if a else ("n/a", "n/a")
-            rows.append([g['spec'].name, f"{r['pole_length']:g}", f"{r['beta']:g}", _fmt_ci(r['diff']),
+            at = f"{r['pole_length']:g}" if lengths_only else g["spec"].value_text(r["pole_length"])
+            rows.append([g['spec'].name, at, f"{r['beta']:g}", _fmt_ci(r['diff']),
                          r['verdict'], _fmt_ci(r['pooled_diff']), r['pooled_verdict'], auth[0], auth[1]])
     lines += markdown.table(header, rows)
     lines += ["", "Claims 2 and 3 have no counterpart in the authors' plot scripts (they draw learning curves per "
@@ -623,7 +647,9 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
         selection = (f" + {s.K_train - s.K} selection agents ({len(s.lrs)} x {len(s.betas)} x {s.selection_seeds}, "
                      "trained only)" if g.get("selection_agents") else "")
         rows.append([s.name, f"{s.K} ({len(s.lrs)} x {len(s.betas)} x {s.seeds}){selection}", budget_text(s),
-                     f"{s.test_episodes} x {len(s.test_lengths)}", s.max_episode_steps, s.length_convention,
+                     f"{s.test_episodes} x {len(s.test_lengths)}", s.max_episode_steps,
+                     s.length_convention if s.sweep_parameter == "pole_length" else
+                     f"swept: {s.parameter_label()} = {_lengths(s.test_lengths)}",
                      f"{g['train_seconds']:.0f}", f"{rate:,.0f}", f"{g['test_seconds']:.0f}"])
     lines += markdown.table(["group", "agents (lrs x betas x seeds)", "train episodes", "test episodes x lengths",
                              "cap", "convention", "train s", "agent-steps/s", "test s"], rows)
@@ -675,8 +701,10 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
               "before selection agents existed) chose on its measuring seeds.", ""]
 
     # claim 1
+    lengths_only = all(g["spec"].sweep_parameter == "pole_length" for g in groups)
+    extremes = "the extreme pole lengths" if lengths_only else "the extreme test values of the swept parameter"
     lines += ["## Claim 1: risk aversion keeps CVaR_0.1 up under perturbation", "",
-              "Measured: per seed, CVaR_0.1 of its test returns at the extreme pole lengths; the difference "
+              f"Measured: per seed, CVaR_0.1 of its test returns at {extremes}; the difference "
               "beta<0 minus beta=0 is paired by seed index (same initial weights, same test episodes). "
               "p: bootstrap, Holm-corrected across the group's (length, beta) items.", ""]
     for g in groups:
@@ -686,7 +714,8 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
             lines += [c["why"], ""]
             continue
         lines += [f"Beside it: {verdict_robustness_pooled(c)}. {verdict_robustness_authors(c)}.", ""]
-        header = ["length", "beta (lr)", "seed-mean CVaR_0.1, beta", "seed-mean CVaR_0.1, beta=0",
+        header = ["length" if g["spec"].sweep_parameter == "pole_length" else g["spec"].parameter_label(),
+                  "beta (lr)", "seed-mean CVaR_0.1, beta", "seed-mean CVaR_0.1, beta=0",
                   "difference (seed-mean, paired)", "p (Holm)", "verdict",
                   "difference vs beta=0 at the same lr (seed-mean)", "pooled CVaR_0.1 beta / beta=0",
                   "pooled difference", f"CVaR_0.1 {AUTHORS_PLOT}: beta (lr) / beta=0 (lr)"]
@@ -705,7 +734,9 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
     # claim 2
     c2 = claim_acrobot_reinforce(groups)
     lines += ["## Claim 2: REINFORCE without a baseline fails on Acrobot", ""]
-    if not c2["measured"]:
+    if not c2["measured"] and all(g["spec"].continuous for g in groups):
+        lines += ["Does not apply: the claim is about Acrobot, and this run has only continuous-control groups.", ""]
+    elif not c2["measured"]:
         lines += [f"Not measured: {c2['why']} (run `rsrl sweep --preset paper --env Acrobot "
                   "--algorithm r_reinforce reinforce_baseline`).", ""]
     else:

@@ -63,6 +63,17 @@ class Interrupted(Exception):
     """A stop was requested; the group's state was checkpointed and it can be resumed."""
 
 
+# The MuJoCo tasks keep their state inside gymnasium/MuJoCo objects that checkpoints.env_state
+# does not capture, so a continuous kind's training has no mid-training checkpoint: an interrupted
+# training starts again from episode 0. Its testing resumes per test value as for every kind.
+CONTINUOUS_NO_RESUME = ("the training of continuous kinds is not checkpointed: an interrupted one "
+                        "starts again from episode 0; testing resumes per test value")
+
+
+def _lost(spec: GroupSpec) -> str:
+    return f"; not resumable: {CONTINUOUS_NO_RESUME}" if spec.continuous else ""
+
+
 # ------------------------------------------------------------------ training
 def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepProgress] = None,
                 stop: Callable[[], bool] = lambda: False,
@@ -82,6 +93,9 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
     saved = ckpt.read()
     if saved is not None and saved.get("phase") != "train":
         return _load_train_result(ckpt)
+    if saved is not None and spec.continuous:
+        raise RuntimeError(f"{spec.name}: {ckpt.dir} holds an unfinished training of a continuous kind, which "
+                           f"cannot resume ({CONTINUOUS_NO_RESUME}); delete the folder or use another --out")
     if saved is not None:  # resume
         agents = ckpt.load_agents(saved)
         st = ckpt.load_arrays(saved)
@@ -103,6 +117,8 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
         steps, elapsed0 = 0, 0.0
 
     def checkpoint(phase="train"):
+        if spec.continuous:   # nothing to resume from: the training restarts (CONTINUOUS_NO_RESUME)
+            return
         arrays = {"returns": returns, "lengths": lengths, "count": count, "obs": obs,
                   "final_actor": final_actor.numpy()}
         if final_critic is not None:
@@ -152,10 +168,11 @@ def train_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[SweepPro
                 next_ckpt += spec.checkpoint_every
             if stop_after_episodes is not None and bool((count >= np.minimum(budget, stop_after_episodes)).all()):
                 checkpoint()
-                raise Interrupted(f"{spec.name}: stopped after {stop_after_episodes} episodes (test hook)")
+                raise Interrupted(f"{spec.name}: stopped after {stop_after_episodes} episodes (test hook)"
+                                  + _lost(spec))
         if stop():
             checkpoint()
-            raise Interrupted(f"{spec.name}: training interrupted at {int(count.sum())}/{total} episodes")
+            raise Interrupted(f"{spec.name}: training interrupted at {int(count.sum())}/{total} episodes" + _lost(spec))
     elapsed = elapsed0 + time.monotonic() - t0
     if progress:
         progress(label, count.sum(), total, steps, elapsed, force=True, slowest=1.0)
@@ -201,6 +218,8 @@ def evaluation_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_ind
     from rsrl_agent_node.algorithms.rng import choose_actions, mixed_seeds, uniform_block
     from rsrl_env_node.vector_env import make_vector_env
 
+    if spec.continuous:
+        return _continuous_evaluation_returns(agents, spec, seeds, length_index, counter=counter)
     K, E = len(seeds), spec.test_episodes
     length = spec.test_lengths[length_index]
     per_chunk = max(1, max_envs // E)
@@ -232,6 +251,55 @@ def evaluation_returns(agents, spec: GroupSpec, seeds: Sequence[int], length_ind
                 if counter is not None:
                     counter["agent_steps"] = counter.get("agent_steps", 0) + int(alive.sum())
                 alive &= ~(terminated | truncated)
+                t += 1
+        out[ks] = total.reshape(len(ks), E)
+    return out
+
+
+def _continuous_evaluation_returns(agents, spec: GroupSpec, seeds: Sequence[int], value_index: int,
+                                   max_envs: int = 2_000, counter: Optional[Dict[str, int]] = None) -> np.ndarray:
+    """evaluation_returns for a continuous kind: K x E environments with spec.sweep_parameter at
+    spec.test_values[value_index]; agent k's episode e: env seed and sampling seed
+    evaluation_seed(seeds[k], value_index, e) (a Gaussian sample from uniforms of that stream, one
+    per action dimension per step; greedy: the mean). Actions are clipped to the bounds."""
+    import torch
+
+    from rsrl_agent_node.algorithms.rng import mixed_seeds, uniform_block
+
+    from .group_spec import make_parameter_env
+
+    K, E = len(seeds), spec.test_episodes
+    value = spec.test_lengths[value_index]
+    per_chunk = max(1, max_envs // E)
+    d = agents.policy.out_size
+    out = np.zeros((K, E))
+    for k0 in range(0, K, per_chunk):
+        ks = np.arange(k0, min(K, k0 + per_chunk))
+        n = len(ks) * E
+        env = make_parameter_env(spec, n, value)
+        for j, k in enumerate(ks.tolist()):
+            mask = np.zeros(n, dtype=bool)
+            mask[j * E:(j + 1) * E] = True
+            obs = env.reset(seed=evaluation_seed(seeds[k], value_index, 0) - j * E, mask=mask)
+        row_seed = mixed_seeds(np.array([evaluation_seed(seeds[k], value_index, e) ^ _SAMPLING_TAG
+                                         for k in ks.tolist() for e in range(E)], dtype=np.int64))
+        idx = torch.as_tensor(ks, dtype=torch.int64)
+        log_std = agents.actor.log_std[idx].detach().numpy()            # [k, 1, d]
+        log_std = np.repeat(log_std.reshape(len(ks), 1, d), E, axis=1).reshape(n, d)
+        alive = np.ones(n, dtype=bool)
+        total = np.zeros(n)
+        t = 0
+        with torch.no_grad():
+            while alive.any():
+                x = torch.from_numpy(np.where(alive[:, None], obs, 0.0).astype(np.float64))
+                mean = agents.actor(x.reshape(len(ks), E, -1), idx).reshape(n, d).numpy()
+                u = uniform_block(row_seed, np.full(n, t * d, dtype=np.int64), d)
+                a = agents.policy.sample(mean, log_std, u, greedy=spec.test_policy == "greedy")
+                obs, reward, terminated, truncated = env.step(agents.policy.for_env(a).astype(np.float32))
+                total += np.where(alive, reward, 0.0)
+                if counter is not None:
+                    counter["agent_steps"] = counter.get("agent_steps", 0) + int(alive.sum())
+                alive &= ~(np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool))
                 t += 1
         out[ks] = total.reshape(len(ks), E)
     return out
@@ -275,7 +343,7 @@ def evaluation_group(spec: GroupSpec, ckpt: Checkpointer, progress: Optional[Swe
         ckpt.write({**saved, "lengths_done": li + 1, "test_elapsed": elapsed,
                     "test_agent_steps": int(saved.get("test_agent_steps", 0)) + counter["agent_steps"]})
         if progress:
-            progress(f"{spec.name} test l={spec.test_lengths[li]:g}", (li + 1) * K * E, L * K * E,
+            progress(f"{spec.name} test {spec.parameter_symbol}={spec.test_lengths[li]:g}", (li + 1) * K * E, L * K * E,
                      counter["agent_steps"], time.monotonic() - t0, force=True)
     elapsed = elapsed0 + time.monotonic() - t0
     timing = {"test_seconds": elapsed, "test_episodes_total": K * L * E,

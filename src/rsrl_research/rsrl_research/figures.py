@@ -187,7 +187,7 @@ def plot_tt(group, path: Path, run_label: str = "") -> Path:
         ax.set_title(f"beta = {beta:g}")
         if len(d["episode"]) > d["n_train"]:
             ax.axvline(d["n_train"], color="k", ls="-", lw=0.8, alpha=0.6)
-            ax.set_xlabel(f"episode (training | test at l = {spec.nominal_length:g})")
+            ax.set_xlabel(f"episode (training | test at {spec.value_text(spec.nominal_length)})")
         else:   # a committed folder without raw test returns
             ax.set_xlabel("training episode (this folder keeps no test returns)")
         ax.set_ylabel(f"return, moving average {spec.moving_average}")
@@ -210,15 +210,17 @@ def plot_ll(group, path: Path, run_label: str = "") -> Path:
             ax.plot(x, d["cvar_0.9"], "^:", color="tab:green", lw=1.2, ms=4, label="pooled CVaR$_{0.9}$ (Acerbi-Tasche)")
         ax.axvline(spec.nominal_length, color="k", ls=":", lw=0.8)
         ax.set_title(f"beta = {beta:g}")
-        ax.set_xlabel("pole length l [m]")
+        ax.set_xlabel(spec.parameter_label())
         ax.set_ylabel("test return")
         ax.yaxis.set_tick_params(labelleft=True)
         ax.grid(alpha=0.3)
-    return _finish(fig, axes, _label(group, run_label) + ": robustness to the pole length", path, plt)
+    return _finish(fig, axes, _label(group, run_label) + ": robustness to " + ("the pole length" if spec.sweep_parameter == "pole_length"
+                                                                   else spec.parameter_label()), path, plt)
 
 
 def plot_bb(group, path: Path, run_label: str = "") -> Path:
     plt = _plt()
+    spec = group["spec"]
     data = bb_data(group)
     fig, axes = _grid(len(data), plt)
     for ax, (length, d) in zip(axes, data.items()):
@@ -231,7 +233,7 @@ def plot_bb(group, path: Path, run_label: str = "") -> Path:
         nonzero = np.abs(b[b != 0])
         ax.set_xscale("symlog", linthresh=float(nonzero.min()) if nonzero.size else 1.0)
         ax.set_xticks(b, [f"{v:g}" for v in b])
-        ax.set_title(f"l = {length:g} m")
+        ax.set_title(spec.value_text(length) + (" m" if spec.sweep_parameter == "pole_length" else ""))
         ax.set_xlabel("beta (symlog scale)")
         ax.set_ylabel("test return")
         ax.yaxis.set_tick_params(labelleft=True)
@@ -260,7 +262,7 @@ def plot_ll_authors(group, path: Path, run_label: str = "") -> Path:
                 ax.margins(y=0.1)   # room for the label under the lowest point
         ax.axvline(spec.nominal_length, color="k", ls=":", lw=0.8)
         ax.set_title(f"beta = {beta:g}")
-        ax.set_xlabel("pole length l [m]")
+        ax.set_xlabel(spec.parameter_label())
         ax.set_ylabel("test return (pooled over seeds)")
         ax.yaxis.set_tick_params(labelleft=True)
         ax.grid(alpha=0.3)

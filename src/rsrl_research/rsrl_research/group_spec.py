@@ -95,10 +95,60 @@ class GroupSpec:
     selection_seeds: int = 0
     # beta (as str(float(beta))) -> its training episodes, where it differs from train_episodes
     train_episodes_by_beta: Dict[str, int] = field(default_factory=dict)
+    # the physical parameter the test values (test_lengths, nominal_length, bb_lengths,
+    # extreme_lengths: the names from when only the pole length was swept) are values of: one of
+    # the kind's rsrl_common.env_spec parameters. "pole_length" (CartPole/Acrobot, and every
+    # spec.json written before this field existed) keeps the vector_env path and its conventions.
+    sweep_parameter: str = "pole_length"
 
     @property
     def name(self) -> str:
         return f"{self.env.lower()}_{self.algorithm}"
+
+    @property
+    def continuous(self) -> bool:
+        """A continuous-action kind (Pendulum, the MuJoCo tasks): Gaussian policy, env_kinds.make_env."""
+        from rsrl_common.env_spec import ALL_ENV_SPECS
+
+        return ALL_ENV_SPECS[self.env].continuous_actions if self.env in ALL_ENV_SPECS else False
+
+    @property
+    def test_values(self) -> List[float]:
+        """The values of sweep_parameter the agents are tested at (= test_lengths)."""
+        return self.test_lengths
+
+    @property
+    def nominal_value(self) -> float:
+        return self.nominal_length
+
+    @property
+    def parameter_unit(self) -> str:
+        """The swept parameter's SI unit, from the kind's parameter descriptor ("" if dimensionless)."""
+        from rsrl_common.env_spec import ALL_ENV_SPECS
+
+        try:
+            return ALL_ENV_SPECS[self.env].parameter(self.sweep_parameter).unit
+        except KeyError:
+            return "m" if self.sweep_parameter == "pole_length" else ""
+
+    @property
+    def parameter_symbol(self) -> str:
+        """How reports name a value: "l" for the pole length (as before), else the parameter's name."""
+        return "l" if self.sweep_parameter == "pole_length" else self.sweep_parameter
+
+    def parameter_label(self) -> str:
+        """An axis label: "pole length l [m]", "pole_mass [kg]"."""
+        unit = f" [{self.parameter_unit}]" if self.parameter_unit else ""
+        if self.sweep_parameter == "pole_length":
+            return f"pole length l{unit}"
+        return f"{self.sweep_parameter}{unit}"
+
+    def value_text(self, value: float) -> str:
+        """ "l = 0.5" for a length (as before), else "pole_mass = 5 kg"."""
+        if self.sweep_parameter == "pole_length":
+            return f"l = {value:g}"
+        unit = f" {self.parameter_unit}" if self.parameter_unit else ""
+        return f"{self.sweep_parameter} = {value:g}{unit}"
 
     def agents(self) -> List[Dict[str, Any]]:
         """The measuring agents' configurations (agent 0 .. K-1); order: lr (outer), beta, seed index (inner)."""
@@ -205,30 +255,35 @@ def group_specs(preset: Dict[str, Any], envs: Optional[Sequence[str]] = None,
             if not variants_of(alg) and "variant" not in g:
                 variant = "paper"   # a preset-wide variant, for an algorithm that has none
             betas = [float(b) for b in g["betas"]]
+            test_values = e.get("test_values", e.get("test_lengths"))
+            nominal = e.get("nominal_value", e.get("nominal_length"))
             stop_rule = bool(preset.get("stop_learning_rule")) and (stop_algorithms is None or alg in stop_algorithms)
             spec = GroupSpec(
                 env=env, algorithm=alg, hidden=int(g.get("hidden", e["hidden"])),
                 betas=betas, lrs=[float(x) for x in g["lrs"]],
                 seeds=int(preset["seeds"]), base_seed=int(preset["base_seed"]),
-                train_episodes=int(preset["train_episodes"]), test_episodes=int(preset["test_episodes"]),
-                test_lengths=[float(x) for x in e["test_lengths"]], nominal_length=float(e["nominal_length"]),
-                max_episode_steps=int(preset["max_episode_steps"]),
+                train_episodes=int(e.get("train_episodes", preset["train_episodes"])),
+                test_episodes=int(preset["test_episodes"]),
+                test_lengths=[float(x) for x in test_values], nominal_length=float(nominal),
+                max_episode_steps=int(e.get("max_episode_steps", preset["max_episode_steps"])),
                 length_convention=str(preset["length_convention"]), gamma=float(preset["gamma"]),
                 critic_lr_ratio=float(g.get("critic_lr_ratio", preset["critic_lr_ratio"])),
                 variant=variant,
                 critic_hidden=int(g.get("critic_hidden", 0)),
                 lr_decay_episodes=float(g.get("lr_decay_episodes", preset.get("lr_decay_episodes", 0.0))),
                 cut_lr=int(e.get("cut_lr", -1) if stop_rule else -1),
-                goal=float(e.get("goal", 0.0)), return_range=float(preset["max_episode_steps"]),
+                goal=float(e.get("goal", 0.0)),
+                return_range=float(e.get("max_episode_steps", preset["max_episode_steps"])),
                 weight_form=str(preset.get("weight_form", "alg1")),
                 selection_window=int(preset["selection_window"]), moving_average=int(preset["moving_average"]),
                 test_policy=str(preset["test_policy"]), checkpoint_every=int(preset["checkpoint_every"]),
-                bb_lengths=[float(x) for x in e.get("bb_lengths", [])],
-                extreme_lengths=[float(x) for x in e.get("extreme_lengths", [])],
+                bb_lengths=[float(x) for x in e.get("bb_values", e.get("bb_lengths", []))],
+                extreme_lengths=[float(x) for x in e.get("extreme_values", e.get("extreme_lengths", []))],
                 threshold=float(e.get("threshold", 0.0)),
                 algorithm_parameters=dict(g.get("parameters", {})),
                 selection_seeds=int(preset.get("selection_seeds", 0)),
-                train_episodes_by_beta=_budgets_by_beta(g, betas))
+                train_episodes_by_beta=_budgets_by_beta(g, betas),
+                sweep_parameter=str(e.get("sweep_parameter", "pole_length")))
             validate(spec)
             specs.append(spec)
     return specs
@@ -265,43 +320,83 @@ def validate(spec: GroupSpec) -> None:
         problems.append("test_policy must be 'sample' or 'greedy'")
     if spec.max_episode_steps < 1:
         problems.append("max_episode_steps must be >= 1")
-    for length in [spec.nominal_length, *spec.test_lengths]:
-        reason = check_pole_length(spec.env, length)
-        if reason:
-            problems.append(reason)
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
+    if spec.env not in ALL_ENV_SPECS:
+        problems.append(f"unknown environment kind {spec.env!r}")
+    elif spec.sweep_parameter == "pole_length" and not spec.continuous:
+        for length in [spec.nominal_length, *spec.test_lengths]:
+            reason = check_pole_length(spec.env, length)
+            if reason:
+                problems.append(reason)
+    else:
+        if not spec.continuous:
+            problems.append(f"{spec.env}: only the pole length is swept for the discrete kinds "
+                            f"(sweep_parameter {spec.sweep_parameter!r})")
+        for value in [spec.nominal_length, *spec.test_lengths]:
+            reason = ALL_ENV_SPECS[spec.env].check_parameter(spec.sweep_parameter, value)
+            if reason:
+                problems.append(reason)
+                break
+        if spec.cut_lr != -1:
+            problems.append("the authors' stop-learning rule (cut_lr) applies to CartPole/Acrobot only")
     if spec.nominal_length not in spec.test_lengths:
-        problems.append(f"the nominal length {spec.nominal_length} must be one of the test lengths")
+        problems.append(f"the nominal value {spec.nominal_length} must be one of the test values")
+    for name, values in (("bb", spec.bb_lengths), ("extreme", spec.extreme_lengths)):
+        if spec.sweep_parameter != "pole_length" and any(v not in spec.test_lengths for v in values):
+            problems.append(f"the {name} values {values} must be test values {spec.test_lengths}")
     if problems:
         raise ValueError(f"group {spec.name}: " + "; ".join(problems))
 
 
 def make_agents_for(spec: GroupSpec):
     from rsrl_agent_node.algorithms import make_agents, parameters_of
+    from rsrl_common.env_spec import ALL_ENV_SPECS
     from rsrl_env_node.vector_env import make_vector_env
 
-    probe = make_vector_env(spec.env, 1)
     rows = spec.training_agents()
+    if spec.continuous:   # a Gaussian policy over the kind's action bounds
+        kind = ALL_ENV_SPECS[spec.env]
+        obs_size, num_actions = kind.observation_size, 0
+        bounds = {"action_low": kind.action_low, "action_high": kind.action_high}
+    else:
+        probe = make_vector_env(spec.env, 1)
+        obs_size, num_actions, bounds = probe.observation_size, probe.num_actions, {}
     lr = [r["lr"] for r in rows]
     # the preset's settings that this algorithm uses (weight_form, critic_*, variant are preset-wide)
     options = {"lr_critic": [spec.critic_lr_ratio * x for x in lr], "critic_hidden": spec.critic_hidden or None,
                "weight_form": spec.weight_form, "variant": spec.variant,
-               "reward_sign": 1.0 if spec.env == "CartPole" else -1.0, **spec.algorithm_parameters}
+               "reward_sign": 1.0 if spec.env in ("CartPole", "InvertedPendulum", "InvertedDoublePendulum", "Hopper")
+               else -1.0, **spec.algorithm_parameters}
     uses = parameters_of(spec.algorithm, spec.variant)
-    return make_agents(spec.algorithm, probe.observation_size, probe.num_actions, spec.hidden,
+    return make_agents(spec.algorithm, obs_size, num_actions, spec.hidden, **bounds,
                        beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr, seed=[r["seed"] for r in rows],
                        lr_decay_episodes=spec.lr_decay_episodes,
                        **{k: v for k, v in options.items() if k in uses or k in spec.algorithm_parameters})
 
 
 def make_train_env(spec: GroupSpec, seeds: Sequence[int]):
-    """One VectorEnv with env k on the reset stream of seed TRAIN_ENV_OFFSET + seeds[k]."""
+    """One VectorEnv with env k on the reset stream of seed TRAIN_ENV_OFFSET + seeds[k].
+
+    Continuous kinds: env_kinds.make_env (Pendulum's numpy physics, one gymnasium MuJoCo env per
+    agent) with sweep_parameter at its nominal value; the same seeding (gymnasium's streams)."""
     from rsrl_env_node.vector_env import make_vector_env
 
-    env = make_vector_env(spec.env, len(seeds), spec.max_episode_steps, spec.nominal_length,
-                          spec.length_convention)
+    if spec.continuous:
+        env = make_parameter_env(spec, len(seeds), spec.nominal_length)
+    else:
+        env = make_vector_env(spec.env, len(seeds), spec.max_episode_steps, spec.nominal_length,
+                              spec.length_convention)
     obs = None
     for k, s in enumerate(seeds):  # reset(seed=x) seeds env i with x + i: aim env k at its own seed
         mask = np.zeros(len(seeds), dtype=bool)
         mask[k] = True
         obs = env.reset(seed=TRAIN_ENV_OFFSET + int(s) - k, mask=mask)
     return env, obs
+
+
+def make_parameter_env(spec: GroupSpec, num_envs: int, value: float):
+    """num_envs environments of a continuous kind (env_kinds.make_env) with spec.sweep_parameter = value."""
+    from rsrl_env_node.env_kinds import make_env
+
+    return make_env(spec.env, num_envs, spec.max_episode_steps, parameters={spec.sweep_parameter: float(value)})

@@ -145,6 +145,53 @@ _quick["default_envs"] = ["CartPole"]
 PRESETS["quick"] = _quick
 PRESETS["paper"]["default_envs"] = ["CartPole", "Acrobot"]
 
+# Continuous control (issue 31 items 3-4): Gaussian-policy R-AC and R-REINFORCE on Pendulum and
+# InvertedPendulum, trained at the nominal physics and tested over one named physical parameter
+# (GroupSpec.sweep_parameter; the kind's parameters and units are in rsrl_common.env_spec).
+# R-AC's settings are the best known ones (bench/bench_continuous_learning.py: hidden 64,
+# lr_actor 0.0005, lr_critic 0.005, a 64-unit critic). One lr per group, so no selection agents.
+# The claim-3 thresholds are the bench's targets (100-episode moving average). Claim 2 (Acrobot)
+# does not apply. Another parameter: --sweep-parameter gravity --test-values 4.9 9.81 14.7 19.6
+# (InvertedPendulum) or a --config with the env's sweep_parameter / test_values / nominal_value.
+CONTINUOUS_AC = {"betas": [0.0, -0.01, 0.01], "lrs": [0.0005], "critic_lr_ratio": AC_CRITIC_LR_RATIO,
+                 "critic_hidden": AC_CRITIC_HIDDEN}
+CONTINUOUS_REINFORCE = {"betas": [0.0, -0.01, 0.01], "lrs": [0.001]}
+PRESETS["continuous"] = {
+    **_COMMON,
+    "selection_seeds": 0,
+    "train_episodes": 1000,
+    "test_episodes": 100,
+    "variant": "paper",
+    "stop_learning_rule": False,
+    "stop_rule_algorithms": None,
+    "envs": {
+        "InvertedPendulum": {
+            "hidden": 64,
+            "max_episode_steps": 1000,     # gymnasium's InvertedPendulum-v5 limit
+            "sweep_parameter": "pole_mass",   # kg; nominal 5.019 (the compiled model's)
+            "nominal_value": 5.0,
+            "test_values": [2.5, 5.0, 7.5, 10.0, 20.0],
+            "bb_values": [2.5, 5.0, 20.0],
+            "extreme_values": [2.5, 20.0],
+            "threshold": 950.0,
+            "groups": {"r_ac": copy.deepcopy(CONTINUOUS_AC), "r_reinforce": copy.deepcopy(CONTINUOUS_REINFORCE)},
+        },
+        "Pendulum": {
+            "hidden": 64,
+            "max_episode_steps": 200,      # gymnasium's Pendulum-v1 limit
+            "train_episodes": 2500,        # 500,000 steps: the bench's budget
+            "sweep_parameter": "m",        # kg; nominal 1.0
+            "nominal_value": 1.0,
+            "test_values": [0.5, 0.75, 1.0, 1.25, 1.5],
+            "bb_values": [0.5, 1.0, 1.5],
+            "extreme_values": [0.5, 1.5],
+            "threshold": -250.0,
+            "groups": {"r_ac": copy.deepcopy(CONTINUOUS_AC), "r_reinforce": copy.deepcopy(CONTINUOUS_REINFORCE)},
+        },
+    },
+    "default_envs": ["InvertedPendulum", "Pendulum"],
+}
+
 
 def load_preset(name: str, config_path: str | None = None) -> Dict[str, Any]:
     """A deep copy of preset `name`, with a JSON config file merged over it (dicts recursively)."""

@@ -123,7 +123,9 @@ def _check(spec, agents, train: np.ndarray, z, table_rows: List[Dict[str, str]])
     roles = z.get(f"{name}/role")
     if roles is not None and [str(r) for r in roles] != [r["role"] for r in agents]:
         problems.append("curves.npz's role per agent (measuring / selection) differs from the spec's")
-    lengths = sorted({float(r["pole_length"]) for r in table_rows})
+    from .claims import row_value
+
+    lengths = sorted({row_value(r) for r in table_rows})
     if lengths != sorted(spec.test_lengths):
         problems.append(f"table.csv has lengths {lengths}, the spec {spec.test_lengths}")
     if table_rows and int(table_rows[0]["n"]) != spec.test_episodes:
@@ -145,6 +147,8 @@ def load_run(out: Path, wanted=None) -> List[Dict[str, Any]]:
     with open(out / "table.csv", newline="") as f:
         table = list(csv.DictReader(f))
     raw = dict(np.load(out / TEST_RETURNS)) if (out / TEST_RETURNS).is_file() else {}
+    from .claims import row_value
+
     groups = []
     for spec in specs:
         agents = spec.agents()
@@ -156,7 +160,7 @@ def load_run(out: Path, wanted=None) -> List[Dict[str, Any]]:
             train[np.arange(train.shape[1])[None, :] >= np.asarray(episodes)[:, None]] = np.nan
         rows = [r for r in table if r["env"] == spec.env and r["algorithm"] == spec.algorithm]
         _check(spec, spec.training_agents(), train, curves, rows)
-        seed_table = {(int(r["agent"]), float(r["pole_length"])): _typed(r) for r in rows}
+        seed_table = {(int(r["agent"]), row_value(r)): _typed(r) for r in rows}
         test = raw[spec.name].astype(float) if spec.name in raw else None
         g = timing.get("groups", {}).get(spec.name, {})
         groups.append({"spec": spec, "agents": agents, "selection_agents": spec.selection_agents(),
@@ -169,6 +173,6 @@ def load_run(out: Path, wanted=None) -> List[Dict[str, Any]]:
 
 def _typed(row: Dict[str, str]) -> Dict[str, Any]:
     """A table.csv row with its numbers as numbers (as claims.tidy_rows writes them)."""
-    text = {"env", "algorithm"}
+    text = {"env", "algorithm", "parameter"}
     ints = {"seed_index", "seed", "agent", "selected", "n"}
-    return {k: (v if k in text else int(v) if k in ints else float(v)) for k, v in row.items()}
+    return {k: (v if k in text or v == "" else int(v) if k in ints else float(v)) for k, v in row.items()}

@@ -35,7 +35,19 @@ def add_arguments(parser) -> None:
     parser.add_argument("--yes", action="store_true", help="start the sweep without naming a preset")
     parser.add_argument("--quick", action="store_true", help="shorthand for --preset quick (about 2 minutes)")
     parser.add_argument("--config", help="JSON file merged over the preset (same keys as presets.PRESETS)")
-    parser.add_argument("--env", nargs="+", choices=["CartPole", "Acrobot"], help="environments (default: the preset's)")
+    parser.add_argument("--env", nargs="+",
+                        choices=["CartPole", "Acrobot", "Pendulum", "InvertedPendulum", "InvertedDoublePendulum",
+                                 "Hopper"],
+                        help="environments (default: the preset's; the continuous kinds are in preset continuous)")
+    parser.add_argument("--sweep-parameter", metavar="NAME",
+                        help="the physical parameter every selected env is tested over (a name of the kind's "
+                             "rsrl_common.env_spec parameters, e.g. pole_mass, gravity, m, g; CartPole/Acrobot: "
+                             "pole_length only); give --test-values (and --nominal-value) with it")
+    parser.add_argument("--test-values", type=float, nargs="+", metavar="V",
+                        help="the values of the swept parameter the frozen policies are tested at")
+    parser.add_argument("--nominal-value", type=float, metavar="V",
+                        help="the swept parameter's training value (default: the kind's nominal if it is a test "
+                             "value, else the preset's)")
     parser.add_argument("--algorithm", nargs="+", help="algorithms (default: every group of the preset)")
     parser.add_argument("--seeds", type=int, help="number of seeds")
     parser.add_argument("--base-seed", type=int, help="agent seed = base seed + seed index")
@@ -105,10 +117,15 @@ def build_preset(args):
                 g.pop("variant", None)
     if args.train_episodes is not None:
         for env in preset["envs"].values():
+            env.pop("train_episodes", None)   # an env's own budget (preset continuous: Pendulum's)
             for g in env["groups"].values():
                 g.pop("train_episodes_by_beta", None)
+    if getattr(args, "max_episode_steps", None) is not None:
+        for env in preset["envs"].values():
+            env.pop("max_episode_steps", None)   # an env's own cap (preset continuous)
     if getattr(args, "stop_rule", None):
         preset["stop_learning_rule"] = args.stop_rule == "on"
+    _apply_sweep_parameter(args, preset)
     for env in preset["envs"].values():
         for g in env["groups"].values():
             if getattr(args, "critic_lr_ratio", None) is not None:
@@ -127,6 +144,50 @@ def build_preset(args):
     return name, preset
 
 
+def _apply_sweep_parameter(args, preset) -> None:
+    """--sweep-parameter / --test-values / --nominal-value over the selected envs' settings."""
+    from rsrl_common.env_spec import ALL_ENV_SPECS
+
+    parameter = getattr(args, "sweep_parameter", None)
+    values = getattr(args, "test_values", None)
+    nominal = getattr(args, "nominal_value", None)
+    if parameter is None and values is None and nominal is None:
+        return
+    envs = list(getattr(args, "env", None) or preset.get("default_envs") or preset["envs"])
+    for name in envs:
+        e = preset["envs"].get(name)
+        if e is None:
+            continue   # group_specs says so
+        if parameter is not None and parameter != e.get("sweep_parameter", "pole_length"):
+            if values is None:
+                raise ValueError(f"--sweep-parameter {parameter} needs --test-values")
+            e["sweep_parameter"] = parameter
+            for key in ("bb_lengths", "bb_values", "extreme_lengths", "extreme_values"):
+                e.pop(key, None)
+        if values is not None:
+            e.pop("test_lengths", None)
+            e["test_values"] = [float(v) for v in values]
+            for key in ("bb_lengths", "bb_values", "extreme_lengths", "extreme_values"):
+                e.pop(key, None)
+        if nominal is not None:
+            e.pop("nominal_length", None)
+            e["nominal_value"] = float(nominal)
+        elif values is not None:
+            current = e.get("nominal_value", e.get("nominal_length"))
+            if current not in e["test_values"]:
+                swept = e.get("sweep_parameter", "pole_length")
+                try:
+                    kind_nominal = ALL_ENV_SPECS[name].parameter(swept).nominal
+                except KeyError:
+                    kind_nominal = None
+                if kind_nominal in e["test_values"]:
+                    e["nominal_value"] = kind_nominal
+                    e.pop("nominal_length", None)
+                else:
+                    raise ValueError(f"{name}: the nominal value {current} of {swept} is not one of the test "
+                                     f"values {e['test_values']}: give --nominal-value")
+
+
 # Measured on the 2-core machines (paper preset, CartPole, 150-280 agents per batch): training runs
 # ~130,000 agent-steps/s for R-REINFORCE (an update per episode), testing ~1,500,000; training
 # episodes fill ~75 % of the cap. R-AC (an update every step, a 64-unit critic) ran 35,945
@@ -143,7 +204,7 @@ def estimate_seconds(spec, step_seconds: tuple[float, float] | None = None) -> f
     machine, now), else from the throughputs above (big batches on a quiet machine)."""
     if step_seconds is not None:
         return calibrated_seconds(spec, *step_seconds)
-    cost = 1.0 if spec.env == "CartPole" else 3.0
+    cost = {"CartPole": 1.0, "Acrobot": 3.0, "Pendulum": 2.0}.get(spec.env, 30.0)   # MuJoCo: one env per agent
     steps = spec.max_episode_steps * cost
     # every training agent (measuring + selection) over its own budget
     episodes = float(spec.budgets().sum())
@@ -199,6 +260,9 @@ def measure_step_seconds(spec, min_seconds: float = 0.25, min_steps: int = 30) -
         state["obs"] = loop_step(agents, env, state["obs"])[0]
 
     K, E = len(rows), spec.test_episodes
+    if spec.continuous:   # the test loop's cost: about the training step's per env (no update)
+        train = timed(train_step)
+        return train, train * K * E / max(1, spec.K_train)
     test_env = make_vector_env(spec.env, K * E, spec.max_episode_steps, spec.nominal_length, spec.length_convention)
     test_obs = {"obs": test_env.reset(seed=0)}
     rng = np.random.default_rng(0)
@@ -308,7 +372,9 @@ def main(args) -> int:
                      if s.selection_seeds else "")
         print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds{selection}; "
               f"{budget_text(s)} train episodes, {s.test_episodes} test episodes x {len(s.test_lengths)} "
-              f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}, "
+              + (f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}, "
+                 if s.sweep_parameter == "pole_length" else
+                 f"values of {s.parameter_label()} {s.test_lengths}, cap {s.max_episode_steps}, ") +
               f"roughly {_fmt_minutes(estimates[s.name])}", file=sys.stderr)
     if not (args.yes or args.preset or args.quick or args.config):
         print(f"rsrl sweep: this plan takes roughly {_fmt_minutes(sum(estimates.values()))} "
