@@ -158,6 +158,9 @@ def _apply_sweep_parameter(args, preset) -> None:
         e = preset["envs"].get(name)
         if e is None:
             continue   # group_specs says so
+        if parameter is not None and name in ALL_ENV_SPECS and parameter not in ALL_ENV_SPECS[name].parameter_names:
+            raise ValueError(f"--sweep-parameter: {name} has no physical parameter {parameter!r}; its parameters: "
+                             f"{', '.join(ALL_ENV_SPECS[name].parameter_names)}")
         if parameter is not None and parameter != e.get("sweep_parameter", "pole_length"):
             if values is None:
                 raise ValueError(f"--sweep-parameter {parameter} needs --test-values")
