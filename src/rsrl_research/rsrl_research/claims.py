@@ -45,7 +45,7 @@ PARAMETER_COLUMNS = ["parameter", "value"]
 def row_value(row: Dict[str, Any]) -> float:
     """The swept parameter's value of a table row (its `value`, else its `pole_length`)."""
     value = row.get("value")
-    return float(value if value not in (None, "") else row["pole_length"])
+    return float(row["pole_length"] if value is None or value == "" else value)
 
 
 

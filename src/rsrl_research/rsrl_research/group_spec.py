@@ -341,7 +341,8 @@ def validate(spec: GroupSpec) -> None:
         if spec.cut_lr != -1:
             problems.append("the authors' stop-learning rule (cut_lr) applies to CartPole/Acrobot only")
     if spec.nominal_length not in spec.test_lengths:
-        problems.append(f"the nominal value {spec.nominal_length} must be one of the test values")
+        what = "length" if spec.sweep_parameter == "pole_length" else f"value of {spec.sweep_parameter}"
+        problems.append(f"the nominal {what} {spec.nominal_length} must be one of the test {what.split()[0]}s")
     for name, values in (("bb", spec.bb_lengths), ("extreme", spec.extreme_lengths)):
         if spec.sweep_parameter != "pole_length" and any(v not in spec.test_lengths for v in values):
             problems.append(f"the {name} values {values} must be test values {spec.test_lengths}")
@@ -358,10 +359,10 @@ def make_agents_for(spec: GroupSpec):
     if spec.continuous:   # a Gaussian policy over the kind's action bounds
         kind = ALL_ENV_SPECS[spec.env]
         obs_size, num_actions = kind.observation_size, 0
-        bounds = {"action_low": kind.action_low, "action_high": kind.action_high}
+        low, high = kind.action_low, kind.action_high
     else:
         probe = make_vector_env(spec.env, 1)
-        obs_size, num_actions, bounds = probe.observation_size, probe.num_actions, {}
+        obs_size, num_actions, low, high = probe.observation_size, probe.num_actions, None, None
     lr = [r["lr"] for r in rows]
     # the preset's settings that this algorithm uses (weight_form, critic_*, variant are preset-wide)
     options = {"lr_critic": [spec.critic_lr_ratio * x for x in lr], "critic_hidden": spec.critic_hidden or None,
@@ -369,7 +370,7 @@ def make_agents_for(spec: GroupSpec):
                "reward_sign": 1.0 if spec.env in ("CartPole", "InvertedPendulum", "InvertedDoublePendulum", "Hopper")
                else -1.0, **spec.algorithm_parameters}
     uses = parameters_of(spec.algorithm, spec.variant)
-    return make_agents(spec.algorithm, obs_size, num_actions, spec.hidden, **bounds,
+    return make_agents(spec.algorithm, obs_size, num_actions, spec.hidden, action_low=low, action_high=high,
                        beta=[r["beta"] for r in rows], gamma=spec.gamma, lr_actor=lr, seed=[r["seed"] for r in rows],
                        lr_decay_episodes=spec.lr_decay_episodes,
                        **{k: v for k, v in options.items() if k in uses or k in spec.algorithm_parameters})
