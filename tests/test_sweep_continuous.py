@@ -163,3 +163,15 @@ def _args(argv):
     parser = argparse.ArgumentParser()
     sweep.add_arguments(parser)
     return parser.parse_args(argv)
+
+
+def test_an_agents_test_returns_do_not_depend_on_its_batch(finished_run):
+    from rsrl_agent_node.algorithms import load
+
+    out, _ = finished_run["Pendulum"]
+    g = claims.load_group(out / "pendulum_r_reinforce")
+    agents = load(out / "pendulum_r_reinforce" / "trained.pt")
+    agents.train = False
+    seeds = [r["seed"] for r in g["agents"]]
+    one_per_chunk = engine._continuous_evaluation_returns(agents, g["spec"], seeds, 2, max_envs=3)
+    assert np.array_equal(one_per_chunk, g["test_returns"][:, 2])
