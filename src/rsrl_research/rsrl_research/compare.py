@@ -53,7 +53,10 @@ def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
         name = g["spec"].name
         c1 = claim_robustness(g)
         for r in c1.get("rows", []) if c1["measured"] else []:
-            what = f"l={r['pole_length']:g}, beta={r['beta']:g}"
+            spec = g["spec"]
+            value = r["pole_length"]   # the swept value (a length, a mass, ...)
+            at = f"l={value:g}" if spec.sweep_parameter == "pole_length" else spec.value_text(value)
+            what = f"{at}, beta={r['beta']:g}"
             out[("1 robustness", name, what)] = (
                 "supported" if r["supported"] else "contradicted" if r["contradicted"] else "n.s.")
             li = g["spec"].test_lengths.index(r["pole_length"])

@@ -148,13 +148,16 @@ PRESETS["paper"]["default_envs"] = ["CartPole", "Acrobot"]
 # Continuous control (issue 31 items 3-4): Gaussian-policy R-AC and R-REINFORCE on Pendulum and
 # InvertedPendulum, trained at the nominal physics and tested over one named physical parameter
 # (GroupSpec.sweep_parameter; the kind's parameters and units are in rsrl_common.env_spec).
-# R-AC's settings are the best known ones (bench/bench_continuous_learning.py: hidden 64,
-# lr_actor 0.0005, lr_critic 0.005, a 64-unit critic). One lr per group, so no selection agents.
+# R-AC's settings are the best known ones (docs/continuous_learning.md: hidden 64, a 64-unit
+# critic, lr_actor 0.0005, lr_critic 0.01, step sizes / (1 + n/1000); on InvertedPendulum at gamma
+# 0.99 that reached a 100-episode average of 950 on 7 of 10 seeds at beta 0 and 10 of 10 at -0.01
+# within 300,000 steps; Pendulum, gamma 0.9, did not reach -250). One lr per group, so no
+# selection agents.
 # The claim-3 thresholds are the bench's targets (100-episode moving average). Claim 2 (Acrobot)
 # does not apply. Another parameter: --sweep-parameter gravity --test-values 4.9 9.81 14.7 19.6
 # (InvertedPendulum) or a --config with the env's sweep_parameter / test_values / nominal_value.
-CONTINUOUS_AC = {"betas": [0.0, -0.01, 0.01], "lrs": [0.0005], "critic_lr_ratio": AC_CRITIC_LR_RATIO,
-                 "critic_hidden": AC_CRITIC_HIDDEN}
+CONTINUOUS_AC = {"betas": [0.0, -0.01, 0.01], "lrs": [0.0005], "critic_lr_ratio": 20.0,
+                 "critic_hidden": AC_CRITIC_HIDDEN, "lr_decay_episodes": 1000.0}
 CONTINUOUS_REINFORCE = {"betas": [0.0, -0.01, 0.01], "lrs": [0.001]}
 PRESETS["continuous"] = {
     **_COMMON,
@@ -179,6 +182,7 @@ PRESETS["continuous"] = {
         "Pendulum": {
             "hidden": 64,
             "max_episode_steps": 200,      # gymnasium's Pendulum-v1 limit
+            "gamma": 0.9,                  # learns faster than 0.99 / 0.98 here (docs/continuous_learning.md)
             "train_episodes": 2500,        # 500,000 steps: the bench's budget
             "sweep_parameter": "m",        # kg; nominal 1.0
             "nominal_value": 1.0,
