@@ -332,7 +332,11 @@ def main(args) -> int:
     command = "rsrl sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["sweep"] \
         else "rsrl sweep " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     timing_path = out / "timing.json"
-    timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {"wall_seconds": 0.0, "invocations": 0}
+    # a resume adds to the run's timing; a fresh run into a folder that holds another run's files
+    # (a committed results folder: no per-group state) starts its own
+    resuming = args.report_only or any((out / s.name).is_dir() for s in specs)
+    timing = json.loads(timing_path.read_text()) if timing_path.is_file() and resuming \
+        else {"wall_seconds": 0.0, "invocations": 0}
 
     if args.report_only:
         from . import run_data
