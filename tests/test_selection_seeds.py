@@ -214,6 +214,17 @@ def test_the_authors_reinforce_is_made_with_their_variant(algorithm):
     assert spec.variant == "authors" and spec.cut_lr == -1     # their stop rule: R-AC only
     agents = engine.make_agents_for(spec)
     assert agents.K == spec.K_train
+    assert type(agents).__name__.startswith("Authors")
+
+
+def test_a_weight_form_the_authors_reinforce_would_ignore_is_refused():
+    preset = presets.load_preset("authors")
+    preset["weight_form"] = "exact"
+    with pytest.raises(ValueError, match="weight_form 'exact' does nothing for r_reinforce variant 'authors'"):
+        engine.group_specs(preset, ["CartPole"], ["r_reinforce"])
+    engine.group_specs(preset, ["CartPole"], ["r_ac"])     # a group that never takes one is not refused
+    preset["weight_form"] = "alg1"
+    engine.group_specs(preset, ["CartPole"], ["r_reinforce"])
 
 
 def test_the_flags_and_the_estimate():

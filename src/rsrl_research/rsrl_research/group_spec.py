@@ -314,6 +314,15 @@ def validate(spec: GroupSpec) -> None:
         problems.append(f"variant {spec.variant!r}: {spec.algorithm} " +
                         (f"has the variants {', '.join(variants)}" if variants
                          else "takes no variant in this algorithm core (only 'paper', its one update)"))
+    else:
+        # a weight form chosen for an algorithm whose paper update takes one, but whose chosen
+        # variant has its own weight (the authors' REINFORCE): it would do nothing, so refuse it
+        from rsrl_agent_node.algorithms import parameters_of
+
+        if (spec.weight_form != "alg1" and "weight_form" in parameters_of(spec.algorithm)
+                and "weight_form" not in parameters_of(spec.algorithm, spec.variant)):
+            problems.append(f"weight_form {spec.weight_form!r} does nothing for {spec.algorithm} variant "
+                            f"{spec.variant!r} (it has its own weight); leave --weight-form out")
     if spec.cut_lr not in (-1, 0, 1):
         problems.append(f"cut_lr must be -1, 0 or 1, got {spec.cut_lr}")
     if spec.test_policy not in ("sample", "greedy"):
