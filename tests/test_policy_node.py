@@ -101,16 +101,22 @@ def test_policy_node_episodes_equal_the_same_policy_on_gymnasium(tmp_path):
     with spinning_node("summary_listener", namespace="/policy_test") as node:
         summaries = []
         node.create_subscription(EpisodeSummary, EPISODE_SUMMARY, summaries.append, STREAM_QOS)
-        env = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
-            "-r", "__ns:=/policy_test", "-p", "seed:=3", "-p", "max_episode_steps:=120"])
         agent = start_node("rsrl_agent_node", "policy_node", tmp_path, env={"PYTHONPATH": f"{tmp_path}:"
                            + __import__("os").environ.get("PYTHONPATH", "")},
                            ros_args=["-r", "__ns:=/policy_test", "-p", "policy:=python:lean_policy:act"])
+        # the env starts once the listener sees the agent's summaries topic: under load, discovery
+        # can take longer than the first episodes, and a missed summary is never sent again
+        env = None
         try:
+            wait_for(lambda: node.count_publishers(EPISODE_SUMMARY) >= 1, 60, "the agent's summaries topic",
+                     process=agent)
+            env = start_node("rsrl_env_node", "env_node", tmp_path, ros_args=[
+                "-r", "__ns:=/policy_test", "-p", "seed:=3", "-p", "max_episode_steps:=120"])
             wait_for(lambda: len(summaries) >= 3, 60, "three episode summaries", process=agent)
         finally:
             agent.interrupt()
-            env.interrupt()
+            if env is not None:
+                env.interrupt()
     first = sorted(summaries, key=lambda m: m.episode)[:3]
     assert [m.episode for m in first] == [0, 1, 2]
     assert [m.episode_return for m in first] == expected
