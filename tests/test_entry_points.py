@@ -104,7 +104,10 @@ def test_rsrl_launch_ends_with_success_when_the_evaluator_exits_after_its_sweep(
                     "-p", "eval:sweep_pole_lengths:=[0.4, 0.6]", "-p", "eval:sweep_episodes:=1",
                     "-p", f"eval:bag_dir:={tmp_path}", "-p", "eval:exit_when_done:=true"], tmp_path / "launch.log")
     try:
-        wait_for(lambda: "training 2/2 episodes" in launch.output, 120, "training to end", process=launch)
+        # the agent's own log says so; the launcher's progress line can miss summaries sent before
+        # its listener was discovered (two 10-step episodes take a few ms)
+        wait_for(lambda: "training finished after 2 episodes" in launch.output, 120, "training to end",
+                 process=launch)
         deadline = time.monotonic() + 60
         while launch.alive() and time.monotonic() < deadline:   # as the user did: ros2 service call
             answer = subprocess.run([ROS2, "service", "call", "/done/eval/start_sweep", "std_srvs/srv/Trigger"],
