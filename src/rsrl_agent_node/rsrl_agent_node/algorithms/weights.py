@@ -104,14 +104,19 @@ def phi(x: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
     return torch.where(zero, x, torch.expm1(beta * x) / _safe_beta(beta))
 
 
+def np_log_abs_expm1(x: np.ndarray) -> np.ndarray:
+    """log|e^x - 1| (numpy) without overflow (x > 30: x, exact to e^{-30}); -inf at x = 0."""
+    with np.errstate(divide="ignore", over="ignore"):
+        return np.where(x > 30, x, np.log(np.abs(np.expm1(np.minimum(x, 30.0)))))
+
+
 def log_abs_phi(x: np.ndarray, beta: np.ndarray) -> np.ndarray:
     """log|phi_beta(x)| (numpy) without overflow: log|expm1(beta x)| - log|beta|, log|x| at beta = 0
     (-inf where x = 0). phi_beta(x) has the sign of x."""
     zero = beta == 0
     bx = beta * x
     with np.errstate(divide="ignore", over="ignore"):
-        log_abs_expm1 = np.where(bx > 30, bx, np.log(np.abs(np.expm1(np.minimum(bx, 30.0)))))
-        return np.where(zero, np.log(np.abs(x)), log_abs_expm1 - np.log(np.abs(np.where(zero, 1.0, beta))))
+        return np.where(zero, np.log(np.abs(x)), np_log_abs_expm1(bx) - np.log(np.abs(np.where(zero, 1.0, beta))))
 
 
 def reward_to_go_prefix(rewards: np.ndarray, lengths: np.ndarray, gamma: float) -> np.ndarray:
@@ -227,7 +232,7 @@ def exact_weights(R: np.ndarray, valid: np.ndarray, beta: np.ndarray, gamma: flo
         else:
             b_past = beta * _past_rewards(R, discount)                      # beta P_t
             b_own = beta * own
-            exponent = b_past + np.where(b_own > 30, b_own, np.log(np.abs(np.expm1(np.minimum(b_own, 30.0)))))
+            exponent = b_past + np_log_abs_expm1(b_own)
             largest = np.where(valid, exponent, -np.inf).max(axis=1, keepdims=True)
             c = np.where(zero | ~np.isfinite(largest), 0.0, log_domain_shift(largest))
             literal = np.exp(b_past) * np.expm1(b_own)
