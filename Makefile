@@ -26,8 +26,14 @@ build: setup
 demo: setup
 	@$(RUN) export ROS_DOMAIN_ID=$${ROS_DOMAIN_ID_DEMO:-43} && rsrl demo $(ARGS)
 
+# Two pytest-xdist workers, one per core, each with a DDS domain of its own (tests/conftest.py);
+# a test file stays on one worker (its module-scoped graphs and Ray cluster are not shared).
+# PYTEST_WORKERS=0 runs everything in this process.
+PYTEST_WORKERS ?= 2
+XDIST = $(if $(filter 0,$(PYTEST_WORKERS)),-p no:xdist,-n $(PYTEST_WORKERS) --dist loadfile)
+
 test: setup
-	@$(RUN) python -m pytest tests $(PYTEST_ARGS)
+	@$(RUN) python -m pytest tests $(XDIST) $(PYTEST_ARGS)
 
 # mypy checks these pure modules (no rclpy); the rest of the cores is checked by ruff only for now.
 MYPY_FILES = src/rsrl_agent_node/rsrl_agent_node/algorithms/reference.py \
@@ -55,7 +61,7 @@ lint: setup
 	@$(RUN) ruff check . && mypy $(MYPY_FILES)
 
 test-fast: setup
-	@$(RUN) python -m pytest tests -m "not ros" $(PYTEST_ARGS)
+	@$(RUN) python -m pytest tests -m "not ros" $(XDIST) $(PYTEST_ARGS)
 
 bench: setup
 	@$(RUN) python bench/run_all.py $(ARGS)

@@ -12,8 +12,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-# inherited by every process a test starts, so that even an orphaned node can be found
-os.environ.setdefault("RSRL_TEST_SESSION", f"{os.getpid()}-{os.urandom(4).hex()}")
+# inherited by every process a test starts, so that even an orphaned node can be found; each
+# pytest-xdist worker is a session of its own (else one worker would kill the other's nodes)
+if "PYTEST_XDIST_WORKER" in os.environ or "RSRL_TEST_SESSION" not in os.environ:
+    os.environ["RSRL_TEST_SESSION"] = f"{os.getpid()}-{os.urandom(4).hex()}"
 
 for pkg in ("rsrl_common", "rsrl_env_node", "rsrl_agent_node", "rsrl_eval_node", "rsrl_bringup"):
     path = str(REPO / "src" / pkg)

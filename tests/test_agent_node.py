@@ -105,7 +105,8 @@ def train_over_topics(tmp_path, namespace, episodes, agent_params, env_params=CA
                      poll=0.2, process=None if one_process else env)
             assert agent.popen.returncode == 0, agent.output[-3000:]
             assert "FATAL" not in agent.output and "Traceback" not in agent.output, agent.output[-3000:]
-            wait_for(lambda: len(summaries) >= episodes, 30, "every episode summary")  # 10 s timed out once on a loaded machine
+            if not one_process:   # in one process the first summaries can go out before discovery
+                wait_for(lambda: len(summaries) >= episodes, 30, "every episode summary")  # 10 s timed out once on a loaded machine
         finally:
             agent.interrupt()
             env.interrupt()
@@ -220,11 +221,14 @@ def test_r_ac_in_one_process_equals_local_loop(tmp_path):
     """env_agent (both nodes in one process) is the same loop over the same topics: same run."""
     hyper = dict(beta=-0.001, gamma=0.99, lr_actor=0.002, lr_critic=0.002)
     episodes = 15
-    summaries, in_one_process, output = train_over_topics(
-        tmp_path, "/rac_one", episodes, dict(algorithm="r_ac", seed=5, **hyper), env_params=dict(CARTPOLE, seed=5),
-        one_process=True)
+    _, in_one_process, output = train_over_topics(
+        tmp_path, "/rac_one", episodes, dict(algorithm="r_ac", seed=5, log_every=1, **hyper),
+        env_params=dict(CARTPOLE, seed=5), one_process=True)
     records, in_process = train_in_process("r_ac", episodes, 5, **hyper)
-    assert [s.episode_return for s in summaries] == [r.episode_return for r in records]
+    # Both nodes start at once, so a listener can miss the first summaries (a discovery race): the
+    # returns come from the agent's own log line of every episode instead.
+    logged = [float(r) for r in re.findall(r"train episode \d+: return ([-\d.e+]+),", output)]
+    assert logged == [r.episode_return for r in records]
     _assert_same_parameters(in_one_process, in_process)
     assert re.search(r"rsrl_env\]: shutting down after \d+ steps", output), output[-2000:]   # the env too
 
