@@ -244,3 +244,14 @@ def test_the_eta_follows_the_slowest_agent():
     first, second = out.getvalue().splitlines()
     assert "slowest agent 50%" in first and first.endswith("ETA 0m10s"), first
     assert second.endswith("ETA 0m01s"), second
+
+
+def test_plan_prints_a_named_presets_plan_and_starts_nothing(tmp_path, capsys):
+    out = tmp_path / "planned"
+    assert run_cli(["--preset", "quick", "--env", "CartPole", "--algorithm", "r_reinforce", "--plan",
+                    "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "cartpole_r_reinforce:" in err and "this plan takes roughly" in err and "without --plan" in err
+    assert not out.exists()      # nothing trained, nothing written
+    # without --plan the same command starts (here: refused for a bad flag, so nothing runs long)
+    assert run_cli(["--preset", "quick", "--env", "CartPole", "--algorithm", "nonexistent", "--out", str(out)]) == 2

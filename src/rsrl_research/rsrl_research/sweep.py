@@ -33,6 +33,8 @@ def add_arguments(parser) -> None:
                         help="protocol preset (default paper; without --preset, --quick, --config or --yes the "
                              "sweep only prints its plan and an estimate of its time)")
     parser.add_argument("--yes", action="store_true", help="start the sweep without naming a preset")
+    parser.add_argument("--plan", action="store_true",
+                        help="print the plan and an estimate of its time, start nothing (with any preset)")
     parser.add_argument("--quick", action="store_true", help="shorthand for --preset quick (about 2 minutes)")
     parser.add_argument("--config", help="JSON file merged over the preset (same keys as presets.PRESETS)")
     parser.add_argument("--env", nargs="+",
@@ -383,13 +385,14 @@ def main(args) -> int:
                  if s.sweep_parameter == "pole_length" else
                  f"values of {s.parameter_label()} {s.test_lengths}, cap {s.max_episode_steps}, ") +
               f"roughly {_fmt_minutes(estimates[s.name])}", file=sys.stderr)
-    if not (args.yes or args.preset or args.quick or args.config):
+    if args.plan or not (args.yes or args.preset or args.quick or args.config):
+        how = ("run it without --plan" if args.plan else
+               "start it with --yes, or name a preset (--preset paper, --quick for a small one)")
         print(f"rsrl sweep: this plan takes roughly {_fmt_minutes(sum(estimates.values()))} "
-              "on 2 cores; start it with --yes, or name a preset (--preset paper, --quick for a small one)",
-              file=sys.stderr)
+              f"on 2 cores; {how}", file=sys.stderr)
         if not any(out.iterdir()):
             out.rmdir()
-        return 2
+        return 0 if args.plan else 2
 
     stop = {"requested": False}
 
