@@ -77,6 +77,8 @@ def main() -> None:
     ap.add_argument("--lr-decay-episodes", type=float, nargs="+", default=None,
                     help="tau of alpha_n = alpha / (1 + n / tau), n training episodes (0: constant)")
     ap.add_argument("--log-std-init", type=float, nargs="+", default=None, help="initial log sigma")
+    ap.add_argument("--no-gamma-t", action="store_true",
+                    help="R-AC without Alg. 2's gamma^t factor on the updates (an ablation, not Alg. 2)")
     ap.add_argument("--every", type=int, default=25_000, help="progress line every this many steps")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
@@ -112,6 +114,8 @@ def main() -> None:
                              lr_decay_episodes=sh["lr_decay_episodes"], action_low=spec.action_low,
                              action_high=spec.action_high, **kw)
         _set_log_std(agents, sh["log_std_init"])
+        if args.no_gamma_t:
+            agents.discount_updates = False
         env = make_env(args.task, len(cases), seed=1000)     # environment k: seed stream 1000 + k
         K = len(cases)
         batches.append(dict(shared=sh, per=per, agents=agents, env=env, obs=env.reset(), K=K,
@@ -156,6 +160,7 @@ def main() -> None:
           f"(100-episode average), {time.time() - start:.0f} s")
     keys = [k for k in SHARED + PER_AGENT if len({str(r.get(k)) for r in rows}) > 1] or ["beta"]
     fixed = {k: rows[0].get(k) for k in SHARED + PER_AGENT if k not in keys and k in rows[0]}
+    fixed["gamma_t_on_updates"] = not args.no_gamma_t
     print("settings common to all rows:", fixed)
     print("| " + " | ".join(keys) + " | reached | median step reached | final >= target | median final "
           "| best 100-episode average per seed |")
@@ -168,7 +173,8 @@ def main() -> None:
     out = args.json or REPO / "bench" / "out" / f"continuous_learning_{args.task}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"task": args.task, "algorithm": algorithm, "steps": budget, "target": target,
-                               "rows": rows, "seconds": time.time() - start}, indent=1))
+                               "rows": rows, "gamma_t_on_updates": not args.no_gamma_t,
+                               "seconds": time.time() - start}, indent=1))
     print(f"JSON: {out}")
 
 
