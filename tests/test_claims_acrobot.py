@@ -49,6 +49,21 @@ def test_the_check_has_a_section_per_run_and_splits_selected_from_fixed_lrs(monk
     assert "0 of 1 items at the selected lrs" in second and "1 of 1 items at a fixed lr" in second
 
 
+def test_an_item_only_one_run_has_is_shown_but_not_counted(monkeypatch):
+    """Against a previous run with one lr, the new run's other lrs are not flips."""
+    import rsrl_research.compare as compare
+
+    sel = ("1 robustness", "g", "l=0.2, beta=-0.1")
+    at = {lr: ("1 robustness", "g", f"l=0.2, beta=-0.1, lr {lr}") for lr in ("0.001", "0.005")}
+    runs = {"grid": {sel: "supported", at["0.001"]: "supported", at["0.005"]: "n.s."},
+            "one_lr": {sel: "supported", at["0.005"]: "supported"}}
+    monkeypatch.setattr(compare, "item_verdicts", lambda groups: runs[groups])
+    text = compare.check_markdown_many("grid", [("one_lr", "one_lr")], "grid")
+    assert "1 of 2 claim items" in text and "0 of 1 items at a fixed lr" in text
+    assert "1 item(s) only in one run (not counted)" in text
+    assert "| l=0.2, beta=-0.1, lr 0.001 | supported | - | only in one run |" in text
+
+
 def test_a_difference_of_learning_rates_is_not_taken_for_a_difference_of_betas():
     """Beta changes nothing here, the lr does: lr 0.02 keeps CVaR_0.1 20 higher. If beta = -0.1
     happens to select lr 0.02 and beta = 0 lr 0.01, the report's (selected-lr) verdict says

@@ -3,7 +3,8 @@
 Every claim of the report is broken into its items -- claim 1: one (group, length, beta) pair;
 claim 2: one method; claim 3: two per (group, beta) -- and each item gets a verdict in each run:
 "supported", "contradicted" or "n.s." (no significant difference). An item *held* when both runs
-give it the same verdict.
+give it the same verdict. An item only one run has (e.g. an lr of the grid the other did not run)
+is listed as "only in one run" and counted in neither.
 
 Claims 1 and 3 are checked as the report states them (each beta at its own selected lr, the
 paper's protocol, Holm-corrected as in the report; claim 3 as two items per beta: the failure
@@ -100,7 +101,7 @@ def _at_fixed_lr(item: Item) -> bool:
 
 
 def _held_line(a: Dict[Item, str], b: Dict[Item, str]) -> str:
-    items = sorted(set(a) | set(b))
+    items = sorted(set(a) & set(b))
     parts = []
     for label, keep in (("at the selected lrs (as the report states them)", lambda i: not _at_fixed_lr(i)),
                         ("at a fixed lr (beta vs beta = 0 at each lr of the grid)", _at_fixed_lr)):
@@ -109,6 +110,12 @@ def _held_line(a: Dict[Item, str], b: Dict[Item, str]) -> str:
             held = sum(_verdict(a.get(i)) == _verdict(b.get(i)) for i in chosen)
             parts.append(f"{held} of {len(chosen)} items {label} ({100 * held / len(chosen):.0f} %)")
     return "; ".join(parts)
+
+
+def _held_cell(a: Dict[Item, str], b: Dict[Item, str], item: Item) -> str:
+    if item not in a or item not in b:
+        return "only in one run"
+    return "yes" if _verdict(a[item]) == _verdict(b[item]) else "**no**"
 
 
 def check_markdown(main: Sequence[Dict[str, Any]], check: Sequence[Dict[str, Any]],
@@ -128,13 +135,15 @@ def check_markdown_many(main: Sequence[Dict[str, Any]], checks: Sequence[Tuple[S
                         "the difference in failed seeds without vs with a baseline, its counts shown for reference.", ""]
     for check, check_label in checks:
         b = item_verdicts(check)
-        items = sorted(set(a) | set(b))
-        held = [i for i in items if _verdict(a.get(i)) == _verdict(b.get(i))]
+        items, both = sorted(set(a) | set(b)), set(a) & set(b)
+        held = [i for i in both if _verdict(a[i]) == _verdict(b[i])]
+        alone = len(items) - len(both)
         lines += [f"## {main_label} vs {check_label}", "",
-                  f"{len(held)} of {len(items)} claim items reach the same verdict in both runs: "
-                  f"{_held_line(a, b)}.", ""]
+                  f"{len(held)} of {len(both)} claim items reach the same verdict in both runs: "
+                  f"{_held_line(a, b)}."
+                  + (f" {alone} item(s) only in one run (not counted)." if alone else ""), ""]
         lines += markdown.table(["claim", "group", "item", main_label, check_label, "held"],
-                                [[i[0], i[1], i[2], a.get(i, '-'), b.get(i, '-'),
-                                  'yes' if _verdict(a.get(i)) == _verdict(b.get(i)) else '**no**'] for i in items])
+                                [[i[0], i[1], i[2], a.get(i, '-'), b.get(i, '-'), _held_cell(a, b, i)]
+                                 for i in items])
         lines.append("")
     return "\n".join(lines)
