@@ -45,10 +45,10 @@ SHARED = ("hidden", "critic_hidden", "gamma", "lr_decay_episodes", "log_std_init
 PER_AGENT = ("lr_actor", "lr_critic", "beta")                                       # vary inside a batch
 # task -> (target 100-episode average, step budget, the best settings found for it: the defaults here)
 TASKS = {
-    # gamma 0.995 for beta = 0 (9 of 10), 0.99 for beta = -0.01 (10 of 10): both run by default
-    "InvertedPendulum": (950.0, 300_000, dict(algorithm="r_ac", hidden=64, critic_hidden=64, gamma=[0.99, 0.995],
+    # gamma 0.995: beta = 0 9 of 10 seeds, beta = -0.003 10 of 10 (docs/continuous_learning.md)
+    "InvertedPendulum": (950.0, 300_000, dict(algorithm="r_ac", hidden=64, critic_hidden=64, gamma=[0.995],
                                               lr_decay_episodes=1000.0, log_std_init=0.0, lr_actor=0.0005,
-                                              lr_critic=0.01, betas=[0.0, -0.01])),
+                                              lr_critic=0.01, betas=[0.0, -0.003])),
     # no setting tried reaches the target (docs/continuous_learning.md): the one run at full budget
     "Pendulum": (-250.0, 500_000, dict(algorithm="r_ac", hidden=64, critic_hidden=64, gamma=[0.9],
                                        lr_decay_episodes=0.0, log_std_init=0.0, lr_actor=0.0005,

@@ -150,9 +150,9 @@ PRESETS["paper"]["default_envs"] = ["CartPole", "Acrobot"]
 # (GroupSpec.sweep_parameter; the kind's parameters and units are in rsrl_common.env_spec).
 # R-AC's settings are the best known ones (docs/continuous_learning.md: hidden 64, a 64-unit
 # critic, lr_actor 0.0005, lr_critic 0.01, step sizes / (1 + n/1000); on InvertedPendulum at gamma
-# 0.99 that reached a 100-episode average of 950 on 7 of 10 seeds at beta 0 and 10 of 10 at -0.01
-# within 300,000 steps; Pendulum, gamma 0.9, did not reach -250). One lr per group, so no
-# selection agents.
+# 0.995 that reached a 100-episode average of 950 within 300,000 steps on 9 of 10 seeds at beta 0
+# and 10 of 10 at -0.003 (at -0.01 it collapses: hence IP's betas); Pendulum, gamma 0.9, did not
+# reach -250). One lr per group, so no selection agents.
 # The claim-3 thresholds are the bench's targets (100-episode moving average). Claim 2 (Acrobot)
 # does not apply. Another parameter: --sweep-parameter gravity --test-values 4.9 9.81 14.7 19.6
 # (InvertedPendulum) or a --config with the env's sweep_parameter / test_values / nominal_value.
@@ -177,7 +177,9 @@ PRESETS["continuous"] = {
             "bb_values": [2.5, 5.0, 20.0],
             "extreme_values": [2.5, 20.0],
             "threshold": 950.0,
-            "groups": {"r_ac": copy.deepcopy(CONTINUOUS_AC), "r_reinforce": copy.deepcopy(CONTINUOUS_REINFORCE)},
+            "gamma": 0.995,                # one gamma for beta = 0 and beta < 0 (docs/continuous_learning.md)
+            "groups": {"r_ac": {**copy.deepcopy(CONTINUOUS_AC), "betas": [0.0, -0.003, 0.003]},
+                       "r_reinforce": copy.deepcopy(CONTINUOUS_REINFORCE)},
         },
         "Pendulum": {
             "hidden": 64,
