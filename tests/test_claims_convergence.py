@@ -1,11 +1,13 @@
 """Claim 3 as survival data (who reaches the threshold, and how soon, never one number mixing both),
 Holm's correction across a claim's items, Wilson intervals. Synthetic data, pure numpy, < 1 s."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from rsrl_research import claims, inference
+from rsrl_research.authors_plot import authors_training_curves, first_crossing
 from rsrl_research.engine import GroupSpec
 from rsrl_research.survival import episodes_to_threshold, failure_fraction, reached_by_curve
 
@@ -94,3 +96,32 @@ def test_reached_by_curve_counts_seeds_by_episode():
     f = failure_fraction(first, 200)
     assert (f["never"], f["seeds"], f["estimate"]) == (2, 5, pytest.approx(0.4))
     assert f["low"] < 0.4 < f["high"]
+
+
+def test_the_authors_training_figure_reads_the_seed_mean_curve():
+    """The paper reads claim 3 off its training figure: the seed-mean curve. Half of beta = -0.1's
+    seeds never learn, so its mean curve (105 after episode 20) never reaches 150, while the
+    project's items say: faster on the seeds that learn, and more failures. Both stand in the report."""
+    g = convergence_group()
+    curves = authors_training_curves(g)
+    assert curves[0.0]["lr"] == 0.01 and curves[0.0]["end"] == pytest.approx(200.0)
+    assert curves[-0.1]["curve"][-1] == pytest.approx(105.0)
+    assert first_crossing(curves[0.0]["curve"], 150.0, 200) == 100
+    assert first_crossing(curves[-0.1]["curve"], 150.0, 200) is None
+    row = next(r for r in claims.claim_convergence(g)["rows"] if r["beta"] == -0.1)
+    assert row["authors"] == {"beta": None, "beta_lr": 0.01, "zero": 100, "zero_lr": 0.01, "verdict": "later"}
+    g.update(train_seconds=0.0, test_seconds=0.0, train_agent_steps=0)
+    text = claims.report_markdown([g], "rsrl sweep (test)", None, {}, "paper")
+    line = next(x for x in text.splitlines() if x.startswith("| cartpole_r_reinforce | -0.1 | 150 |"))
+    assert "| contradicted |" in line and "| supported |" in line and line.endswith("| never (0.01) / 100 (0.01) | later |")
+
+
+def test_the_figure_takes_the_lr_whose_curve_ends_highest():
+    g = convergence_group()
+    two = dataclasses.replace(g["spec"], lrs=[0.01, 0.02])
+    agents = two.agents()
+    # lr 0.02 learns at episode 50 but ends at 180; lr 0.01 learns at 100 and ends at 200
+    train = np.stack([step_returns(100) if r["lr"] == 0.01 else step_returns(50, high=180.0) for r in agents])
+    curves = authors_training_curves({"spec": two, "agents": agents, "train_returns": train})
+    assert curves[0.0]["lr"] == 0.01 and sorted(curves[0.0]["per_lr"]) == [0.01, 0.02]
+    assert first_crossing(curves[0.0]["per_lr"][0.02], 150.0, 200) == 50

@@ -27,7 +27,7 @@ from rsrl_common import markdown
 from rsrl_eval_node.risk_metrics import bootstrap_ci, percentile_bootstrap
 
 from . import inference
-from .authors_plot import AUTHORS_PLOT, authors_plot_table
+from .authors_plot import AUTHORS_FIGURE, AUTHORS_PLOT, authors_plot_table, authors_training_curves, first_crossing
 
 # moving_average and episodes_to_threshold are used here and imported from here by compare.py and figures.py
 from .survival import episodes_to_threshold, failure_fraction, moving_average, reached_by_curve  # noqa: F401
@@ -445,6 +445,7 @@ def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
 
     base = selected_agents(group, 0.0) if 0.0 in spec.betas else None
     e0 = first(base, 0.0) if base else None
+    figure = authors_training_curves(group)
     rows: List[Dict[str, Any]] = []
     for beta in sorted(spec.betas):
         ks = selected_agents(group, beta)
@@ -470,6 +471,13 @@ def claim_convergence(group: Dict[str, Any]) -> Dict[str, Any]:
                 (e_h > H).astype(float) - (e0_same[:len(e_h)] > H).astype(float))
             row["speed_diff_same_lr"] = inference.two_sample_difference(reached_h, e0_same[e0_same <= H],
                                                                        statistic=np.median)
+            # the paper's reading of its training figure: whose seed-mean curve crosses the threshold first
+            a = first_crossing(figure[beta]["curve"], spec.threshold, H)
+            z = first_crossing(figure[0.0]["curve"], spec.threshold, H)
+            row["authors"] = {"beta": a, "beta_lr": figure[beta]["lr"], "zero": z, "zero_lr": figure[0.0]["lr"],
+                              "verdict": ("neither reaches it" if a is None and z is None else
+                                          "sooner" if z is None or (a is not None and a < z) else
+                                          "later" if a is None or a > z else "same episode")}
         rows.append(row)
     compared = [r for r in rows if "failure_diff" in r]
     adjusted = inference.holm([p for r in compared for p in (r["failure_diff"]["p"], r["speed_diff"]["p"])])
@@ -537,6 +545,11 @@ def claim_acrobot_reinforce(groups: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
                             "failed_seeds": int(failed.sum()), "seeds": len(ks), "failed": failed})
     if len(out["rows"]) == 2:
         out["difference"] = failure_difference(out["rows"][0]["failed"], out["rows"][1]["failed"])
+        # the paper's reading of its training figure: the seed-mean curve without a baseline ends lower
+        p, b = authors_training_curves(plain)[0.0], authors_training_curves(bl)[0.0]
+        d = p["end"] - b["end"]
+        out["authors"] = {"plain": p["end"], "plain_lr": p["lr"], "baseline": b["end"], "baseline_lr": b["lr"],
+                          "verdict": "lower" if d < -1e-9 else "higher" if d > 1e-9 else "equal"}
     return out
 
 
@@ -609,9 +622,12 @@ def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
 
 
 def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
-    lines = ["## Claim 1's verdicts side by side", "",
-             "Each item under the project's statistic (seed-mean CVaR_0.1, Holm), under the pooled CVaR_0.1 "
-             f"(Acerbi-Tasche, Holm) and {AUTHORS_PLOT} (the sign of the difference; their plot has no test).", ""]
+    lines = ["## The claims' verdicts side by side", "",
+             "Each item under the project's statistics (seed-mean, Holm; claim 1 also pooled) and as the paper's "
+             f"own figures show it: claim 1 {AUTHORS_PLOT}, claims 2 and 3 {AUTHORS_FIGURE} (the seed-mean "
+             "moving-average training return at the lr whose curve ends highest). The authors' numbers have "
+             "no test: their column gives the direction only.", "",
+             "**Claim 1** (risk aversion keeps CVaR_0.1 up at the extreme lengths)", ""]
     lengths_only = all(g["spec"].sweep_parameter == "pole_length" for g in groups)
     header = ["group", "length" if lengths_only else "test value", "beta", "seed-mean CVaR_0.1 difference", "verdict", "pooled CVaR_0.1 difference",
               "verdict", f"CVaR_0.1 {AUTHORS_PLOT}: beta / beta=0", "direction"]
@@ -624,9 +640,37 @@ def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
             at = f"{r['pole_length']:g}" if lengths_only else g["spec"].value_text(r["pole_length"])
             rows.append([g['spec'].name, at, f"{r['beta']:g}", _fmt_ci(r['diff']),
                          r['verdict'], _fmt_ci(r['pooled_diff']), r['pooled_verdict'], auth[0], auth[1]])
-    lines += markdown.table(header, rows)
-    lines += ["", "Claims 2 and 3 have no counterpart in the authors' plot scripts (they draw learning curves per "
-              "learning rate, no statistic).", ""]
+    lines += markdown.table(header, rows) if rows else ["Not measured in this run (needs beta = 0 and a beta < 0)."]
+    c2 = claim_acrobot_reinforce(groups)
+    if c2.get("authors"):
+        d, a = c2["difference"], c2["authors"]
+        word = "supported" if d["supported"] else "contradicted" if d["contradicted"] else "n.s."
+        lines += ["", "**Claim 2** (REINFORCE without a baseline fails on Acrobot)", ""]
+        lines += markdown.table(
+            ["seeds at the cap, without / with a baseline", "difference", "verdict",
+             f"training curve's end {AUTHORS_FIGURE}: without (lr) / with (lr)", "direction"],
+            [[f"{c2['rows'][0]['failed_seeds']}/{c2['rows'][0]['seeds']} / "
+              f"{c2['rows'][1]['failed_seeds']}/{c2['rows'][1]['seeds']}",
+              f"{d['estimate']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}]", word,
+              f"{a['plain']:.1f} ({a['plain_lr']:g}) / {a['baseline']:.1f} ({a['baseline_lr']:g})", a["verdict"]]])
+    rows = []
+    for g in groups:
+        c = claim_convergence(g)
+        for r in (r for r in c["rows"] if "authors" in r):
+            a = r["authors"]
+            rows.append([g["spec"].name, f"{r['beta']:g}", f"{c['threshold']:g}", str(r["horizon"]),
+                         _fmt_ci(r["failure_diff"], 2), r["failure_verdict"], _fmt_ci(r["speed_diff"], 0),
+                         r["speed_verdict"],
+                         f"{a['beta'] or 'never'} ({a['beta_lr']:g}) / {a['zero'] or 'never'} ({a['zero_lr']:g})",
+                         a["verdict"]])
+    if rows:
+        lines += ["", "**Claim 3** (risk-sensitive variants converge in fewer episodes; over the shorter budget "
+                  "of the two betas)", ""]
+        lines += markdown.table(["group", "beta", "threshold", "episodes compared", "failure fraction difference",
+                                 "verdict", "median episode difference (seeds that reach it)", "verdict",
+                                 f"episode the curve reaches it {AUTHORS_FIGURE}: beta (lr) / beta=0 (lr)",
+                                 "direction"], rows)
+    lines.append("")
     return lines
 
 
