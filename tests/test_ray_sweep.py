@@ -3,7 +3,8 @@
 Every test compares against one local run of the same small sweep (quick preset, 2 seeds): the
 Ray run's table.csv must be the same text and its training curves the same arrays, also after a
 worker is killed mid-shard and after a Ctrl-C and a resume. The local Ray instance binds to
-127.0.0.1; a capture on every other interface finds no packet while it runs.
+127.0.0.1; a capture on every other interface finds no packet while it runs. Each Ray run costs a
+cluster start-up (~30 s), so one run checks the kill, the numbers and the loopback together.
 """
 from __future__ import annotations
 
@@ -72,27 +73,6 @@ def listening_addresses(pid: int) -> set:
 LOOPBACK = {"127.0.0.1", "::1", "::ffff:127.0.0.1"}
 
 
-@pytest.mark.skipif(os.geteuid() != 0, reason="raw packet capture needs root")
-def test_ray_sweep_equals_the_local_sweep_and_stays_on_loopback(tmp_path, local_run):
-    captures = {name: FrameCapture(name) for name in up_interfaces()}
-    listening = set()
-    try:
-        run = sweep(tmp_path, tmp_path / "out", "--ray", "--shard-seeds", "1", name="ray")
-        while run.alive():   # what Ray's processes listen on, sampled while they run
-            listening |= listening_addresses(run.popen.pid)
-            time.sleep(0.2)
-        out = finish(run)
-    finally:
-        counts = {name: c.close() for name, c in captures.items()}
-    assert f"{SHARDS} shards of 1 seed(s) (cartpole_r_reinforce whole" in out, out[-3000:]
-    assert out.count(" done on ") == SHARDS, out[-3000:]
-    assert_same_results(tmp_path / "out", local_run)
-    assert counts.pop("lo") > 0, "the capture saw nothing on loopback: it does not work"
-    assert all(n == 0 for n in counts.values()), counts
-    assert {name for name, _ in listening} >= {"gcs_server", "raylet"}, listening
-    assert {ip for _, ip in listening} <= LOOPBACK, listening
-
-
 def _shard_workers():
     found = []
     for proc in psutil.process_iter(["cmdline"]):
@@ -102,19 +82,37 @@ def _shard_workers():
     return found
 
 
-def test_a_killed_worker_is_retried_and_the_table_is_still_exact(tmp_path, local_run):
-    run = sweep(tmp_path, tmp_path / "out", "--ray", "--shard-seeds", "1", name="ray_kill")
+def test_ray_sweep_with_a_killed_worker_equals_the_local_sweep_and_stays_on_loopback(tmp_path, local_run):
+    """One Ray run (each costs a cluster start-up): a worker killed mid-shard is retried, the table
+    is still the local run's, and no packet leaves loopback while it runs (the packet capture needs
+    root; without it only the listening sockets are checked)."""
+    captures = {name: FrameCapture(name) for name in up_interfaces()} if os.geteuid() == 0 else {}
+    listening = set()
+    killed = False
     try:
-        workers = wait_for(_shard_workers, 90, "a worker running a shard", poll=0.05, process=run)
-        time.sleep(0.5)   # mid-shard: a shard here takes seconds
-        victim = workers[0]
-        victim.kill()
-        victim.wait(10)
+        run = sweep(tmp_path, tmp_path / "out", "--ray", "--shard-seeds", "1", name="ray")
+        while run.alive():   # what Ray's processes listen on, sampled while they run
+            listening |= listening_addresses(run.popen.pid)
+            workers = [] if killed else _shard_workers()
+            if workers:
+                time.sleep(0.5)      # mid-shard: a shard here takes seconds
+                workers[0].kill()
+                workers[0].wait(10)
+                killed = True
+            time.sleep(0.05 if not killed else 0.2)
         out = finish(run)
     finally:
         run.kill()
+        counts = {name: c.close() for name, c in captures.items()}
+    assert killed, "no shard worker was seen to kill"
+    assert f"{SHARDS} shards of 1 seed(s) (cartpole_r_reinforce whole" in out, out[-3000:]
     assert out.count(" done on ") == SHARDS, out[-3000:]
     assert_same_results(tmp_path / "out", local_run)
+    if captures:
+        assert counts.pop("lo") > 0, "the capture saw nothing on loopback: it does not work"
+        assert all(n == 0 for n in counts.values()), counts
+    assert {name for name, _ in listening} >= {"gcs_server", "raylet"}, listening
+    assert {ip for _, ip in listening} <= LOOPBACK, listening
 
 
 def test_ctrl_c_keeps_finished_shards_and_a_rerun_skips_them(tmp_path, local_run):
