@@ -105,3 +105,12 @@ def test_pooled_cvar_on_counts_is_the_acerbi_tasche_cvar_of_the_pooled_returns()
     assert diff["low"] > 0 and diff["p"] < 0.05
     same = claims.pooled_cvar_difference(a, a)
     assert same["estimate"] == 0.0 and same["p"] == 1.0
+
+
+def test_acrobot_figures_name_the_first_link_not_a_pole():
+    cartpole = two_lr_group()["spec"]
+    assert cartpole.parameter_label() == "pole length l [m]"
+    acrobot = GroupSpec(env="Acrobot", algorithm="r_reinforce", hidden=16, betas=[0.0], lrs=[0.01], seeds=1,
+                        base_seed=0, train_episodes=5, test_episodes=5, test_lengths=[0.7, 1.0, 1.3],
+                        nominal_length=1.0, max_episode_steps=200, length_convention="paper")
+    assert acrobot.parameter_label() == "link 1 length l [m]"

@@ -214,7 +214,7 @@ def plot_ll(group, path: Path, run_label: str = "") -> Path:
         ax.set_ylabel("test return")
         ax.yaxis.set_tick_params(labelleft=True)
         ax.grid(alpha=0.3)
-    return _finish(fig, axes, _label(group, run_label) + ": robustness to " + ("the pole length" if spec.sweep_parameter == "pole_length"
+    return _finish(fig, axes, _label(group, run_label) + ": robustness to " + (f"the {spec.length_name}" if spec.sweep_parameter == "pole_length"
                                                                    else spec.parameter_label()), path, plt)
 
 

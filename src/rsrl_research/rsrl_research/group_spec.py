@@ -137,11 +137,16 @@ class GroupSpec:
         return "l" if self.sweep_parameter == "pole_length" else self.sweep_parameter
 
     def parameter_label(self) -> str:
-        """An axis label: "pole length l [m]", "pole_mass [kg]"."""
+        """An axis label: "pole length l [m]", "link 1 length l [m]" (Acrobot), "pole_mass [kg]"."""
         unit = f" [{self.parameter_unit}]" if self.parameter_unit else ""
         if self.sweep_parameter == "pole_length":
-            return f"pole length l{unit}"
+            return f"{self.length_name} l{unit}"
         return f"{self.sweep_parameter}{unit}"
+
+    @property
+    def length_name(self) -> str:
+        """What `pole_length` is on this env: Acrobot's is the length of its first link."""
+        return "link 1 length" if self.env == "Acrobot" else "pole length"
 
     def value_text(self, value: float) -> str:
         """ "l = 0.5" for a length (as before), else "pole_mass = 5 kg"."""
