@@ -83,6 +83,22 @@ def test_a_folder_from_before_specs_and_test_returns_still_regenerates(finished_
     assert np.all(np.isnan(figures.ll_data(old)[0.0]["cvar_0.1"]))          # no pooled line without raw returns
 
 
+def test_an_old_folder_keeps_its_data_and_regenerates_twice(finished_run):
+    """A folder from before selection agents (curves.npz without role / episodes): --report-only
+    rewrites its report only, so running it again reads the same data the same way."""
+    folder = committed_copy(finished_run, "older", keep=("table.csv", "curves.npz", "timing.json"))
+    with np.load(folder / "curves.npz") as z:   # measuring agents first, then the selection agents
+        measuring = int((z["cartpole_r_reinforce/role"] == "measure").sum())
+        kept = {k: z[k][:measuring] for k in z.files if not k.endswith(("/role", "/episodes"))}
+    np.savez_compressed(folder / "curves.npz", **kept)
+    data = {f: (folder / f).read_bytes() for f in ("table.csv", "curves.npz")}
+    assert run_cli(["--report-only", "--out", str(folder)]) == 0
+    first = (folder / "report.md").read_text()
+    assert {f: (folder / f).read_bytes() for f in data} == data
+    assert run_cli(["--report-only", "--out", str(folder)]) == 0
+    assert (folder / "report.md").read_text() == first
+
+
 def test_a_folder_whose_data_does_not_match_its_command_is_refused(finished_run, capsys):
     folder = committed_copy(finished_run, "mismatch", keep=("table.csv", "curves.npz", "timing.json"))
     timing = json.loads((folder / "timing.json").read_text())

@@ -311,23 +311,28 @@ def _lengths(ls) -> str:
 
 
 # ------------------------------------------------------------------ claim 1
-def claim_robustness(group: Dict[str, Any]) -> Dict[str, Any]:
+def claim_robustness(group: Dict[str, Any], lengths: Optional[Sequence[float]] = None,
+                     betas: Optional[Sequence[float]] = None) -> Dict[str, Any]:
     """Claim 1: risk aversion (beta < 0) keeps CVaR_0.1 up at the extreme test lengths vs beta = 0.
 
     One item per (extreme length, beta < 0). Verdict: the paired difference of the seed-mean
     CVaR_0.1, Holm-corrected over the items. Beside it: the pooled CVaR_0.1 (Acerbi-Tasche, its own
-    Holm family) and CVaR_0.1 as the authors' plot computes it (no test: their plot has none)."""
+    Holm family) and CVaR_0.1 as the authors' plot computes it (no test: their plot has none).
+    lengths / betas: other items of the same comparison (claim_nominal: the nominal length, every
+    beta != 0)."""
     spec = group["spec"]
-    if 0.0 not in spec.betas or not any(b < 0 for b in spec.betas):
+    if betas is None:
+        betas = [b for b in spec.betas if b < 0]
+    if 0.0 not in spec.betas or not betas:
         return {"measured": False, "why": f"{spec.name} has no beta = 0 and beta < 0 pair"}
     chosen = select_lrs(group)
     base = selected_agents(group, 0.0)
     authors = authors_plot_table(group)
     rows_out: List[Dict[str, Any]] = []
-    for length in spec.extreme_lengths or [spec.test_lengths[0], spec.test_lengths[-1]]:
+    for length in lengths or spec.extreme_lengths or [spec.test_lengths[0], spec.test_lengths[-1]]:
         li = spec.test_lengths.index(length)
         c0 = seed_statistic(group, base, li, "cvar_0.1")
-        for beta in sorted(b for b in spec.betas if b < 0):
+        for beta in sorted(betas):
             ks = selected_agents(group, beta)
             n = min(len(ks), len(base))
             cb = seed_statistic(group, ks, li, "cvar_0.1")
@@ -425,6 +430,42 @@ def verdict_robustness_authors(c: Dict[str, Any]) -> str:
     parts = ([f"higher at {_where(higher, sym)}"] if higher else []) + ([f"lower at {_where(lower, sym)}"] if lower else [])
     return (f"CVaR_0.1 {AUTHORS_PLOT} (pooled conditional mean, max over lrs per {what}; no test): "
             + ("; ".join(parts) if parts else "equal at every item"))
+
+
+# ------------------------------------------------------------------ claim 4
+def claim_nominal(group: Dict[str, Any]) -> Dict[str, Any]:
+    """Claim 4, the paper's training-and-testing figures: at the nominal length the risk-sensitive
+    betas (either sign) give policies whose test returns vary less across runs, "as indicated by
+    the CVaR_0.1 and CVaR_0.9 values", while "the mean value performance is not significantly
+    different". Items: the seed-mean CVaR_0.1 difference of every beta != 0 against beta = 0 at the
+    nominal length (claim_robustness's statistic, Holm over these items); beside it the seed-mean
+    mean difference (the paper expects none) and the CVaR_0.1 as the authors' plot computes it."""
+    spec = group["spec"]
+    c = claim_robustness(group, [spec.nominal_length], [b for b in spec.betas if b != 0])
+    if not c["measured"]:
+        return {"measured": False, "why": f"{spec.name} has no beta = 0 and beta != 0 pair"}
+    li = spec.test_lengths.index(spec.nominal_length)
+    m0 = seed_statistic(group, selected_agents(group, 0.0), li, "mean")
+    for r in c["rows"]:
+        mb = seed_statistic(group, selected_agents(group, r["beta"]), li, "mean")
+        n = min(len(mb), len(m0))
+        r["mean_diff"] = inference.mean_difference(mb[:n] - m0[:n])
+    c["nominal_text"] = spec.value_text(spec.nominal_length)
+    return c
+
+
+def verdict_nominal(c: Dict[str, Any]) -> str:
+    if not c["measured"]:
+        return "not measured"
+    rows = c["rows"]
+    how = (f"seed-mean CVaR_0.1 at {c['nominal_text']}, paired by seed, Holm over {len(rows)} "
+           f"beta{'s' if len(rows) != 1 else ''}")
+    sup = [f"{r['beta']:g}" for r in rows if r["supported"]]
+    con = [f"{r['beta']:g}" for r in rows if r["contradicted"]]
+    head = ("SUPPORTED" if len(sup) == len(rows) else "PARTLY supported" if sup else
+            "CONTRADICTED" if con else "NOT SUPPORTED")
+    parts = ([f"higher at beta {', '.join(sup)}"] if sup else []) + ([f"LOWER at beta {', '.join(con)}"] if con else [])
+    return f"{head} ({how}): " + ("; ".join(parts) if parts else "no significant difference at any beta")
 
 
 # ------------------------------------------------------------------ claim 3
@@ -623,8 +664,8 @@ def _authors_section(groups: Sequence[Dict[str, Any]]) -> List[str]:
 
 def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
     lines = ["## The claims' verdicts side by side", "",
-             "Each item under the project's statistics (seed-mean, Holm; claim 1 also pooled) and as the paper's "
-             f"own figures show it: claim 1 {AUTHORS_PLOT}, claims 2 and 3 {AUTHORS_FIGURE} (the seed-mean "
+             "Each item under the project's statistics (seed-mean, Holm; claims 1 and 4 also pooled) and as the "
+             f"paper's own figures show it: claims 1 and 4 {AUTHORS_PLOT}, claims 2 and 3 {AUTHORS_FIGURE} (the seed-mean "
              "moving-average training return at the lr whose curve ends highest). The authors' numbers have "
              "no test: their column gives the direction only.", "",
              "**Claim 1** (risk aversion keeps CVaR_0.1 up at the extreme lengths)", ""]
@@ -669,6 +710,19 @@ def _side_by_side(groups: Sequence[Dict[str, Any]]) -> List[str]:
         lines += markdown.table(["group", "beta", "threshold", "episodes compared", "failure fraction difference",
                                  "verdict", "median episode difference (seeds that reach it)", "verdict",
                                  f"episode the curve reaches it {AUTHORS_FIGURE}: beta (lr) / beta=0 (lr)",
+                                 "direction"], rows)
+    rows = []
+    for g in groups:
+        c = claim_nominal(g)
+        for r in c.get("rows", []) if c["measured"] else []:
+            a = r["authors"]
+            auth = (f"{a['beta']:.1f} / {a['zero']:.1f}", a["verdict"]) if a else ("n/a", "n/a")
+            rows.append([g["spec"].name, f"{r['beta']:g}", _fmt_ci(r["diff"]), r["verdict"], _fmt_ci(r["mean_diff"]),
+                         _fmt_ci(r["pooled_diff"]), r["pooled_verdict"], auth[0], auth[1]])
+    if rows:
+        lines += ["", "**Claim 4** (at the nominal length, risk-sensitive betas vary less, at the same mean)", ""]
+        lines += markdown.table(["group", "beta", "seed-mean CVaR_0.1 difference", "verdict", "seed-mean mean difference",
+                                 "pooled CVaR_0.1 difference", "verdict", f"CVaR_0.1 {AUTHORS_PLOT}: beta / beta=0",
                                  "direction"], rows)
     lines.append("")
     return lines
@@ -821,6 +875,33 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                 cells = ["reference", "-", "-", med, "reference", "-", "-", "-"]
             rows.append([f"{r['beta']:g}", f"{r['lr']:g}", str(r["budget"]), fail] + cells)
         lines += markdown.table(header, rows)
+        lines.append("")
+
+    # claim 4
+    lines += ["## Claim 4: at the nominal length, risk-sensitive betas vary less, at the same mean", "",
+              "The paper's training-and-testing figures: the risk-sensitive betas (either sign) \"converge to a "
+              "near-optimal policy that shows reduced variation across different runs, as indicated by the "
+              "CVaR_0.1 and CVaR_0.9 values\" at the nominal length, while \"the mean value performance is not "
+              "significantly different\". Measured as claim 1 at the nominal length, for every beta != 0: the "
+              "seed-mean CVaR_0.1 difference, paired by seed, Holm across the group's betas; beside it the "
+              "seed-mean mean difference (the paper expects none).", ""]
+    for g in groups:
+        c = claim_nominal(g)
+        lines += [f"**{g['spec'].name}: {verdict_nominal(c)}**", ""]
+        if not c["measured"]:
+            lines += [c["why"], ""]
+            continue
+        rows = []
+        for r in c["rows"]:
+            a = r["authors"]
+            auth = f"{a['beta']:.1f} ({a['beta_lr']:g}) / {a['zero']:.1f} ({a['zero_lr']:g})" if a else "n/a"
+            rows.append([f"{r['beta']:g} ({r['lr']:g})", _fmt_ci(r["cvar_beta"]), _fmt_ci(r["cvar_zero"]),
+                         _fmt_ci(r["diff"]), f"{_fmt_p(r['diff']['p'])} ({_fmt_p(r['p_holm'])})", r["verdict"],
+                         _fmt_ci(r["mean_diff"]), _fmt_ci(r["pooled_diff"]), auth])
+        lines += markdown.table(["beta (lr)", "seed-mean CVaR_0.1, beta", "seed-mean CVaR_0.1, beta=0",
+                                 "difference (seed-mean, paired)", "p (Holm)", "verdict",
+                                 "seed-mean mean difference", "pooled CVaR_0.1 difference",
+                                 f"CVaR_0.1 {AUTHORS_PLOT}: beta (lr) / beta=0 (lr)"], rows)
         lines.append("")
 
     lines += _authors_section(groups)

@@ -291,10 +291,12 @@ def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> 
     """table.csv, curves.npz, specs.json, test_returns.npz, figures/*.png, report.md for finished groups."""
     from . import claims, figures, run_data
 
-    rows = [r for g in groups for r in claims.tidy_rows(g)]
-    claims.write_table(rows, out / "table.csv")
-    claims.write_curves(groups, out / "curves.npz")
-    if not any(g.get("provenance") for g in groups):   # a folder rebuilt from its command keeps what it had
+    # a folder rebuilt from its command keeps the data it had: rewritten, its curves.npz would gain
+    # the keys of today's runs (role, episodes) and the next --report-only would read it as one
+    if not any(g.get("provenance") for g in groups):
+        rows = [r for g in groups for r in claims.tidy_rows(g)]
+        claims.write_table(rows, out / "table.csv")
+        claims.write_curves(groups, out / "curves.npz")
         run_data.save_run(groups, out)
     figs = {}
     for g in groups:
