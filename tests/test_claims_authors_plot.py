@@ -114,3 +114,24 @@ def test_acrobot_figures_name_the_first_link_not_a_pole():
                         base_seed=0, train_episodes=5, test_episodes=5, test_lengths=[0.7, 1.0, 1.3],
                         nominal_length=1.0, max_episode_steps=200, length_convention="paper")
     assert acrobot.parameter_label() == "link 1 length l [m]"
+
+
+def test_claim_4_compares_every_beta_at_the_nominal_length():
+    """beta = -0.1 at lr 0.02 ends 5 higher at l = 0.5 on every seed: claim 4 (seed-mean CVaR_0.1 at the
+    nominal length) says supported there, with the same +5 in the mean; at lr 0.01 nothing differs."""
+    from rsrl_research import compare
+
+    g = two_lr_group()
+    for r in g["agents"]:
+        if r["beta"] == -0.1 and r["lr"] == 0.02:
+            g["test_returns"][r["agent"], 1] += 5.0
+    c = claims.claim_nominal(g)
+    row, = c["rows"]
+    assert (row["pole_length"], row["beta"], row["lr"]) == (0.5, -0.1, 0.02)
+    assert row["diff"]["estimate"] == pytest.approx(5.0) and row["verdict"] == "supported"
+    assert row["mean_diff"]["estimate"] == pytest.approx(5.0)
+    assert "SUPPORTED (seed-mean CVaR_0.1 at l = 0.5" in claims.verdict_nominal(c)
+    items = compare.item_verdicts([g])
+    assert items[("4 nominal", "cartpole_r_reinforce", "beta=-0.1")] == "supported"
+    assert items[("4 nominal", "cartpole_r_reinforce", "beta=-0.1, lr 0.02")] == "supported"
+    assert items[("4 nominal", "cartpole_r_reinforce", "beta=-0.1, lr 0.01")] == "n.s."

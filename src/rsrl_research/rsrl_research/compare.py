@@ -1,12 +1,12 @@
 """Do two runs of a preset reach the same verdicts? (e.g. the same preset with another --base-seed)
 
 Every claim of the report is broken into its items -- claim 1: one (group, length, beta) pair;
-claim 2: one method; claim 3: two per (group, beta) -- and each item gets a verdict in each run:
+claim 2: one method; claim 3: two per (group, beta); claim 4: one (group, beta) -- and each item gets a verdict in each run:
 "supported", "contradicted" or "n.s." (no significant difference). An item *held* when both runs
 give it the same verdict. An item only one run has (e.g. an lr of the grid the other did not run)
 is listed as "only in one run" and counted in neither.
 
-Claims 1 and 3 are checked as the report states them (each beta at its own selected lr, the
+Claims 1, 3 and 4 are checked as the report states them (each beta at its own selected lr, the
 paper's protocol, Holm-corrected as in the report; claim 3 as two items per beta: the failure
 fraction and the median episode of the seeds that reach the threshold) and at every lr of the grid
 (beta vs beta = 0, both at that lr; uncorrected 95 % CIs). The lr
@@ -32,6 +32,7 @@ from .claims import (
     agents_at,
     claim_acrobot_reinforce,
     claim_convergence,
+    claim_nominal,
     claim_robustness,
     episodes_to_threshold,
     seed_statistic,
@@ -48,6 +49,17 @@ def _word(ci: Dict[str, float], above: str) -> str:
     return above if ci["low"] > 0 else below if ci["high"] < 0 else "n.s."
 
 
+def _cvar_at_each_lr(g: Dict[str, Any], claim: str, what: str, r: Dict[str, Any]) -> Dict[Item, str]:
+    """A CVaR_0.1 item (claims 1 and 4) at every lr of the grid: beta vs beta = 0 at the same lr."""
+    li = g["spec"].test_lengths.index(r["pole_length"])
+    out: Dict[Item, str] = {}
+    for lr in g["spec"].lrs:
+        c0 = seed_statistic(g, agents_at(g, 0.0, lr), li, "cvar_0.1")
+        cb = seed_statistic(g, agents_at(g, r["beta"], lr), li, "cvar_0.1")
+        out[(claim, g["spec"].name, f"{what}, lr {lr:g}")] = _word(_ci(cb - c0), above="supported")
+    return out
+
+
 def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
     out: Dict[Item, str] = {}
     for g in groups:
@@ -58,13 +70,13 @@ def item_verdicts(groups: Sequence[Dict[str, Any]]) -> Dict[Item, str]:
             value = r["pole_length"]   # the swept value (a length, a mass, ...)
             at = f"l={value:g}" if spec.sweep_parameter == "pole_length" else spec.value_text(value)
             what = f"{at}, beta={r['beta']:g}"
-            out[("1 robustness", name, what)] = (
-                "supported" if r["supported"] else "contradicted" if r["contradicted"] else "n.s.")
-            li = g["spec"].test_lengths.index(r["pole_length"])
-            for lr in g["spec"].lrs:
-                c0 = seed_statistic(g, agents_at(g, 0.0, lr), li, "cvar_0.1")
-                cb = seed_statistic(g, agents_at(g, r["beta"], lr), li, "cvar_0.1")
-                out[("1 robustness", name, f"{what}, lr {lr:g}")] = _word(_ci(cb - c0), above="supported")
+            out[("1 robustness", name, what)] = r["verdict"]
+            out.update(_cvar_at_each_lr(g, "1 robustness", what, r))
+        c4 = claim_nominal(g)
+        for r in c4.get("rows", []) if c4["measured"] else []:
+            what = f"beta={r['beta']:g}"
+            out[("4 nominal", name, what)] = r["verdict"]
+            out.update(_cvar_at_each_lr(g, "4 nominal", what, r))
         for r in claim_convergence(g)["rows"]:
             if r["beta"] != 0.0 and "failure_diff" in r:
                 out[("3 convergence", name, f"beta={r['beta']:g}, failures")] = r["failure_verdict"]
