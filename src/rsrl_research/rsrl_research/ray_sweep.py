@@ -1,8 +1,9 @@
 """`rsrl sweep --ray [ADDRESS]`: the same sweep with its groups split into shards, run as Ray tasks.
 
-A shard is one group restricted to a chunk [j0, j1) of its seed indices: the group's spec with
-`seeds = j1 - j0` and `base_seed + j0`, i.e. the same agents (seed s = base_seed + j for every
-lr and beta) in a smaller batch. Every random number an agent draws depends only on its seed
+A shard (shards.py) is one group restricted to a chunk [j0, j1) of its seed indices: the group's
+spec with `seeds = j1 - j0` and `base_seed + j0`, i.e. the same agents (seed s = base_seed + j for
+every lr and beta) in a smaller batch; a group whose betas have different training budgets is cut
+by budget too. Every random number an agent draws depends only on its seed
 (engine.py), and an R-AC agent's arithmetic does not depend on its batch either, so its shard
 ends bit for bit where the whole batch does; REINFORCE-family groups run whole (runs_whole says
 why). Each shard is `engine.run_group` in a Ray task; the driver keeps every finished shard in
@@ -15,28 +16,34 @@ Ctrl-C cancels the running shards and leaves a folder the same command resumes.
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
-import math
 import os
 import shutil
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence
-
-import numpy as np
 
 from .engine import (
     Checkpointer,
     GroupSpec,
     _fmt,  # the sweep's own duration format (0m12s)
-    atomic_savez,
-    atomic_write_json,
     check_group_dir,
+)
+from .shards import (  # noqa: F401  (plan_shards, shard_rows, ...: the shard API, also used from here)
+    Shard,
+    default_seeds_per_shard,
+    load_shard,
+    merge_group,
+    plan_shards,
+    run_shard_in,
+    runs_whole,
+    save_shard,
+    shard_path,
+    shard_rows,
+    shard_training_rows,
 )
 from .sweep import estimate_seconds
 
@@ -50,102 +57,17 @@ LOCAL_ONLY = {
 TASK_RETRIES = 3   # Ray reruns a shard whose worker died this many times before the sweep fails
 
 
-@dataclass(frozen=True)
-class Shard:
-    group: GroupSpec
-    first_seed: int   # seed indices [first_seed, first_seed + seeds) of the group
-    seeds: int
-
-    @property
-    def name(self) -> str:
-        return f"seeds-{self.first_seed:03d}-{self.first_seed + self.seeds - 1:03d}"
-
-    @property
-    def key(self) -> str:
-        return f"{self.group.name}/{self.name}"
-
-    @property
-    def spec(self) -> GroupSpec:
-        """The group's spec for these seed indices only (same agent seeds). The group's selection
-        agents (seeds base_seed + SELECTION_SEED_OFFSET + j) go with its first shard."""
-        return dataclasses.replace(self.group, seeds=self.seeds, base_seed=self.group.base_seed + self.first_seed,
-                                   selection_seeds=self.group.selection_seeds if self.first_seed == 0 else 0)
-
-
-# The REINFORCE family updates the agents whose episodes end at the same step in one pass over
-# their episodes padded to the longest, and the BLAS reduction over that padded length rounds
-# differently for ~3 % of the lengths: an agent's bits depend on which other agents share its
-# batch. Measured: the quick preset's r_reinforce group cut into 2 shards first differs at
-# training episode 315 (2 of 12 agents), while every r_ac shard (an update per step, no padding)
-# stays identical. So these groups run whole, one shard each, and only the others are cut.
-# Which algorithms these are is the algorithm's own flag (BatchedAgents.updates_every_step), so a
-# registered algorithm file is sharded or not without an entry here.
-
-
-def runs_whole(algorithm: str) -> bool:
-    from rsrl_agent_node.algorithms import algorithm_class
-
-    return not algorithm_class(algorithm).updates_every_step
-
-
-def plan_shards(specs: Sequence[GroupSpec], seeds_per_shard: int) -> List[Shard]:
-    """Every group cut into chunks of `seeds_per_shard` seed indices (the last one may be
-    smaller); the groups that runs_whole() names in one shard each."""
-    if seeds_per_shard < 1:
-        raise ValueError(f"--shard-seeds must be >= 1, got {seeds_per_shard}")
-    shards = []
-    for spec in specs:
-        chunk = spec.seeds if runs_whole(spec.algorithm) else seeds_per_shard
-        shards += [Shard(spec, j0, min(chunk, spec.seeds - j0)) for j0 in range(0, spec.seeds, chunk)]
-    return shards
-
-
-def default_seeds_per_shard(specs: Sequence[GroupSpec], cpus: int) -> int:
-    """About one shard per CPU in all: the groups that run whole take one CPU each, the others
-    share the rest equally. No more shards than that: a batched step costs about the same for 6
-    agents as for 12 on nets this small, so cutting a group further only adds overhead
-    (bench_ray_sweep.py, the quick preset on these 2 cores: 0.90x and 1.01x the local time with
-    whole groups, 1.14x and 1.16x with the R-AC group cut in two)."""
-    cut = [s for s in specs if not runs_whole(s.algorithm)]
-    if not cut:
-        return max(s.seeds for s in specs)
-    spare = max(1, cpus - (len(specs) - len(cut)))
-    shards_per_group = max(1, math.ceil(spare / len(cut)))
-    return max(1, math.ceil(max(s.seeds for s in cut) / shards_per_group))
-
-
-def shard_rows(shard: Shard) -> np.ndarray:
-    """The group's agent index of each of the shard's measuring agents, in the shard's own order."""
-    index = {(a["lr"], a["beta"], a["seed_index"]): a["agent"] for a in shard.group.agents()}
-    return np.array([index[(a["lr"], a["beta"], a["seed_index"] + shard.first_seed)] for a in shard.spec.agents()])
-
-
-def shard_training_rows(shard: Shard) -> np.ndarray:
-    """The group's training-agent index of each of the shard's training agents (measuring, then
-    selection), in the shard's own order."""
-    index = {(a["lr"], a["beta"], a["seed_index"]): a["agent"] for a in shard.group.selection_agents()}
-    selection = [index[(a["lr"], a["beta"], a["seed_index"])] for a in shard.spec.selection_agents()]
-    return np.concatenate([shard_rows(shard), np.array(selection, dtype=np.int64)]).astype(np.int64)
-
-
 # ------------------------------------------------------------------ the task
 def run_shard(spec: Dict[str, Any], scratch: str) -> Dict[str, Any]:
-    """Train and test one shard (engine.run_group) in `scratch`, resuming what is there; returns
+    """Train and test one shard in `scratch` (shards.run_shard_in), resuming what is there; returns
     its arrays. Runs in a Ray worker: it needs rsrl_research and its cores importable there."""
     import torch
 
-    from . import engine
-
     torch.set_num_threads(1)
     work = Path(scratch)
-    result = engine.run_group(GroupSpec(**spec), work)
-    with np.load(work / "train_returns.npz") as z:
-        stopped = z["stopped_at_episode"]
+    result = run_shard_in(GroupSpec(**spec), work)
     shutil.rmtree(work, ignore_errors=True)   # the driver keeps the result
-    return {"train_returns": result["train_returns"], "train_lengths": result["train_lengths"],
-            "stopped_at_episode": stopped, "test_returns": result["test_returns"],
-            "train_seconds": result["train_seconds"], "train_agent_steps": result["train_agent_steps"],
-            "test_seconds": result["test_seconds"], "host": os.uname().nodename}
+    return {**result, "host": os.uname().nodename}
 
 
 def _scratch_dir(shard: Shard) -> str:
@@ -156,53 +78,6 @@ def _scratch_dir(shard: Shard) -> str:
 
 
 # ------------------------------------------------------------------ driver side
-def shard_path(out: Path, shard: Shard) -> Path:
-    return out / shard.group.name / "shards" / f"{shard.name}.npz"
-
-
-def save_shard(path: Path, result: Dict[str, Any]) -> None:
-    arrays = {k: np.asarray(v) for k, v in result.items() if k != "host"}
-    atomic_savez(path, **arrays)
-
-
-def load_shard(path: Path) -> Dict[str, Any]:
-    with np.load(path) as z:
-        return {k: z[k] for k in z.files}
-
-
-def merge_group(spec: GroupSpec, shards: Sequence[Shard], results: Sequence[Dict[str, Any]],
-                group_dir: Path) -> Dict[str, Any]:
-    """Write the group folder of a finished local run from its shards; returns the group as run_group does."""
-    K, N, L, E = spec.K, spec.max_train_episodes, len(spec.test_lengths), spec.test_episodes
-    train = np.full((spec.K_train, N), np.nan)
-    lengths = np.zeros((spec.K_train, N), dtype=np.int32)
-    stopped = np.full(spec.K_train, -1, dtype=np.int64)
-    test = np.full((K, L, E), np.nan)
-    seen = np.zeros(spec.K_train, dtype=bool)
-    for shard, r in zip(shards, results):
-        rows = shard_training_rows(shard)
-        train[rows], lengths[rows] = r["train_returns"], r["train_lengths"]
-        test[shard_rows(shard)] = r["test_returns"]
-        stopped[rows] = r["stopped_at_episode"]
-        seen[rows] = True
-    if not seen.all():
-        raise RuntimeError(f"{spec.name}: the shards cover {int(seen.sum())} of {spec.K_train} agents")
-    train_seconds = float(sum(float(r["train_seconds"]) for r in results))    # summed over shards
-    test_seconds = float(sum(float(r["test_seconds"]) for r in results))
-    steps = int(sum(int(r["train_agent_steps"]) for r in results))
-    atomic_savez(group_dir / "train_returns.npz", returns=train, lengths=lengths, stopped_at_episode=stopped)
-    atomic_savez(group_dir / "test_returns.npz", returns=test)
-    atomic_write_json(group_dir / "train_timing.json", {"train_seconds": train_seconds, "train_agent_steps": steps})
-    atomic_write_json(group_dir / "test_timing.json", {"test_seconds": test_seconds, "test_episodes_total": K * L * E,
-                                                       "shards": len(shards)})
-    Checkpointer(group_dir).write({"phase": "done", "group": spec.name, "spec": spec.to_dict(),
-                                   "lengths_done": L, "sharded": len(shards)})
-    return {"spec": spec, "agents": spec.agents(), "selection_agents": spec.selection_agents(),
-            "train_returns": train, "train_lengths": lengths,
-            "test_returns": test, "train_seconds": train_seconds, "train_agent_steps": steps,
-            "test_seconds": test_seconds}
-
-
 def _group_done(group_dir: Path) -> bool:
     progress = Checkpointer(group_dir).read()
     return progress is not None and progress.get("phase") == "done"

@@ -306,11 +306,26 @@ def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> 
     return out / "report.md"
 
 
+def _run_group_locally(spec, group_dir: Path, progress, stop, curves):
+    """engine.run_group, or, for a group whose betas have different training budgets, one batch
+    per budget (shards.budget_shards: the same numbers, without stepping finished agents). A group
+    folder holding a whole batch's unfinished training (a sweep started before the split) resumes
+    as it was."""
+    from . import shards
+    from .engine import Checkpointer, check_group_dir, run_group
+
+    parts = shards.budget_shards(spec)
+    check_group_dir(spec, group_dir)
+    if parts is None or Checkpointer(group_dir).read() is not None:
+        return run_group(spec, group_dir, progress, stop=stop, curves=curves)
+    return shards.run_in_budget_shards(spec, group_dir, parts, progress, stop=stop, curves=curves)
+
+
 def main(args) -> int:
     import torch
 
     from . import claims
-    from .engine import Interrupted, SweepProgress, atomic_write_json, group_specs, run_group
+    from .engine import Interrupted, SweepProgress, atomic_write_json, group_specs
 
     torch.set_num_threads(1)  # 2 shared cores: one thread per process is the fastest here anyway
     try:
@@ -431,7 +446,8 @@ def main(args) -> int:
             groups.extend(sharded)
         else:
             for s in specs:
-                groups.append(run_group(s, out / s.name, progress, stop=lambda: stop["requested"], curves=tensorboard))
+                groups.append(_run_group_locally(s, out / s.name, progress, stop=lambda: stop["requested"],
+                                                 curves=tensorboard))
     except Interrupted as e:
         save_timing()
         print(f"rsrl sweep: {e}; state saved. Resume with the same command and --out {out}", file=sys.stderr)
