@@ -587,6 +587,7 @@ def claim_acrobot_reinforce(groups: Sequence[Dict[str, Any]]) -> Dict[str, Any]:
     if len(out["rows"]) == 2:
         out["difference"] = failure_difference(out["rows"][0]["failed"], out["rows"][1]["failed"])
         # the paper's reading of its training figure: the seed-mean curve without a baseline ends lower
+        assert plain is not None and bl is not None   # two rows: both groups are here
         p, b = authors_training_curves(plain)[0.0], authors_training_curves(bl)[0.0]
         d = p["end"] - b["end"]
         out["authors"] = {"plain": p["end"], "plain_lr": p["lr"], "baseline": b["end"], "baseline_lr": b["lr"],
