@@ -142,7 +142,8 @@ def check_markdown_many(main: Sequence[Dict[str, Any]], checks: Sequence[Tuple[S
     a = item_verdicts(main)
     lines: List[str] = [f"# Verdict check: {main_label}", "",
                         "An item held when both runs give it the same verdict. Claim 1: per (length, beta) pair; "
-                        "claim 3: per beta, its failure fraction and its median episode; each at the selected lrs, as "
+                        "claim 3: per beta, its failure fraction and its median episode; claim 4: per beta at the nominal "
+                        "length; each at the selected lrs, as "
                         "the report states it, and at every lr of the grid, which takes the lr selection out; claim 2: "
                         "the difference in failed seeds without vs with a baseline, its counts shown for reference.", ""]
     for check, check_label in checks:
