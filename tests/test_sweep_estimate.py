@@ -28,7 +28,8 @@ def test_batched_step_count_is_within_1_5x_of_recorded_runs(run, group, returns)
     cap = 200
     # CartPole: +1 per step, so a return is the episode's length; Acrobot: -1 per step but the last
     lengths = returns if group.startswith("cartpole") else np.minimum(cap, 1.0 - returns)
-    batched_steps = lengths.sum(axis=1).max()   # the batch steps until its slowest agent is done
+    batched_steps = np.nansum(lengths, axis=1).max()   # the batch steps until its slowest agent is done
+    # (an agent with a shorter budget than the group's longest is NaN after its own episodes)
     modelled = returns.shape[1] * cap * TRAIN_BATCH_FILL
     assert 1 / 1.5 <= modelled / batched_steps <= 1.5, (run, group, modelled, batched_steps)
 

@@ -228,6 +228,23 @@ def estimate_seconds(spec, step_seconds: tuple[float, float] | None = None) -> f
 TRAIN_BATCH_FILL, TEST_BATCH_FILL = 0.67, 1.0
 
 
+def plan_group(spec, measure=None) -> tuple[float, bool]:
+    """(estimated seconds, whether to train one batch per budget), from steps timed on this machine
+    now. A group whose betas have different budgets (shards.budget_shards: CartPole OAC 5,000
+    episodes) is timed both ways and runs the faster: one batch steps its finished agents until the
+    longest budget ends, while a batch's step costs a fixed overhead plus a part per agent, so
+    splitting pays for big batches (560 agents) and not for small ones (a --quick group)."""
+    from .shards import budget_shards
+
+    measure = measure or measure_step_seconds     # (spec) -> (train, test) seconds per batched step
+    whole = estimate_seconds(spec, measure(spec))
+    parts = budget_shards(spec)
+    if parts is None:
+        return whole, False
+    split = sum(estimate_seconds(p.spec, measure(p.spec)) for p in parts)
+    return (split, True) if split < whole else (whole, False)
+
+
 def calibrated_seconds(spec, train_step_s: float, test_step_s: float) -> float:
     """The group's wall time from the measured seconds per batched train / test step (the step of
     the whole training batch, selection agents included; the batch runs until its longest budget)."""
@@ -306,17 +323,19 @@ def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> 
     return out / "report.md"
 
 
-def _run_group_locally(spec, group_dir: Path, progress, stop, curves):
-    """engine.run_group, or, for a group whose betas have different training budgets, one batch
-    per budget (shards.budget_shards: the same numbers, without stepping finished agents). A group
-    folder holding a whole batch's unfinished training (a sweep started before the split) resumes
-    as it was."""
+def _run_group_locally(spec, group_dir: Path, progress, stop, curves, split: bool):
+    """engine.run_group, or with split (plan_group) one batch per training budget
+    (shards.budget_shards: the same numbers, without stepping finished agents). A group folder
+    that holds one way's unfinished training resumes that way."""
     from . import shards
     from .engine import Checkpointer, check_group_dir, run_group
 
     parts = shards.budget_shards(spec)
     check_group_dir(spec, group_dir)
-    if parts is None or Checkpointer(group_dir).read() is not None:
+    whole_started = Checkpointer(group_dir).read() is not None
+    if parts is not None and ((group_dir / "shards").is_dir() or (group_dir / "parts").is_dir()) and not whole_started:
+        split = True
+    if parts is None or not split or whole_started:
         return run_group(spec, group_dir, progress, stop=stop, curves=curves)
     return shards.run_in_budget_shards(spec, group_dir, parts, progress, stop=stop, curves=curves)
 
@@ -389,11 +408,11 @@ def main(args) -> int:
 
     total = sum(s.K_train for s in specs)
     print(f"rsrl sweep: preset {name}, {len(specs)} group(s), {total} agents -> {out}", file=sys.stderr)
-    estimates = {}
+    estimates, split = {}, {}
     for s in specs:   # timed here, now: a few batched steps of each group (~1 s each)
         from .claims import budget_text
 
-        estimates[s.name] = estimate_seconds(s, measure_step_seconds(s))
+        estimates[s.name], split[s.name] = plan_group(s)
         selection = (f" + {s.K_train - s.K} selection agents ({s.selection_seeds} seeds per lr x beta, trained only)"
                      if s.selection_seeds else "")
         print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds{selection}; "
@@ -447,7 +466,7 @@ def main(args) -> int:
         else:
             for s in specs:
                 groups.append(_run_group_locally(s, out / s.name, progress, stop=lambda: stop["requested"],
-                                                 curves=tensorboard))
+                                                 curves=tensorboard, split=split[s.name]))
     except Interrupted as e:
         save_timing()
         print(f"rsrl sweep: {e}; state saved. Resume with the same command and --out {out}", file=sys.stderr)
