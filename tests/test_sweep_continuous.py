@@ -175,3 +175,33 @@ def test_an_agents_test_returns_do_not_depend_on_its_batch(finished_run):
     seeds = [r["seed"] for r in g["agents"]]
     one_per_chunk = engine._continuous_evaluation_returns(agents, g["spec"], seeds, 2, max_envs=3)
     assert np.array_equal(one_per_chunk, g["test_returns"][:, 2])
+
+
+def test_agents_from_tests_the_same_agents_over_another_parameter(finished_run, tmp_path, capsys):
+    """The pole-mass run's agents (trained at pole_mass 2.5 kg) tested over gravity without training
+    again: the same training returns, pole_mass held at 2.5 in every test env, the report says so."""
+    source, _ = finished_run["InvertedPendulum"]
+    out = tmp_path / "gravity"
+    argv = TINY + ["--env", "InvertedPendulum", "--algorithm", "r_ac", "--sweep-parameter", "gravity",
+                   "--test-values", "9.81", "19.6", "--out", str(out), "--agents-from", str(source)]
+    assert run_cli(argv) == 0
+    err = capsys.readouterr().err
+    assert "testing the agents trained in" in err and "invertedpendulum_r_ac train]" not in err   # no training
+    progress = json.loads((out / "invertedpendulum_r_ac" / "progress.json").read_text())
+    assert progress["phase"] == "done" and progress["agents_from"] == str(source / "invertedpendulum_r_ac")
+    g = claims.load_group(out / "invertedpendulum_r_ac")
+    trained = claims.load_group(source / "invertedpendulum_r_ac")
+    spec = g["spec"]
+    assert spec.sweep_parameter == "gravity" and spec.test_values == [9.81, 19.6]
+    assert spec.held_parameters == {"pole_mass": 2.5}
+    np.testing.assert_array_equal(g["train_returns"], trained["train_returns"])
+    assert g["test_returns"].shape == (6, 2, 3) and np.isfinite(g["test_returns"]).all()
+    env = make_parameter_env(spec, 1, 19.6)
+    env.reset(seed=0)
+    assert env.model_values()["pole_mass"] == pytest.approx(2.5)
+    assert env.model_values()["gravity"] == pytest.approx(19.6)
+    assert "held here at their training pole_mass = 2.5" in (out / "report.md").read_text()
+    # other agents than the source trained: refused, with what differs
+    other = [a if a != "2" else "3" for a in argv[:-4]] + ["--out", str(tmp_path / "other"), "--agents-from", str(source)]
+    assert run_cli(other) == 2
+    assert "trained other agents than this command describes: seeds 2 there, 3 here" in capsys.readouterr().err

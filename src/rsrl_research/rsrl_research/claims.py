@@ -764,6 +764,10 @@ def report_markdown(groups: Sequence[Dict[str, Any]], command: str, wall_seconds
                           f"units (actor {hidden})." for name, variant, ratio, width, hidden in critics)
     critic_note += "".join(f" {g['spec'].name}: variant {g['spec'].variant}." for g in groups
                            if g["spec"].algorithm != "r_ac" and g["spec"].variant != "paper")
+    critic_note += "".join(
+        f" {g['spec'].name}: its agents were trained for another sweep (`--agents-from`), held here at their "
+        "training " + ", ".join(f"{k} = {v:g}" for k, v in g["spec"].held_parameters.items()) + "."
+        for g in groups if g["spec"].held_parameters)
     ruled = [g["spec"].name for g in groups if g["spec"].cut_lr >= 0]
     rule_note = (f" The authors' stop-learning rule is on for {', '.join(ruled)}"
                  + (f" (off for {', '.join(g['spec'].name for g in groups if g['spec'].cut_lr < 0)})"

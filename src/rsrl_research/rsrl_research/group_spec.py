@@ -100,6 +100,10 @@ class GroupSpec:
     # the kind's rsrl_common.env_spec parameters. "pole_length" (CartPole/Acrobot, and every
     # spec.json written before this field existed) keeps the vector_env path and its conventions.
     sweep_parameter: str = "pole_length"
+    # other physical parameters held at a value of their own (not the kind's nominal) in training
+    # and testing: a group tested with agents trained for another sweep (rsrl sweep --agents-from)
+    # holds the parameter they were trained at, e.g. {"pole_mass": 5.0} while gravity is swept
+    held_parameters: Dict[str, float] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -354,6 +358,15 @@ def validate(spec: GroupSpec) -> None:
                 break
         if spec.cut_lr != -1:
             problems.append("the authors' stop-learning rule (cut_lr) applies to CartPole/Acrobot only")
+        for name, value in spec.held_parameters.items():
+            if name == spec.sweep_parameter:
+                problems.append(f"held parameter {name} is the swept one")
+                continue
+            reason = ALL_ENV_SPECS[spec.env].check_parameter(name, value) if spec.continuous else None
+            if reason:
+                problems.append(reason)
+    if spec.held_parameters and not spec.continuous:
+        problems.append(f"{spec.env}: held_parameters apply to the continuous kinds only")
     if spec.nominal_length not in spec.test_lengths:
         what = "length" if spec.sweep_parameter == "pole_length" else f"value of {spec.sweep_parameter}"
         problems.append(f"the nominal {what} {spec.nominal_length} must be one of the test {what.split()[0]}s")
@@ -414,4 +427,5 @@ def make_parameter_env(spec: GroupSpec, num_envs: int, value: float):
     """num_envs environments of a continuous kind (env_kinds.make_env) with spec.sweep_parameter = value."""
     from rsrl_env_node.env_kinds import make_env
 
-    return make_env(spec.env, num_envs, spec.max_episode_steps, parameters={spec.sweep_parameter: float(value)})
+    parameters = {**{k: float(v) for k, v in spec.held_parameters.items()}, spec.sweep_parameter: float(value)}
+    return make_env(spec.env, num_envs, spec.max_episode_steps, parameters=parameters)

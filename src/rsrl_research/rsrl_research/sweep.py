@@ -95,6 +95,11 @@ def add_arguments(parser) -> None:
                              "view them with `tensorboard --logdir DIR` (docs/training_metrics.md)")
     parser.add_argument("--tensorboard-every", type=int, default=10, metavar="N",
                         help="with --tensorboard: one point per agent every N training episodes (their means)")
+    parser.add_argument("--agents-from", metavar="DIR",
+                        help="test the agents a finished sweep trained in DIR (its --out) instead of training "
+                             "them: the same command but for the test settings (--sweep-parameter, --test-values, "
+                             "--test-episodes, --test-policy), e.g. one mass sweep's agents tested over gravity. "
+                             "The parameter they were trained at is held at its training value")
     parser.add_argument("--report-only", action="store_true", help="only rebuild table/figures/report of a finished --out")
     parser.add_argument("--compare", metavar="DIR", nargs="+",
                         help="with --report-only: compare the verdicts with other finished runs of the same "
@@ -323,6 +328,55 @@ def analyse(groups, out: Path, command: str, wall_seconds, preset_name: str) -> 
     return out / "report.md"
 
 
+# What a test may change about a group whose agents were trained elsewhere (--agents-from): every
+# other setting must be the training run's, or its agents are not the ones this command describes.
+TEST_ONLY_FIELDS = ("test_episodes", "test_lengths", "nominal_length", "bb_lengths", "extreme_lengths",
+                    "sweep_parameter", "test_policy", "threshold", "held_parameters")
+
+
+def agents_from(spec, source: Path, group_dir: Path, prepare: bool = True):
+    """spec, tested with the agents trained in source/<group> (rsrl sweep --agents-from): the spec
+    with the training run's swept parameter held at its training value, its group folder (group_dir)
+    holding a copy of the trained agents and training returns, ready to test (prepare False: only
+    the spec, nothing written). Refuses a source whose training settings differ, or that is not
+    trained, with the reason."""
+    import dataclasses
+    import shutil
+
+    from .engine import Checkpointer, GroupSpec, atomic_write_json, check_group_dir
+
+    src = Path(source) / spec.name
+    if not (src / "spec.json").is_file():
+        raise ValueError(f"--agents-from: {src} holds no group {spec.name} (no spec.json)")
+    trained = GroupSpec(**json.loads((src / "spec.json").read_text()))
+    progress = Checkpointer(src).read()
+    if progress is None or progress.get("phase") not in ("test", "done") or not (src / "trained.pt").is_file():
+        why = ("its agents were trained in budget parts and are not kept as one file"
+               if (src / "shards").is_dir() else "its training has not finished")
+        raise ValueError(f"--agents-from: {src}: {why}")
+    held = dict(trained.held_parameters)
+    if trained.sweep_parameter != spec.sweep_parameter:
+        held[trained.sweep_parameter] = float(trained.nominal_length)
+    held.pop(spec.sweep_parameter, None)
+    spec = dataclasses.replace(spec, held_parameters=held)
+    mine, theirs = spec.to_dict(), trained.to_dict()
+    differ = sorted(k for k in mine if k not in TEST_ONLY_FIELDS and json.dumps(mine[k]) != json.dumps(theirs.get(k)))
+    if differ:
+        raise ValueError(f"--agents-from: {src} trained other agents than this command describes: "
+                         + ", ".join(f"{k} {theirs.get(k)!r} there, {mine[k]!r} here" for k in differ))
+    if not prepare:
+        return spec
+    check_group_dir(spec, group_dir)
+    if Checkpointer(group_dir).read() is None:
+        for name in ("trained.pt", "train_returns.npz", "train_timing.json"):
+            shutil.copy(src / name, group_dir / name)
+        atomic_write_json(group_dir / "progress.json",
+                          {"phase": "test", "group": spec.name, "spec": spec.to_dict(), "lengths_done": 0,
+                           "agent_steps": progress.get("agent_steps", 0), "elapsed": progress.get("elapsed", 0.0),
+                           "agents_from": str(src)})
+    return spec
+
+
 def _run_group_locally(spec, group_dir: Path, progress, stop, curves, split: bool):
     """engine.run_group, or with split (plan_group) one batch per training budget
     (shards.budget_shards: the same numbers, without stepping finished agents). A group folder
@@ -406,13 +460,28 @@ def main(args) -> int:
             print(out / "verdict_check.md")
         return 0
 
+    if getattr(args, "agents_from", None):
+        if args.ray is not None:
+            print("rsrl sweep: --agents-from tests in this process; it does not combine with --ray", file=sys.stderr)
+            return 2
+        try:
+            specs = [agents_from(s, Path(args.agents_from), out / s.name, prepare=not args.plan) for s in specs]
+        except (OSError, ValueError) as e:
+            print(f"rsrl sweep: {e}", file=sys.stderr)
+            return 2
+        print(f"rsrl sweep: testing the agents trained in {args.agents_from} (held: "
+              + "; ".join(f"{s.name} " + (", ".join(f"{k} = {v:g}" for k, v in s.held_parameters.items()) or "none")
+                          for s in specs) + ")", file=sys.stderr)
     total = sum(s.K_train for s in specs)
     print(f"rsrl sweep: preset {name}, {len(specs)} group(s), {total} agents -> {out}", file=sys.stderr)
     estimates, split = {}, {}
     for s in specs:   # timed here, now: a few batched steps of each group (~1 s each)
         from .claims import budget_text
 
-        estimates[s.name], split[s.name] = plan_group(s)
+        if getattr(args, "agents_from", None):   # trained already: the test loop only
+            estimates[s.name], split[s.name] = calibrated_seconds(s, 0.0, measure_step_seconds(s)[1]), False
+        else:
+            estimates[s.name], split[s.name] = plan_group(s)
         selection = (f" + {s.K_train - s.K} selection agents ({s.selection_seeds} seeds per lr x beta, trained only)"
                      if s.selection_seeds else "")
         print(f"  {s.name}: {s.K} agents = {len(s.lrs)} lrs x {len(s.betas)} betas x {s.seeds} seeds{selection}; "
