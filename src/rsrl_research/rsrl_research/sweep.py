@@ -489,7 +489,8 @@ def main(args) -> int:
               + (f"lengths, cap {s.max_episode_steps}, convention {s.length_convention}, "
                  if s.sweep_parameter == "pole_length" else
                  f"values of {s.parameter_label()} {s.test_lengths}, cap {s.max_episode_steps}, ") +
-              f"roughly {_fmt_minutes(estimates[s.name])}", file=sys.stderr)
+              f"roughly {_fmt_minutes(estimates[s.name])}"
+              + (" (one batch per training budget)" if split[s.name] else ""), file=sys.stderr)
     if args.plan or not (args.yes or args.preset or args.quick or args.config):
         how = ("run it without --plan" if args.plan else
                "start it with --yes, or name a preset (--preset paper, --quick for a small one)")
