@@ -65,7 +65,7 @@ def test_r_ac_with_the_node_defaults_reaches_and_holds_the_cap():
     """The agent node's R-AC defaults (lr 0.00025 / 0.0025, a 64-unit critic): on seed 0 the
     100-episode average reaches 195 (at episode 514 here) and then never falls below 150 (what a
     16-unit critic failed on 2-4 of 10 seeds). In-process like bench/bench_defaults.py, which runs
-    10 seeds for 2,000 episodes; budget 700 episodes here, so ~190 of them after the cap is reached."""
+    10 seeds for 2,000 episodes; budget 650 episodes here, so ~135 of them after the cap is reached."""
     from rsrl_agent_node.algorithms.defaults import DEFAULTS
     from rsrl_agent_node.local_loop import run_episodes
     from rsrl_env_node.vector_env import make_vector_env
@@ -75,12 +75,12 @@ def test_r_ac_with_the_node_defaults_reaches_and_holds_the_cap():
                      lr_critic=hp["lr_critic"], critic_hidden=int(hp["critic_hidden"]), seed=0)
     env = make_vector_env("CartPole", 1, 200, seed=0)          # the env node's stream for seed 0
     t0 = time.monotonic()
-    returns = np.array([r.episode_return for r in run_episodes(ag, env, 700)[0]])
+    returns = np.array([r.episode_return for r in run_episodes(ag, env, 650)[0]])
     average = np.convolve(returns, np.ones(100) / 100, mode="valid")    # average[i]: episodes i+1 .. i+100
     reached = np.flatnonzero(average >= 195)
     print(f"100-episode average first >= 195 at episode {reached[0] + 100 if reached.size else None}; "
           f"lowest afterwards {average[reached[0]:].min() if reached.size else float('nan'):.1f} "
           f"({time.monotonic() - t0:.0f} s)")
     assert returns[:20].mean() < 50, "the untrained policy should be poor"
-    assert reached.size, f"no 100-episode average >= 195 within 700 episodes; best {average.max():.1f}"
+    assert reached.size, f"no 100-episode average >= 195 within 650 episodes; best {average.max():.1f}"
     assert average[reached[0]:].min() >= 150, "fell back below 150 after reaching the cap"

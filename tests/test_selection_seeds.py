@@ -167,11 +167,21 @@ def test_a_per_beta_budget_trains_beta_0_longer_and_the_analysis_follows(tmp_pat
     assert claims.select_lrs(back) == claims.select_lrs(g)
 
 
+def _folders_from_before_selection_agents():
+    """Committed results folders whose curves.npz has no {group}/role (written before selection agents)."""
+    found = []
+    for curves in sorted((REPO / "results").glob("*/curves.npz")):
+        with np.load(curves) as z:
+            if not any(k.endswith("/role") for k in z.files) and (curves.parent / "timing.json").is_file():
+                found.append(curves.parent)
+    return found
+
+
 def test_a_committed_folder_from_before_selection_agents_still_loads():
-    folder = REPO / "results" / "cartpole_r_ac"
-    if not (folder / "curves.npz").is_file():
-        pytest.skip("no committed results/cartpole_r_ac")
-    g, = run_data.load_run(folder)
+    old = _folders_from_before_selection_agents()
+    if not old:
+        pytest.skip("every committed results folder has selection agents now")
+    g = run_data.load_run(old[0])[0]
     spec = g["spec"]
     assert spec.selection_seeds == 0 and spec.train_episodes_by_beta == {} and g["selection_agents"] == []
     assert g["train_returns"].shape == (spec.K, spec.train_episodes)
