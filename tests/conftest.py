@@ -58,21 +58,6 @@ def _quiet_viewer_home() -> None:
 _quiet_viewer_home()
 
 
-# The longest files first (about 280, 190, 185 and 135 s on 2 cores, from `--durations`): under
-# `make test`'s `--dist loadfile` a file runs whole on one worker, so a long file that starts last
-# leaves the other worker idle at the end. Only the order changes, never what runs; a file not
-# listed keeps its place after these.
-SLOWEST_FILES_FIRST = ("test_ros2_cli.py", "test_reference.py", "test_ray_sweep.py", "test_learning.py",
-                       "test_agent_node.py", "test_faults.py", "test_entry_points.py", "test_bad_input_nodes.py",
-                       "test_eval_node.py", "test_sweep_continuous.py", "test_agent_compare.py", "test_bad_input.py",
-                       "test_evaluate.py", "test_clean_exit.py", "test_gym_sb3.py", "test_env_core.py")
-
-
-def pytest_collection_modifyitems(config, items):
-    rank = {name: i for i, name in enumerate(SLOWEST_FILES_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable: a file's tests keep their order
-
-
 def pytest_report_header(config):
     how = "claimed free" if DOMAIN_CLAIM is not None else "from RSRL_TEST_DOMAIN_ID"
     return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ({how}), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
